@@ -204,7 +204,7 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
         live = [(lk, m) for lk, m in zip(links, ms.missions) if lk is not None]
         t0 = time.monotonic()
         outcomes = upload_all([MissionClient(lk, timeouts) for lk, _ in live],
-                              [m.items for _, m in live])
+                              [lk.dialect.mission(m.items) for lk, m in live])
         for (_, m), o in zip(live, outcomes):
             if not o.ok:
                 failed[m.id] = str(o.error)

@@ -37,6 +37,7 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     try:
         link.wait_heartbeat(args.timeout)
         client = MissionClient(link, timeouts)
+        items = link.dialect.mission(items)
         client.upload_verified(items)
     except (LinkError, MissionError) as e:
         env.error(str(e))
@@ -44,5 +45,6 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     finally:
         link.close()
     print(f"{link.name}: uploaded and verified {len(items)} items from {args.file}"
-          f" ({client.stats.duration:.2f} s, {client.stats.resends} re-sends)", file=env.stdout)
+          f" ({link.dialect.name}, {client.stats.duration:.2f} s, {client.stats.resends}"
+          " re-sends)", file=env.stdout)
     return ExitStatus.OK

@@ -1,6 +1,8 @@
-"""Fly uploaded missions: arm, AUTO, one synchronised MISSION_START burst, then follow every
-vehicle (HEARTBEAT, GLOBAL_POSITION_INT, MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT)
-to the end of its mission, with live progress. Ctrl-C tells every vehicle to hold (LOITER).
+"""Fly uploaded missions: arm, then each vehicle's dialect's start commands (ArduPilot: AUTO,
+MISSION_START; PX4: AUTO.MISSION; generic: MISSION_START), the last of them one synchronised
+burst; then follow every vehicle (HEARTBEAT, GLOBAL_POSITION_INT, MISSION_CURRENT,
+MISSION_ITEM_REACHED, STATUSTEXT) to the end of its mission, with live progress. Ctrl-C tells
+every vehicle to hold (its dialect's hold mode).
 
 Times are the vehicles' own clocks (GLOBAL_POSITION_INT.time_boot_ms): for our simulator that
 is simulation time, shared by all vehicles of one `sim serve`.
@@ -10,23 +12,30 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TextIO
 
 import numpy as np
 
-from gcs.link import VehicleLink, is_armed, mode_name, wait_readable
+from gcs.dialect import Command
+from gcs.link import VehicleLink, is_armed, wait_readable
 from gcs.mission_build import VehicleMission
 from missions import World, from_geodetic
-from missions.mavlink import Cmd, CopterMode, MissionState
+from missions.mavlink import Cmd, MissionState, Result, Severity
 
 log = logging.getLogger(__name__)
 
+ARM = Command(what="arm", command=Cmd.COMPONENT_ARM_DISARM, params=(1,))
+DISARM = Command(what="disarm", command=Cmd.COMPONENT_ARM_DISARM, params=(0,))
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_SEVERITY_CRITICAL = 2
+
+def result_name(code: int) -> str:
+    """MAV_RESULT by name: "DENIED (2)"."""
+    try:
+        return f"{Result(code).name} ({code})"
+    except ValueError:
+        return f"unknown result {code}"
 
 
 class FlightError(Exception):
@@ -78,49 +87,51 @@ class Flight:
         return sorted(out, key=lambda e: e[0])
 
 
-def _ack_all(links: list[VehicleLink], command: int, params: tuple, what: str,
+def _ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Command],
              timeout: float, flights: dict[int, VehicleFlight] | None = None,
              world: World | None = None) -> None:
-    """Send a COMMAND_LONG to every link, re-sending to those that have not acknowledged;
-    raises FlightError naming the vehicles that refused or never answered."""
+    """Send each link its COMMAND_LONG (`command_for(link)`), re-sending to those that have
+    not acknowledged; raises FlightError naming the vehicles that refused (with MAV_RESULT
+    by name) or never answered."""
     pending = {lk.sysid: lk for lk in links}
+    cmds = {lk.sysid: command_for(lk) for lk in links}
     refused: dict[int, str] = {}
     deadline = time.monotonic() + timeout
     next_send = 0.0
     while pending and time.monotonic() < deadline:
-        if time.monotonic() >= next_send:
-            # one tight burst (packed first): the simulator takes it in one physics step
-            bufs = [(lk, lk.pack_command(command, *params)) for lk in pending.values()]
-            for lk, buf in bufs:
-                lk.write(buf)
+        if time.monotonic() >= next_send:  # one tight burst: a simulator takes it in one step
+            for sid, lk in pending.items():
+                lk.command_long(cmds[sid].command, *cmds[sid].params)
             next_send = time.monotonic() + 0.5
         wait_readable(list(pending.values()), 0.05)
         for sid, lk in list(pending.items()):
             while (m := lk.poll()) is not None:
                 if flights is not None:
-                    _observe(flights[sid], m, world)
-                if m.get_type() != "COMMAND_ACK" or m.command != command:
+                    _observe(flights[sid], m, world, lk)
+                if m.get_type() != "COMMAND_ACK" or m.command != cmds[sid].command:
                     continue
-                if m.result == MAV_RESULT_ACCEPTED:
+                if m.result == Result.ACCEPTED:
                     pending.pop(sid, None)
                     break
-                if m.result != MAV_RESULT_IN_PROGRESS:
-                    refused[sid] = f"{lk.name} refused to {what} (MAV_RESULT {m.result})"
+                if m.result != Result.IN_PROGRESS:
+                    refused[sid] = (f"{lk.name} ({lk.dialect.name}) refused to"
+                                    f" {cmds[sid].what}: {result_name(m.result)}")
                     pending.pop(sid, None)
                     break
     problems = list(refused.values()) + [
-        f"{lk.name} did not acknowledge {what} within {timeout:g} s" for lk in pending.values()]
+        f"{lk.name} did not acknowledge {cmds[sid].what} within {timeout:g} s"
+        for sid, lk in pending.items()]
     if problems:
         raise FlightError("; ".join(problems))
 
 
-def _observe(v: VehicleFlight, m, world: World | None) -> None:
+def _observe(v: VehicleFlight, m, world: World | None, link: VehicleLink) -> None:
     t = m.get_type()
     if t == "GLOBAL_POSITION_INT" and world is not None:
         v.t.append(m.time_boot_ms / 1000.0)
         v.xyz.append(from_geodetic(world.geo, m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0))
     elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
-        mode, armed = mode_name(m.custom_mode), is_armed(m)
+        mode, armed = link.dialect.mode_name(m.custom_mode), is_armed(m)
         if v.t and (mode != v.mode or armed != v.armed):
             v.events.append((v.now, f"{'armed' if armed else 'disarmed'}, mode {mode}"))
         if v.armed and not armed and v.goal_time is None and v.t:
@@ -145,7 +156,7 @@ def _observe(v: VehicleFlight, m, world: World | None) -> None:
         text = text.rstrip("\x00")
         v.events.append((v.now, f"STATUSTEXT: {text}"))
         low = text.lower()
-        if m.severity <= MAV_SEVERITY_CRITICAL and ("crash" in low or "collision" in low):
+        if m.severity <= Severity.CRITICAL and ("crash" in low or "collision" in low):
             v.crashed = True
 
 
@@ -169,24 +180,24 @@ def fly(
 ) -> Flight:
     """Arm, AUTO, synchronised start, follow to the end. `world` is the embedded 3D world.
     Raises FlightError if a vehicle refuses; returns with `aborted` set after Ctrl-C."""
-    flights = {lk.sysid: VehicleFlight(id=m.id, name=lk.name, last_seq=m.last_seq)
+    flights = {lk.sysid: VehicleFlight(id=m.id, name=lk.name,
+                                       last_seq=len(lk.dialect.mission(m.items)) - 1)
                for lk, m in zip(links, missions)}
     order = [flights[lk.sysid] for lk in links]
     wall0 = time.monotonic()
     flight = Flight(vehicles=order, t0=0.0)
     tty = progress is not None and getattr(progress, "isatty", lambda: False)()
     try:
-        _ack_all(links, Cmd.COMPONENT_ARM_DISARM, (1,), "arm", command_timeout, flights,
-                 world)
-        _ack_all(links, Cmd.DO_SET_MODE, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, CopterMode.AUTO),
-                 "switch to AUTO", command_timeout, flights, world)
+        _ack_all(links, lambda lk: ARM, command_timeout, flights, world)
+        for k in range(max(len(lk.dialect.prepare) for lk in links)):
+            _ack_all([lk for lk in links if len(lk.dialect.prepare) > k],
+                     lambda lk, k=k: lk.dialect.prepare[k], command_timeout, flights, world)
         # the clock at the start: the latest telemetry time before the burst
         for lk in links:
             while (m := lk.poll()) is not None:
-                _observe(flights[lk.sysid], m, world)
+                _observe(flights[lk.sysid], m, world, lk)
         flight.t0 = max((v.now for v in order), default=0.0)
-        _ack_all(links, Cmd.MISSION_START, (0, 0), "start the mission", command_timeout,
-                 flights, world)
+        _ack_all(links, lambda lk: lk.dialect.go, command_timeout, flights, world)
         for v in order:
             v.events.append((flight.t0, "mission start"))
         duration = max(m.duration for m in missions)
@@ -196,7 +207,7 @@ def fly(
             wait_readable(links, 0.05)
             for lk in links:
                 while (m := lk.poll()) is not None:
-                    _observe(flights[lk.sysid], m, world)
+                    _observe(flights[lk.sysid], m, world, lk)
                     last_news[lk.sysid] = time.monotonic()
             if all(v.complete or v.crashed for v in order):
                 break
@@ -222,14 +233,14 @@ def fly(
             wait_readable(links, 0.05)
             for lk in links:
                 while (m := lk.poll()) is not None:
-                    _observe(flights[lk.sysid], m, world)
+                    _observe(flights[lk.sysid], m, world, lk)
         if flight.timed_out:
             hold(links)
     except KeyboardInterrupt:
         flight.aborted = True
         hold(links)
         for v in order:
-            v.events.append((v.now, "aborted by the operator: LOITER"))
+            v.events.append((v.now, "aborted by the operator: hold"))
     except FlightError:
         disarm(links)  # some may be armed on their pads already
         raise
@@ -243,21 +254,19 @@ def fly(
 
 
 def hold(links: list[VehicleLink]) -> None:
-    """Tell every vehicle to hold where it is (LOITER); best effort, twice, no waiting."""
-    for _ in range(2):
-        for lk in links:
-            try:
-                lk.command_long(Cmd.DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                                CopterMode.LOITER)
-            except OSError:
-                pass
-        time.sleep(0.05)
+    """Tell every vehicle to hold where it is (its dialect's hold); best effort, twice, no
+    waiting."""
+    _best_effort(links, lambda lk: lk.dialect.hold)
 
 
 def disarm(links: list[VehicleLink]) -> None:
     """Tell every vehicle to disarm (on the ground after a refused start); best effort."""
-    for lk in links:
-        try:
-            lk.command_long(Cmd.COMPONENT_ARM_DISARM, 0)
-        except OSError:
-            pass
+    _best_effort(links, lambda lk: DISARM)
+
+
+def _best_effort(links: list[VehicleLink], command_for: Callable[[VehicleLink], Command]) -> None:
+    for _ in range(2):
+        for lk in links:
+            c = command_for(lk)
+            lk.command_long(c.command, *c.params)
+        time.sleep(0.05)

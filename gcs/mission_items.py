@@ -4,13 +4,14 @@ exception type), and the item-by-item comparison used to verify an upload."""
 
 from __future__ import annotations
 
-import math
-import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import IntEnum
 
-from missions.mavlink import MissionItem as SpecItem
+from missions.mavlink import MissionItem, f32, same_f32
 from missions.mavlink import MissionResult as SpecResult
+
+__all__ = ["Difference", "MissionError", "MissionItem", "MissionResult", "compare_items",
+           "result_of"]
 
 # MAV_MISSION_RESULT (0-15) plus the outcomes only the ground station sees (100+): TIMEOUT,
 # the vehicle stopped answering; MISMATCH, the downloaded mission differs from the uploaded
@@ -44,10 +45,12 @@ _ADVICE = {
     MissionResult.DENIED: (("the vehicle refused the transfer (busy, armed in a mission, or"
                            " another ground station is transferring)"),
                            "wait for the other transfer to finish or disarm, then retry"),
-    MissionResult.OPERATION_CANCELLED: ("the vehicle cancelled the transfer",
-                                        "retry; a slow link may need a larger --timeout"),
+    MissionResult.OPERATION_CANCELLED: ("the vehicle cancelled the transfer (it waited too"
+                                        " long for an item, or was told to stop)",
+                                        "retry; if it persists the link loses too much"),
     MissionResult.TIMEOUT: ("the vehicle stopped answering",
-                            "check the link (address, port, --signing-key) or raise --timeout"),
+                            "check the link (address, port, --signing-key); on a slow or lossy"
+                            " link raise --transfer-timeout"),
     MissionResult.MISMATCH: ("the mission read back differs from the one uploaded",
                              "retry the upload; if it persists the vehicle alters items"),
     MissionResult.UNKNOWN: ("the vehicle answered with an unknown result code",
@@ -82,42 +85,6 @@ class MissionError(Exception):
 
 
 @dataclass(frozen=True, kw_only=True)
-class MissionItem(SpecItem):
-    """The shared mission item, plus where it came from: an item read from a float
-    MISSION_ITEM has lat/lon only good to float32 (~4e-6 deg, ~0.4 m)."""
-
-    float_position: bool = field(default=False, compare=False)
-
-    @classmethod
-    def from_message(cls, m) -> MissionItem:
-        """From a MISSION_ITEM_INT, or a MISSION_ITEM (float degrees, rounded to 1e-7)."""
-        x, y = m.x, m.y
-        as_float = m.get_type() == "MISSION_ITEM"
-        if as_float:
-            x, y = round(x * 1e7), round(y * 1e7)
-        return cls(seq=m.seq, command=m.command, frame=m.frame, param1=m.param1,
-                   param2=m.param2, param3=m.param3, param4=m.param4, x=int(x), y=int(y),
-                   z=m.z, autocontinue=m.autocontinue, current=m.current,
-                   mission_type=getattr(m, "mission_type", 0), float_position=as_float)
-
-    def fields(self) -> dict:
-        return {"seq": self.seq, "frame": self.frame, "command": self.command,
-                    "current": self.current, "autocontinue": self.autocontinue,
-                    "param1": self.param1, "param2": self.param2, "param3": self.param3,
-                    "param4": self.param4, "x": self.x, "y": self.y, "z": self.z,
-                    "mission_type": self.mission_type}
-
-
-def _f32(v: float) -> float:
-    return struct.unpack("<f", struct.pack("<f", float(v)))[0]
-
-
-def _same_f32(a: float, b: float) -> bool:
-    a, b = _f32(a), _f32(b)
-    return (math.isnan(a) and math.isnan(b)) or a == b
-
-
-@dataclass(frozen=True, kw_only=True)
 class Difference:
     seq: int | None  # the item, None for the item count
     text: str
@@ -126,15 +93,16 @@ class Difference:
         return self.text
 
 
-def compare_items(sent: list[MissionItem], got: list[MissionItem]) -> list[Difference]:
+def compare_items(sent: list[MissionItem], got: list[MissionItem], *,
+                  home_item: bool = True) -> list[Difference]:
     """Differences between an uploaded and a downloaded mission; [] if they are equal.
 
     Tolerated: lat/lon off by one unit of 1e-7 deg (a vehicle storing floats rounds twice)
-    and float32 rounding of params and altitude (MAVLink carries them as float32). Item 0 is
-    home: ArduPilot replaces its position with the vehicle's own home, so there only the
-    command is compared. `current` is the vehicle's to change and is not compared. Items a
-    vehicle returned as float MISSION_ITEM are compared at float32 precision (~0.4 m): all
-    that message can carry."""
+    and float32 rounding of params and altitude (MAVLink carries them as float32). With
+    `home_item` (ArduPilot), item 0 is home: the vehicle replaces its position with its own
+    home, so there only the command is compared. `current` is the vehicle's to change and is
+    not compared. Items a vehicle returned as float MISSION_ITEM are compared at float32
+    precision (~0.4 m): all that message can carry."""
     out = []
     if len(sent) != len(got):
         out.append(Difference(seq=None,
@@ -143,22 +111,23 @@ def compare_items(sent: list[MissionItem], got: list[MissionItem]) -> list[Diffe
         if a.seq != b.seq:
             out.append(Difference(seq=a.seq, text=f"item {a.seq}: vehicle returned seq {b.seq}"))
             continue
-        names = ("command",) if a.seq == 0 else (
+        is_home = home_item and a.seq == 0
+        names = ("command",) if is_home else (
             "command", "frame", "autocontinue", "mission_type")
         for name in names:
             if getattr(a, name) != getattr(b, name):
                 out.append(Difference(seq=a.seq, text=f"item {a.seq}: {name} uploaded"
                                       f" {getattr(a, name)}, vehicle has {getattr(b, name)}"))
-        if a.seq == 0:
+        if is_home:
             continue
         for name in ("param1", "param2", "param3", "param4", "z"):
-            if not _same_f32(getattr(a, name), getattr(b, name)):
+            if not same_f32(getattr(a, name), getattr(b, name)):
                 out.append(Difference(seq=a.seq, text=f"item {a.seq}: {name} uploaded"
                                       f" {getattr(a, name)!r}, vehicle has {getattr(b, name)!r}"))
         for name in ("x", "y"):
             want = getattr(a, name)
             if b.float_position:  # what float32 degrees can carry of what we sent
-                want = round(_f32(want / 1e7) * 1e7)
+                want = round(f32(want / 1e7) * 1e7)
             if abs(want - getattr(b, name)) > 1:
                 out.append(Difference(seq=a.seq, text=f"item {a.seq}: {name} uploaded"
                                       f" {getattr(a, name)}, vehicle has {getattr(b, name)}"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from gcs.link import read_signing_key
 from gcs.mission_protocol import Timeouts
+from missions.mavlink import read_signing_key
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
@@ -20,18 +20,18 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
                         f" (default {Timeouts.timeout:g}, the spec's)")
     g.add_argument("--item-timeout", type=float, default=Timeouts.item_timeout, metavar="S",
                    help=f"mission protocol: wait between items (default {Timeouts.item_timeout:g})")
-    g.add_argument("--retries", type=int, default=Timeouts.retries, metavar="N",
-                   help=f"mission protocol: re-sends without progress (default {Timeouts.retries})")
+    g.add_argument("--transfer-timeout", type=float, default=Timeouts.no_progress, metavar="S",
+                   help="mission protocol: give a transfer up after this long without progress"
+                        f" (default {Timeouts.no_progress:g}; raise it on a very lossy link)")
 
 
 def timeouts_from(args: argparse.Namespace) -> Timeouts:
-    for name in ("timeout", "reply_timeout", "item_timeout"):
-        if getattr(args, name) <= 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0")
-    if args.retries < 0:
-        raise ValueError("--retries must be >= 0")
+    for name in ("timeout", "reply_timeout", "item_timeout", "transfer_timeout"):
+        v = getattr(args, name)
+        if not (0 < v < 1e6):  # also refuses NaN
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 seconds, not {v:g}")
     return Timeouts(timeout=args.reply_timeout, item_timeout=args.item_timeout,
-                    retries=args.retries)
+                    no_progress=args.transfer_timeout)
 
 
 def signing_key_from(args: argparse.Namespace) -> bytes | None:

@@ -1,13 +1,22 @@
-"""The numbers of the MAVLink mission protocol that both ends of our link use (values from
-the MAVLink common and ardupilotmega dialects; tests/sim/test_sim_commands.py checks them
-against pymavlink). Plain Enums, no pymavlink: the ground station and the simulator each
-import these rather than define their own, and still never import each other.
+"""The MAVLink core both ends of our link share: numbers (values from the MAVLink common and
+ardupilotmega dialects; tests/missions/test_mavlink.py checks each against pymavlink), the
+mission item with its message conversion and the rounding MAVLink applies, PX4's custom-mode
+encoding, and the signing-key file reader. Plain Python, no pymavlink: the ground station and
+the simulator each import this rather than define their own, and still never import each
+other; each wraps pymavlink in its own link module.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from enum import IntEnum
+import hashlib
+import math
+import os
+import struct
+import time
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+from pathlib import Path
+from typing import Any
 
 
 class CopterMode(IntEnum):
@@ -21,6 +30,119 @@ class CopterMode(IntEnum):
     RTL = 6
     LAND = 9
     BRAKE = 17
+
+
+class Autopilot(IntEnum):
+    """MAV_AUTOPILOT (HEARTBEAT.autopilot): which firmware's conventions a vehicle follows."""
+
+    GENERIC = 0
+    ARDUPILOTMEGA = 3
+    INVALID = 8  # sent by ground stations and other non-autopilot components
+    PX4 = 12
+
+
+class MavType(IntEnum):
+    """MAV_TYPE (HEARTBEAT.type), the few we use."""
+
+    GENERIC = 0
+    FIXED_WING = 1
+    QUADROTOR = 2
+    GCS = 6
+
+
+class Result(IntEnum):
+    """MAV_RESULT for COMMAND_ACK."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+    COMMAND_LONG_ONLY = 7
+    COMMAND_INT_ONLY = 8
+
+
+class ModeFlag(IntFlag):
+    """MAV_MODE_FLAG (HEARTBEAT.base_mode)."""
+
+    CUSTOM_MODE_ENABLED = 1
+    TEST_ENABLED = 2
+    AUTO_ENABLED = 4
+    GUIDED_ENABLED = 8
+    STABILIZE_ENABLED = 16
+    HIL_ENABLED = 32
+    MANUAL_INPUT_ENABLED = 64
+    SAFETY_ARMED = 128
+
+
+class Severity(IntEnum):
+    """MAV_SEVERITY (STATUSTEXT.severity)."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+
+class Px4MainMode(IntEnum):
+    """PX4's main modes (px4_custom_mode.h: PX4_CUSTOM_MAIN_MODE_*)."""
+
+    MANUAL = 1
+    ALTCTL = 2
+    POSCTL = 3
+    AUTO = 4
+    ACRO = 5
+    OFFBOARD = 6
+    STABILIZED = 7
+
+
+class Px4AutoMode(IntEnum):
+    """PX4's sub modes of AUTO (PX4_CUSTOM_SUB_MODE_AUTO_*)."""
+
+    READY = 1
+    TAKEOFF = 2
+    LOITER = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+
+
+def px4_custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode of a PX4 mode: main mode in byte 2, sub mode in byte 3."""
+    return (int(main) & 0xFF) << 16 | (int(sub) & 0xFF) << 24
+
+
+def px4_mode_of(custom_mode: int) -> tuple[int, int]:
+    """(main, sub) of a PX4 HEARTBEAT.custom_mode."""
+    return (int(custom_mode) >> 16) & 0xFF, (int(custom_mode) >> 24) & 0xFF
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """"AUTO.MISSION", "POSCTL", or the numbers of an unknown mode."""
+    main, sub = px4_mode_of(custom_mode)
+    try:
+        name = Px4MainMode(main).name
+    except ValueError:
+        return f"{main}.{sub}"
+    if main == Px4MainMode.AUTO:
+        try:
+            return f"AUTO.{Px4AutoMode(sub).name}"
+        except ValueError:
+            return f"AUTO.{sub}"
+    return name
+
+
+def copter_mode_name(custom_mode: int) -> str:
+    """ArduCopter custom mode number -> name ("AUTO")."""
+    try:
+        return CopterMode(custom_mode).name
+    except ValueError:
+        return str(custom_mode)
 
 
 class Cmd(IntEnum):
@@ -37,6 +159,7 @@ class Cmd(IntEnum):
     DO_REPOSITION = 192
     DO_SET_HOME = 179
     DO_SET_MISSION_CURRENT = 224
+    DO_PAUSE_CONTINUE = 193
     MISSION_START = 300
     COMPONENT_ARM_DISARM = 400
     GET_HOME_POSITION = 410
@@ -98,10 +221,41 @@ GLOBAL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
 
 
+def f32(v: float) -> float:
+    """`v` as MAVLink carries it in a float field (IEEE float32; NaN and inf pass, values
+    beyond float32's range become inf)."""
+    v = float(v)
+    try:
+        return struct.unpack("<f", struct.pack("<f", v))[0]
+    except OverflowError:
+        return math.copysign(math.inf, v)
+
+
+def same_f32(a: float, b: float) -> bool:
+    """Equal once both are carried as float32 (NaN equals NaN: an unused param)."""
+    a, b = f32(a), f32(b)
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def deg_e7(deg: float) -> int:
+    """Degrees -> the 1e-7 degree integer of MISSION_ITEM_INT / GLOBAL_POSITION_INT."""
+    return int(round(deg * 1e7))
+
+
+class BadItem(ValueError):
+    """A mission item message whose fields cannot be an item; `result` says which field."""
+
+    def __init__(self, result: MissionResult, text: str):
+        super().__init__(text)
+        self.result = result
+
+
 @dataclass(frozen=True, kw_only=True)
 class MissionItem:
     """One mission item in MISSION_ITEM_INT encoding: x, y are latitude, longitude in
-    degrees * 1e7 for global frames (metres * 1e4 otherwise), z the altitude [m]."""
+    degrees * 1e7 for global frames (metres * 1e4 otherwise), z the altitude [m].
+    `float_position`: read from a float MISSION_ITEM, so x, y are only as good as float32
+    (~4e-6 deg, ~0.4 m); it takes no part in comparisons."""
 
     seq: int
     frame: int
@@ -116,6 +270,7 @@ class MissionItem:
     y: int = 0
     z: float = 0.0
     mission_type: int = MissionType.MISSION
+    float_position: bool = field(default=False, compare=False)
 
     @property
     def lat(self) -> float:
@@ -124,3 +279,62 @@ class MissionItem:
     @property
     def lon(self) -> float:
         return self.y / 1e7
+
+    @classmethod
+    def from_message(cls, m: Any) -> MissionItem:
+        """From a MISSION_ITEM_INT, or a float MISSION_ITEM (scaled to the integer encoding:
+        1e7 for global frames, 1e4 otherwise). Raises BadItem for a float position that has
+        no integer encoding (NaN, inf, beyond int32)."""
+        x, y = m.x, m.y
+        as_float = m.get_type() == "MISSION_ITEM"
+        if as_float:
+            k = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
+            for v, res, name in ((x, MissionResult.INVALID_PARAM5_X, "x"),
+                                 (y, MissionResult.INVALID_PARAM6_Y, "y")):
+                if not (math.isfinite(v) and -2**31 <= round(v * k) < 2**31):
+                    raise BadItem(res, f"item {m.seq}: {name} = {v!r} has no integer encoding")
+            x, y = round(x * k), round(y * k)
+        return cls(seq=m.seq, frame=m.frame, command=m.command, current=m.current,
+                   autocontinue=m.autocontinue, param1=m.param1, param2=m.param2,
+                   param3=m.param3, param4=m.param4, x=int(x), y=int(y), z=m.z,
+                   mission_type=getattr(m, "mission_type", 0), float_position=as_float)
+
+    def fields(self) -> dict[str, Any]:
+        """MISSION_ITEM_INT's fields (pymavlink's names), without the target ids."""
+        return {"seq": self.seq, "frame": self.frame, "command": self.command,
+                "current": self.current, "autocontinue": self.autocontinue,
+                "param1": self.param1, "param2": self.param2, "param3": self.param3,
+                "param4": self.param4, "x": self.x, "y": self.y, "z": self.z,
+                "mission_type": self.mission_type}
+
+
+# --- signing -------------------------------------------------------------------------------
+SIGNING_EPOCH = 1420070400  # [s, Unix time] of 2015-01-01 00:00 GMT, signing's zero
+
+
+def signing_timestamp(unix_time: float | None = None) -> int:
+    """A MAVLink signing timestamp [10 us since 2015-01-01 GMT] of `unix_time` (now)."""
+    t = time.time() if unix_time is None else unix_time
+    return int((max(t, SIGNING_EPOCH) - SIGNING_EPOCH) * 100_000)
+
+
+def read_signing_key(path: str | os.PathLike) -> bytes:
+    """A MAVLink 2 signing key file: 32 raw bytes, 64 hex digits, or a passphrase whose key is
+    the SHA-256 of its bytes (surrounding white space stripped; as MAVProxy's `signing setup`
+    hashes the UTF-8 passphrase typed). Raises ValueError naming the file."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read signing key ({e.strerror or e})") from None
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    if not text:
+        raise ValueError(f"{path}: empty signing key file")
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    return hashlib.sha256(text).digest()

@@ -129,7 +129,7 @@ def test_signing_both_ends_works_and_an_unsigned_gcs_is_refused(tmp_path, key_fi
         assert "uploaded and verified" in out.getvalue()
         # without the key: the vehicle drops everything we send
         out, err = io.StringIO(), io.StringIO()
-        fast = ["--reply-timeout", "0.3", "--retries", "2"]
+        fast = ["--reply-timeout", "0.3", "--transfer-timeout", "0.9"]
         assert main([*base, *fast], Env(stdout=out, stderr=err)) == 1
         assert "vehicle 1: mission upload failed" in err.getvalue()
         assert "TIMEOUT" in err.getvalue() and "--signing-key" in err.getvalue()

@@ -1,0 +1,89 @@
+"""Autopilot dialects: what a vehicle's HEARTBEAT.autopilot says about its conventions.
+
+- ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA): mission item 0 is home (the vehicle replaces it
+  with its own); ArduCopter custom modes; a mission is flown by arm, DO_SET_MODE AUTO
+  (custom mode 3), MISSION_START. Hold is LOITER (5).
+- PX4 (MAV_AUTOPILOT_PX4): no home item (seq 0 is the first real item); custom_mode is
+  main/sub mode; a mission is flown by arm, then DO_SET_MODE AUTO.MISSION (param1
+  CUSTOM_MODE_ENABLED, param2 main 4, param3 sub 4), as MAVSDK's `start_mission` does for PX4.
+  Hold is AUTO.LOITER (4/3). (PX4's documented conventions; tested against our simulator's PX4
+  personality, not a real PX4.)
+- Generic (anything else, e.g. a MAVSDK vehicle): no home item, no mode change; arm, then
+  MISSION_START; hold is DO_PAUSE_CONTINUE(0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from missions.mavlink import (
+    Autopilot,
+    Cmd,
+    CopterMode,
+    MissionItem,
+    ModeFlag,
+    Px4AutoMode,
+    Px4MainMode,
+    copter_mode_name,
+    px4_mode_name,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Command:
+    """A COMMAND_LONG to send: what it is for (for messages), its number and params."""
+
+    what: str
+    command: int
+    params: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class Dialect:
+    name: str
+    home_item: bool  # mission seq 0 is home (the vehicle's to replace)
+    prepare: tuple[Command, ...]  # after arming, in order
+    go: Command  # starts the mission: sent to every vehicle in one synchronised burst
+    hold: Command
+
+    def mode_name(self, custom_mode: int) -> str:
+        if self.name == "ArduPilot":
+            return copter_mode_name(custom_mode)
+        if self.name == "PX4":
+            return px4_mode_name(custom_mode)
+        return str(custom_mode)
+
+    def mission(self, items: list[MissionItem]) -> list[MissionItem]:
+        """The mission as this dialect stores it, from one built with a home item at seq 0."""
+        if self.home_item:
+            return list(items)
+        return [replace(it, seq=k) for k, it in enumerate(items[1:])]
+
+
+CUSTOM = float(ModeFlag.CUSTOM_MODE_ENABLED)
+
+ARDUPILOT = Dialect(
+    name="ArduPilot", home_item=True,
+    prepare=(Command(what="switch to AUTO", command=Cmd.DO_SET_MODE,
+                     params=(CUSTOM, CopterMode.AUTO)),),
+    go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),
+    hold=Command(what="hold (LOITER)", command=Cmd.DO_SET_MODE, params=(CUSTOM, CopterMode.LOITER)))
+
+PX4 = Dialect(
+    name="PX4", home_item=False,
+    prepare=(),
+    go=Command(what="start the mission (AUTO.MISSION)", command=Cmd.DO_SET_MODE,
+               params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.MISSION)),
+    hold=Command(what="hold (AUTO.LOITER)", command=Cmd.DO_SET_MODE,
+                 params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.LOITER)))
+
+GENERIC = Dialect(
+    name="generic", home_item=False,
+    prepare=(),
+    go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),
+    hold=Command(what="hold (pause)", command=Cmd.DO_PAUSE_CONTINUE, params=(0,)))
+
+
+def dialect_for(autopilot: int) -> Dialect:
+    """The dialect of a vehicle whose HEARTBEAT.autopilot is `autopilot`."""
+    return {Autopilot.ARDUPILOTMEGA: ARDUPILOT, Autopilot.PX4: PX4}.get(autopilot, GENERIC)

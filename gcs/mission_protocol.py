@@ -49,6 +49,9 @@ class Timeouts:
     timeout: float = 1.5  # [s] most we wait for a reply to COUNT / REQUEST_LIST / CLEAR_ALL
     item_timeout: float = 0.25  # [s] most we wait for a requested item in a download
     no_progress: float = 10.0  # [s] a transfer without progress for this long fails
+    silence: float = 2.0  # [s] a vehicle that requests nothing for this long mid-upload gave up
+    item_requests: int = 20  # download: requests for one item before starting over
+    restarts: int = 10  # times a transfer starts over before it fails
 
 
 @dataclass(kw_only=True)
@@ -65,7 +68,8 @@ class _RoundTrip:
     exchanges we did not repeat are measured (Karn's rule). The samples live on the link, so
     every transfer with a vehicle profits from the earlier ones."""
 
-    FLOOR = 0.03  # [s] never re-send faster than this
+    FLOOR = 0.1  # [s] never re-send faster than this (a re-request that overtakes a slow
+    # answer, or arrives late itself, confuses strict vehicles)
     FACTOR = 4.0  # re-send after this many median round trips
     INITIAL = 0.5  # [s] first re-send before anything was measured
     KEEP = 9
@@ -81,6 +85,17 @@ class _RoundTrip:
         if not self.samples:
             return min(cap, self.INITIAL)
         return min(cap, max(self.FLOOR, self.FACTOR * float(np.median(self.samples))))
+
+
+class _Progress:
+    """How far a transfer got over all its attempts (highest seq), and when it last grew."""
+
+    def __init__(self) -> None:
+        self.best, self.at = -1, time.monotonic()
+
+    def reached(self, seq: int) -> None:
+        if seq > self.best:
+            self.best, self.at = seq, time.monotonic()
 
 
 class MissionClient:
@@ -116,50 +131,65 @@ class MissionClient:
                 if tgt in (0, self.link.mav.srcSystem):
                     return m
 
-    def _timeout(self, operation: str, since: float, *, item: int | None = None,
-                 what: str = "", ack_missing: bool = False) -> MissionError | None:
-        """The error to raise if nothing progressed since `since`, else None."""
-        if time.monotonic() - since <= self.timeouts.no_progress:
+    def _timeout(self, operation: str, progress: _Progress, *,
+                 item: int | None = None) -> MissionError | None:
+        """The error to raise if the transfer made no progress for too long, else None."""
+        if time.monotonic() - progress.at <= self.timeouts.no_progress:
             return None
         return MissionError(
-            MissionResult.TIMEOUT, operation, self.vehicle, item=item, ack_missing=ack_missing,
-            detail=f"no progress for {self.timeouts.no_progress:g} s (--transfer-timeout){what}")
+            MissionResult.TIMEOUT, operation, self.vehicle, item=item,
+            detail=f"no progress for {self.timeouts.no_progress:g} s (--transfer-timeout)")
 
     # --- upload ----------------------------------------------------------------------------
     def upload(self, items: list[MissionItem], mission_type: int = MissionType.MISSION) -> None:
         """Send `items` (renumbered 0..n-1). Raises MissionError; `ack_missing` is set when
         every item went out but the vehicle's final ACK never arrived (the mission may be
-        complete: `upload_verified` then checks by download)."""
+        complete: `upload_verified` then checks by download).
+
+        A vehicle that stops requesting mid-transfer for `Timeouts.silence` has given up
+        (MAVSDK's does after 5 unanswered re-requests): the transfer starts again with a new
+        MISSION_COUNT, as long as some attempt still progresses within `no_progress`."""
         items = [replace(it, seq=k, mission_type=mission_type) for k, it in enumerate(items)]
         n = len(items)
         t0 = time.monotonic()
-        highest = -1  # highest seq requested so far (-1: no request yet)
-        sent_last = n == 0
+        to = self.timeouts
         wanted = {"MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"}
-        count_at = self._send("MISSION_COUNT", count=n, mission_type=mission_type)
-        progress = heard = count_at
+        progress = _Progress()  # highest seq requested in this attempt
+        restarts = 0
+        highest = -1  # highest seq requested in this attempt (-1: no request yet)
+        sent_last = n == 0
+        count_at = heard = self._send("MISSION_COUNT", count=n, mission_type=mission_type)
         repeated = False
         try:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
-                    until = count_at + self.rtt.rto(self.timeouts.timeout)
-                elif sent_last:  # a vehicle missing the last item re-requests it soon
-                    until = heard + 2 * self.timeouts.timeout
-                else:  # the vehicle drives: we only answer
-                    until = progress + self.timeouts.no_progress + 0.01
-                m = self._recv(until, wanted, mission_type)
+                    until = count_at + self.rtt.rto(to.timeout)
+                else:  # the vehicle drives: we only answer its requests
+                    until = heard + to.silence
+                m = self._recv(min(until, progress.at + to.no_progress + 0.001), wanted,
+                               mission_type)
                 if m is None:
+                    if err := self._timeout("upload", progress, item=max(progress.best, 0)):
+                        raise err
                     if sent_last and n:  # the final ACK was lost, or never sent: verify
                         raise MissionError(
                             MissionResult.TIMEOUT, "upload", self.vehicle, item=n - 1,
                             ack_missing=True, detail="all items sent but no final ACK")
-                    err = self._timeout("upload", progress, item=highest if highest >= 0 else None)
-                    if err:
-                        raise err
-                    if highest < 0:
-                        count_at = self._send("MISSION_COUNT", resend=True, count=n,
-                                              mission_type=mission_type)
-                        repeated = True
+                    if time.monotonic() < until:
+                        continue
+                    if highest >= 0:  # the vehicle gave up: a new attempt
+                        restarts += 1
+                        if restarts > to.restarts:
+                            raise MissionError(
+                                MissionResult.TIMEOUT, "upload", self.vehicle, item=highest,
+                                detail=f"the vehicle gave the transfer up {restarts} times"
+                                       " (--transfer-timeout)")
+                        log.debug("%s: no request for %g s after item %d: starting the upload"
+                                  " again", self.vehicle, to.silence, highest)
+                        progress = _Progress()
+                    count_at = heard = self._send("MISSION_COUNT", resend=True, count=n,
+                                                  mission_type=mission_type)
+                    highest, repeated = -1, True
                     continue
                 if m.get_type() == "MISSION_ACK":
                     res = result_of(m.type)
@@ -172,32 +202,33 @@ class MissionClient:
                         continue
                     raise MissionError(res, "upload", self.vehicle,
                                        item=highest if highest >= 0 else None)
-                heard = time.monotonic()
                 seq = m.seq
                 if not 0 <= seq < n:
                     log.debug("%s: ignoring request for item %d of %d", self.vehicle, seq, n)
                     continue
-                if seq > highest:
-                    if highest < 0 and not repeated:
-                        self.rtt.sample(time.monotonic() - count_at)
-                    highest, progress = seq, time.monotonic()
-                self._send("MISSION_ITEM_INT", resend=seq < highest, **items[seq].fields())
+                heard = time.monotonic()
+                if highest < 0 and not repeated:
+                    self.rtt.sample(heard - count_at)
+                progress.reached(seq)
+                self._send("MISSION_ITEM_INT", resend=seq <= highest, **items[seq].fields())
+                highest = max(highest, seq)
                 sent_last = sent_last or seq == n - 1
         finally:
             self.stats.duration += time.monotonic() - t0
 
     # --- download --------------------------------------------------------------------------
-    def _exchange(self, operation: str, message: str, fields: dict, replies: set[str],
-                  cap: float, mission_type: int, accept, *, item: int | None = None):
-        """Send `message` and re-send it whenever its reply is overdue until `accept(m)`
-        returns a value for a reply; a MISSION_ACK other than ACCEPTED/INVALID_SEQUENCE
-        raises. Gives up after the no-progress time."""
-        start = sent_at = self._send(message, **fields)
+    def _exchange(self, message: str, fields: dict, replies: set[str], cap: float,
+                  mission_type: int, accept, *, progress: _Progress,
+                  item: int | None = None):
+        """Send `message`, re-sent whenever its reply is overdue, until `accept(reply)` gives
+        a value (returned). A MISSION_ACK other than ACCEPTED/INVALID_SEQUENCE raises, and so
+        does no progress for too long."""
+        sent_at = self._send(message, **fields)
         repeated = False
         while True:
             m = self._recv(sent_at + self.rtt.rto(cap), replies | {"MISSION_ACK"}, mission_type)
             if m is None:
-                if err := self._timeout(operation, start, item=item):
+                if err := self._timeout("download", progress, item=item):
                     raise err
                 sent_at, repeated = self._send(message, resend=True, **fields), True
                 continue
@@ -205,7 +236,7 @@ class MissionClient:
                 res = result_of(m.type)
                 if res in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
                     continue  # stale, from an earlier transfer
-                raise MissionError(res, operation, self.vehicle, item=item)
+                raise MissionError(res, "download", self.vehicle, item=item)
             value = accept(m)
             if value is not None:
                 if not repeated:
@@ -213,34 +244,81 @@ class MissionClient:
                 return value
 
     def download(self, mission_type: int = MissionType.MISSION) -> list[MissionItem]:
-        """Read the vehicle's list, one request outstanding at a time."""
+        """Read the vehicle's list, one request outstanding at a time. A strict vehicle
+        (MAVSDK's) that gets a late copy of an old request goes back to that item and then
+        ignores requests beyond its next one: so when a request times out after an earlier
+        item came in, we ask for the item after that one. An item asked for
+        `Timeouts.item_requests` times without an answer starts the download over."""
         t0 = time.monotonic()
-        to = self.timeouts
+        progress = _Progress()  # the highest item read in this attempt
         try:
-            count = self._exchange(
-                "download", "MISSION_REQUEST_LIST", {"mission_type": mission_type},
-                {"MISSION_COUNT"}, to.timeout, mission_type, lambda m: int(m.count))
-            got = []
-            for k in range(count):
-                got.append(self._exchange(
-                    "download", "MISSION_REQUEST_INT", {"seq": k, "mission_type": mission_type},
-                    {"MISSION_ITEM_INT", "MISSION_ITEM"}, to.item_timeout, mission_type,
-                    lambda m, k=k: MissionItem.from_message(m) if m.seq == k else None,
-                    item=k))
-            self._send("MISSION_ACK", type=MissionResult.ACCEPTED, mission_type=mission_type)
-            return got
+            for _ in range(self.timeouts.restarts + 1):
+                count = self._exchange(
+                    "MISSION_REQUEST_LIST", {"mission_type": mission_type}, {"MISSION_COUNT"},
+                    self.timeouts.timeout, mission_type, lambda m: int(m.count),
+                    progress=progress)
+                if (items := self._read_items(count, mission_type, progress)) is not None:
+                    self._send("MISSION_ACK", type=MissionResult.ACCEPTED,
+                               mission_type=mission_type)
+                    return items
+                log.debug("%s: an item unanswered %d times: starting the download again",
+                          self.vehicle, self.timeouts.item_requests)
+                progress = _Progress()
+            raise MissionError(MissionResult.TIMEOUT, "download", self.vehicle,
+                               detail=f"started over {self.timeouts.restarts} times"
+                                      " (--transfer-timeout)")
         finally:
             self.stats.duration += time.monotonic() - t0
+
+    def _read_items(self, count: int, mission_type: int,
+                    progress: _Progress) -> list[MissionItem] | None:
+        """Items 0..count-1 in one download attempt (None: start over)."""
+        to = self.timeouts
+        wanted = {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
+        got: list[MissionItem] = []
+        behind = None  # an item before the one wanted, seen while waiting for it
+        sends, repeated, sent_at = 0, False, 0.0
+        while len(got) < count:
+            k = len(got)
+            if sends == 0 or time.monotonic() >= sent_at + self.rtt.rto(to.item_timeout):
+                if sends >= to.item_requests:
+                    return None
+                if sends and behind is not None:  # the vehicle went back: walk on from there
+                    del got[behind + 1:]
+                    k, behind = behind + 1, None
+                sent_at = self._send("MISSION_REQUEST_INT", resend=sends > 0, seq=k,
+                                     mission_type=mission_type)
+                repeated, sends = sends > 0, sends + 1
+            m = self._recv(sent_at + self.rtt.rto(to.item_timeout), wanted, mission_type)
+            if m is None:
+                if err := self._timeout("download", progress, item=k):
+                    raise err
+                continue
+            if m.get_type() == "MISSION_ACK":
+                res = result_of(m.type)
+                if res not in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
+                    raise MissionError(res, "download", self.vehicle, item=k)
+                continue  # stale, from an earlier transfer
+            if m.seq < k:
+                behind = m.seq
+            elif m.seq == k:
+                got.append(MissionItem.from_message(m))
+                if not repeated:
+                    self.rtt.sample(time.monotonic() - sent_at)
+                progress.reached(k)
+                behind, sends = None, 0
+        return got
 
     # --- clear -----------------------------------------------------------------------------
     def clear(self, mission_type: int = MissionType.MISSION) -> None:
         """MISSION_CLEAR_ALL, re-sent until the vehicle's ACK."""
         t0 = time.monotonic()
         try:
-            start = sent_at = self._send("MISSION_CLEAR_ALL", mission_type=mission_type)
+            progress = _Progress()
+            sent_at = self._send("MISSION_CLEAR_ALL", mission_type=mission_type)
             while (m := self._recv(sent_at + self.rtt.rto(self.timeouts.timeout),
                                    {"MISSION_ACK"}, mission_type)) is None:
-                if err := self._timeout("clear", start):
+                if err := self._timeout("clear", progress):
                     raise err
                 sent_at = self._send("MISSION_CLEAR_ALL", resend=True, mission_type=mission_type)
             if (res := result_of(m.type)) != MissionResult.ACCEPTED:

@@ -1,0 +1,90 @@
+"""Start MAVSDK vehicle processes (tests/peers/mavsdk_vehicle.py), optionally behind the
+seeded lossy proxy, and read back what each received."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from lossy_proxy import LossyProxy
+
+from missions.mavlink import MissionItem
+from sim.faults import FaultConfig
+
+VEHICLE = Path(__file__).with_name("mavsdk_vehicle.py")
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """n distinct ports the OS just handed out (bound, then released)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+class _ItemMsg:
+    """A received item in the shape MissionItem.from_message reads."""
+
+    def __init__(self, fields: dict):
+        self.__dict__.update(fields)
+
+    def get_type(self) -> str:
+        return "MISSION_ITEM_INT"
+
+
+@dataclass(kw_only=True)
+class Fleet:
+    urls: list[str]  # the ground station's addresses, one per vehicle (udpin)
+    outs: list[Path]
+    proxy: LossyProxy | None
+
+    def received(self, i: int) -> list[list[MissionItem]]:
+        """Every mission vehicle i (0-based) received, oldest first."""
+        if not self.outs[i].exists():
+            return []
+        doc = json.loads(self.outs[i].read_text())
+        return [[MissionItem.from_message(_ItemMsg(f)) for f in m] for m in doc["missions"]]
+
+
+@contextlib.contextmanager
+def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: int = 1,
+                 refuse_arm: bool = False) -> Iterator[Fleet]:
+    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours."""
+    ports = free_udp_ports(n)
+    proxy = LossyProxy(ports, faults, seed=seed) if faults is not None else None
+    targets = proxy.vehicle_ports if proxy else ports
+    outs = [tmp / f"mavsdk{i + 1}.json" for i in range(n)]
+    procs = []
+    try:
+        for i, port in enumerate(targets):
+            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect",
+                    f"udpout://127.0.0.1:{port}", "--out", str(outs[i])]
+            if refuse_arm:
+                argv.append("--refuse-arm")
+            procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                          stderr=subprocess.DEVNULL, text=True))
+        for p in procs:
+            assert p.stdout.readline().strip() == "ready"
+        yield Fleet(urls=[f"udpin:127.0.0.1:{p}" for p in ports], outs=outs, proxy=proxy)
+    finally:
+        for p in procs:
+            with contextlib.suppress(OSError):
+                p.stdin.close()
+        for p in procs:
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        if proxy is not None:
+            proxy.close()

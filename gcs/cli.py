@@ -39,6 +39,9 @@ COMMANDS = {
         "plan, build missions, upload them to the vehicles (embedded simulator by default)",
     ),
     "upload": ("gcs.cmd_upload", "upload a mission file (.plan, .waypoints) to a vehicle"),
+    "download": ("gcs.cmd_download", "read a vehicle's mission into a .plan or .waypoints file"),
+    "clear": ("gcs.cmd_clear", "clear a vehicle's mission"),
+    "status": ("gcs.cmd_status", "show each vehicle's autopilot, mode, position and mission"),
     "export": ("gcs.cmd_export", "export a plan's missions as QGC .plan and .waypoints files"),
     "compare": (
         "gcs.cmd_compare",

@@ -19,7 +19,7 @@ from gcs.embedded_sim import EmbeddedSim, SimError
 from gcs.flight_report import FlightReport, analyse
 from gcs.flight_report import format_table as flight_table
 from gcs.fly import Flight, FlightError, fly
-from gcs.link import LinkError, VehicleLink
+from gcs.link import LinkError, VehicleLink, parse_url
 from gcs.mission_build import DEFAULT_TOLERANCE, POINT_RADIUS, MissionSet, build_missions
 from gcs.mission_protocol import MissionClient, UploadOutcome, upload_all
 from gcs.options import add_link_arguments, signing_key_from, timeouts_from
@@ -74,6 +74,8 @@ def _urls(args, n: int) -> list[str] | None:
         if len(args.connect) != n:
             raise ValueError(f"the map has {n} vehicles but {len(args.connect)} --connect"
                              " addresses were given (one per vehicle, in map order)")
+        for url in args.connect:
+            parse_url(url)
         return list(args.connect)
     if args.connect_base:
         scheme, _, rest = args.connect_base.partition(":")

@@ -1,5 +1,6 @@
 """`gcs upload FILE --connect URL [--sysid N]`: upload a .plan or .waypoints mission to one
-vehicle, then download it back and compare item by item."""
+vehicle, then download it back and compare item by item. The file's home row is dropped for
+vehicles whose dialect has no home item (PX4, generic)."""
 
 from __future__ import annotations
 
@@ -7,39 +8,32 @@ import argparse
 
 from gcs.cli import Env, ExitStatus
 from gcs.export import read_mission_file
-from gcs.link import LinkError, VehicleLink
+from gcs.link import LinkError
 from gcs.mission_protocol import MissionClient, MissionError
-from gcs.options import add_link_arguments, signing_key_from, timeouts_from
+from gcs.options import add_vehicle_arguments, open_vehicle, timeouts_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", metavar="FILE", help="mission file: QGC .plan or .waypoints")
-    parser.add_argument("--connect", required=True, metavar="URL",
-                        help="the vehicle's MAVLink address, e.g. udpin:127.0.0.1:14550")
-    parser.add_argument("--sysid", type=int, metavar="N",
-                        help="the vehicle's system id (default: whoever sends a HEARTBEAT)")
-    add_link_arguments(parser)
+    add_vehicle_arguments(parser)
 
 
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     try:
         items = read_mission_file(args.file)
         timeouts = timeouts_from(args)
-        key = signing_key_from(args)
+        link = open_vehicle(args.connect, args)
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    try:
-        link = VehicleLink(args.connect, sysid=args.sysid, signing_key=key)
     except LinkError as e:
         env.error(str(e))
-        return ExitStatus.BAD_INPUT
+        return ExitStatus.ERROR
     try:
-        link.wait_heartbeat(args.timeout)
-        client = MissionClient(link, timeouts)
         items = link.dialect.mission(items)
+        client = MissionClient(link, timeouts)
         client.upload_verified(items)
-    except (LinkError, MissionError) as e:
+    except MissionError as e:
         env.error(str(e))
         return ExitStatus.ERROR
     finally:

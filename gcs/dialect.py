@@ -51,7 +51,7 @@ class Dialect:
             return copter_mode_name(custom_mode)
         if self.name == "PX4":
             return px4_mode_name(custom_mode)
-        return str(custom_mode)
+        return f"custom={custom_mode}"
 
     def mission(self, items: list[MissionItem]) -> list[MissionItem]:
         """The mission as this dialect stores it, from one built with a home item at seq 0."""

@@ -61,7 +61,8 @@ class _Out:
 
 
 class VehicleLink:
-    """A connection to one vehicle (system `sysid`, autopilot component 1)."""
+    """A connection to one vehicle (system `sysid`, autopilot component 1). Raises
+    ValueError for a malformed address, LinkError for one that cannot be opened."""
 
     def __init__(self, url: str, *, sysid: int | None = None,
                  signing_key: bytes | None = None, name: str | None = None):
@@ -70,10 +71,7 @@ class VehicleLink:
         self.sysid = sysid or 0
         self.compid = AUTOPILOT_COMPID
         self.name = name or (f"vehicle {sysid}" if sysid else url)
-        try:
-            self.scheme, host, port = parse_url(url)
-        except ValueError as e:
-            raise LinkError(f"{self.name}: {e}") from None
+        self.scheme, host, port = parse_url(url)  # ValueError: the address is malformed
         self.peer: tuple[str, int] | None = None
         self.sock = self._open(host, port)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
@@ -185,6 +183,16 @@ class VehicleLink:
             if left <= 0:
                 return None
             wait_readable([self], min(left, 0.05))
+
+    def recv_type(self, message: str, timeout: float) -> Any:
+        """The next `message` (e.g. "HOME_POSITION") from our vehicle within `timeout`
+        seconds, or None; other messages are passed over."""
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            m = self.recv(left)
+            if m is not None and m.get_type() == message:
+                return m
+        return None
 
     def wait_heartbeat(self, timeout: float, *, nominal: float | None = None) -> None:
         """Wait for the vehicle's first HEARTBEAT; learns its system id and autopilot (and so

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from gcs.link import LinkError, VehicleLink
 from gcs.mission_protocol import Timeouts
 from missions.mavlink import read_signing_key
 
@@ -36,3 +37,26 @@ def timeouts_from(args: argparse.Namespace) -> Timeouts:
 
 def signing_key_from(args: argparse.Namespace) -> bytes | None:
     return read_signing_key(args.signing_key) if args.signing_key else None
+
+
+def add_vehicle_arguments(parser: argparse.ArgumentParser, *, many: bool = False) -> None:
+    """--connect URL (once, or once per vehicle with `many`) and --sysid, then the link group."""
+    parser.add_argument("--connect", required=True, metavar="URL",
+                        action="append" if many else "store",
+                        help="the vehicle's MAVLink address, e.g. udpin:127.0.0.1:14550"
+                             + (" (repeat for more vehicles)" if many else ""))
+    parser.add_argument("--sysid", type=int, metavar="N",
+                        help="the vehicle's system id (default: whoever sends a HEARTBEAT)")
+    add_link_arguments(parser)
+
+
+def open_vehicle(url: str, args: argparse.Namespace) -> VehicleLink:
+    """A link to the vehicle at `url` that has sent its first HEARTBEAT (so its system id and
+    dialect are known). Raises ValueError for bad options, LinkError if it never answers."""
+    link = VehicleLink(url, sysid=args.sysid, signing_key=signing_key_from(args))
+    try:
+        link.wait_heartbeat(args.timeout)
+    except LinkError:
+        link.close()
+        raise
+    return link

@@ -1,0 +1,81 @@
+"""`gcs status`, `upload`, `download` and `clear` against our simulator (ArduPilot dialect)
+and MAVSDK's vehicle side (generic dialect), over real UDP."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "peers"))
+from gcs_simproc import free_udp_ports, map2_missions  # noqa: E402
+from mavsdk_fleet import mavsdk_fleet  # noqa: E402
+
+from gcs.cli import Env, main  # noqa: E402
+from gcs.embedded_sim import EmbeddedSim  # noqa: E402
+from gcs.export import read_mission_file, to_waypoints  # noqa: E402
+from gcs.mission_items import compare_items  # noqa: E402
+
+
+def _run(*argv):
+    out, err = io.StringIO(), io.StringIO()
+    code = main(list(argv), Env(stdout=out, stderr=err))
+    return code, out.getvalue(), err.getvalue()
+
+
+@contextlib.contextmanager
+def _vehicle(kind, tmp_path):
+    if kind == "sim":
+        ports = free_udp_ports(1)
+        with EmbeddedSim("map2", ports, speedup=10):
+            yield f"udpin:127.0.0.1:{ports[0]}", "ArduPilot"
+    else:
+        with mavsdk_fleet(1, tmp_path) as fleet:
+            yield fleet.urls[0], "generic"
+
+
+def _status_row(out):
+    lines = out.strip().splitlines()
+    assert lines[0].split()[:3] == ["sys", "autopilot", "mode"]
+    return lines[1].split()
+
+
+@pytest.mark.parametrize("kind", ["sim", "mavsdk"])
+def test_status_upload_download_clear(tmp_path, kind):
+    items = map2_missions()[1].missions[0].items
+    src = tmp_path / "m.waypoints"
+    src.write_text(to_waypoints(items))
+    with _vehicle(kind, tmp_path) as (url, dialect):
+        code, out, err = _run("status", "--connect", url)
+        assert code == 0, err
+        row = _status_row(out)
+        assert row[:2] == ["1", dialect] and "disarmed" in row and row[4] == "0"
+
+        code, out, err = _run("upload", str(src), "--connect", url)
+        assert code == 0 and "uploaded and verified" in out, err
+        code, out, err = _run("status", "--connect", url)
+        assert _status_row(out)[4] == str(len(items) - 1)  # mission items, home aside
+
+        for name in ("back.plan", "back.waypoints"):
+            code, out, err = _run("download", "--connect", url, "--out", str(tmp_path / name))
+            assert code == 0, err
+            back = read_mission_file(tmp_path / name)
+            assert compare_items(items, back, home_item=True) == []
+
+        code, out, err = _run("clear", "--connect", url)
+        assert code == 0 and "mission cleared" in out, err
+        code, out, err = _run("status", "--connect", url)
+        assert _status_row(out)[4] == "0"
+
+
+def test_commands_name_what_is_wrong(tmp_path):
+    code, _, err = _run("download", "--connect", "udpin:127.0.0.1:0", "--out",
+                        str(tmp_path / "x.txt"))
+    assert code == 2 and "must end in .plan or .waypoints" in err
+    code, _, err = _run("status", "--connect", "udpin:127.0.0.1:99999")
+    assert code == 2 and "PORT 0-65535" in err
+    code, _, err = _run("clear", "--connect", "udpin:127.0.0.1:0", "--timeout", "0.3")
+    assert code == 1 and "no HEARTBEAT" in err and "--timeout" in err

@@ -208,7 +208,8 @@ def fly(
             for lk in links:
                 while (m := lk.poll()) is not None:
                     _observe(flights[lk.sysid], m, world, lk)
-                    last_news[lk.sysid] = time.monotonic()
+                    if m.get_type() == "GLOBAL_POSITION_INT":  # a heartbeat alone is no news
+                        last_news[lk.sysid] = time.monotonic()
             if all(v.complete or v.crashed for v in order):
                 break
             now = max(v.now for v in order)
@@ -220,7 +221,7 @@ def fly(
                       if time.monotonic() - t > stall_timeout]
             if silent:
                 flight.timed_out = True
-                log.warning("no telemetry from %s for %g s", ", ".join(silent), stall_timeout)
+                log.warning("no position from %s for %g s", ", ".join(silent), stall_timeout)
                 break
             if progress is not None and time.monotonic() >= next_print:
                 line = _progress_line(order, flight.t0)

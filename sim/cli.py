@@ -152,8 +152,9 @@ def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
     for i, link in enumerate(server.links):
         st = link.stats
         log.info("vehicle %d: %d datagrams in, %d out, %d undecodable, %d unsigned rejected, "
-                 "%d bad signatures, %d replays", i + 1, st.datagrams_in, st.datagrams_out,
-                 st.bad_data, st.unsigned_rejected, st.bad_signature, st.replayed)
+                 "%d bad signatures, %d replays, %d handler errors, %d encode errors",
+                 i + 1, st.datagrams_in, st.datagrams_out, st.bad_data, st.unsigned_rejected,
+                 st.bad_signature, st.replayed, st.handler_errors, st.encode_errors)
     log.info("stopped at sim time %.2f s, flight log closed", server.time)
     return ExitStatus.OK
 

@@ -4,11 +4,10 @@ hand-off of mission and parameter messages. The vehicle's actions live in sim.ve
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
+from . import limits
 from .mission import item_from_message
-from .params import MAX_SPEED
 from .protocol import (
     FORCE_ARM_MAGIC,
     GLOBAL_FRAMES,
@@ -69,48 +68,65 @@ def _command_message(v: Vehicle, msg: Any) -> None:
     else:
         frame = Frame.GLOBAL_RELATIVE_ALT
         p += [msg.param5, msg.param6, msg.param7]
+    cmd = int(msg.command)
     try:
-        result = command(v, int(msg.command), p, frame)
-    except (ValueError, OverflowError):  # NaN / inf where a number was needed
+        result = command(v, cmd, p, frame)
+    except limits.Refused as e:
+        result = e.result
+        v.refused(f"{_cmd_name(cmd)}: {e.text}")
+    except (ValueError, OverflowError, TypeError) as e:  # a number the checks missed
         result = Result.DENIED
-    v.send("command_ack", command=int(msg.command), result=int(result),
+        v.refused(f"{_cmd_name(cmd)}: bad parameter ({e})")
+    v.send("command_ack", command=cmd, result=int(result),
            target_system=msg.get_srcSystem(), target_component=msg.get_srcComponent())
-    if result == Result.ACCEPTED and msg.command in REQUESTS:
-        v.telemetry.on_request(int(msg.command), p)
+    if result == Result.ACCEPTED and cmd in REQUESTS:
+        v.telemetry.on_request(cmd, p)
+
+
+def _cmd_name(cmd: int) -> str:
+    try:
+        return Cmd(cmd).name
+    except ValueError:
+        return f"command {cmd}"
 
 
 def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
-    """Execute command `cmd` with params p[0..6] (lat/lon in degrees); the ACK result."""
+    """Execute command `cmd` with params p[0..6] (lat/lon in degrees); the ACK result.
+    Every parameter the command uses is checked first (sim.limits; limits.Refused)."""
     if cmd == Cmd.COMPONENT_ARM_DISARM:
-        return v.arm(p[0] == 1, force=p[1] == FORCE_ARM_MAGIC)
+        on = limits.whole(p[0], "param1 (arm)", 0, 1)
+        return v.arm(bool(on), force=p[1] == FORCE_ARM_MAGIC)
     if cmd == Cmd.DO_SET_MODE:
-        if not int(p[0]) & 1:
-            return Result.UNSUPPORTED  # only custom (ArduCopter) modes
-        return v.set_mode(int(p[1]))
+        base = limits.whole(p[0], "param1 (base mode)", 0, 255)
+        if not base & 1:
+            return Result.UNSUPPORTED  # only custom modes
+        return v.set_mode(limits.whole(p[1], "param2 (custom mode)", 0, 255))
     if cmd == Cmd.NAV_TAKEOFF:
         return v.takeoff(p[6], frame)
     if cmd == Cmd.MISSION_START:
-        return v.mission_start(int(p[0]), int(p[1]))
+        n = len(v.protocol.mission)
+        first = limits.whole(p[0], "param1 (first item)", 0, max(n - 1, 0))
+        last = limits.whole(p[1], "param2 (last item)", 0, max(n - 1, 0))
+        return v.mission_start(first, last)
     if cmd == Cmd.DO_SET_MISSION_CURRENT:
-        ok = v.set_current(int(p[0]))
+        ok = v.set_current(limits.whole(p[0], "param1 (item)", 0, 65535))
         if ok:
             v.telemetry.mission_current()
         return Result.ACCEPTED if ok else Result.DENIED
     if cmd == Cmd.DO_CHANGE_SPEED:
-        if 0 < p[1] <= MAX_SPEED:
-            v.params["CRUISE_SPEED"] = float(p[1])
-            return Result.ACCEPTED
-        return Result.ACCEPTED if p[1] == -1 else Result.DENIED
+        if p[1] == -1:
+            return Result.ACCEPTED  # -1: no change
+        v.params["CRUISE_SPEED"] = limits.speed(p[1], "param2 (speed)")
+        return Result.ACCEPTED
     if cmd == Cmd.DO_SET_HOME:
         return v.set_home(p, frame)
     if cmd == Cmd.DO_REPOSITION:
-        if not (math.isfinite(p[4]) and math.isfinite(p[5]) and math.isfinite(p[6])):
-            return Result.DENIED
-        if p[0] > 0:
-            v.params["CRUISE_SPEED"] = min(float(p[0]), MAX_SPEED)
+        point = v.target(p[4], p[5], p[6], frame)
+        if p[0] != -1 and p[0] != 0:  # -1 / 0: keep the speed
+            v.params["CRUISE_SPEED"] = limits.speed(p[0], "param1 (speed)")
         if v.mode != CopterMode.GUIDED and v.armed:
             v.set_mode(CopterMode.GUIDED)
-        return v.goto(v.point(p[4], p[5], p[6], frame))
+        return v.goto(point)
     if cmd == Cmd.NAV_RETURN_TO_LAUNCH:
         return v.set_mode(CopterMode.RTL)
     if cmd == Cmd.NAV_LAND:
@@ -123,9 +139,13 @@ def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
 
 def _guided_item(v: Vehicle, msg: Any) -> None:
     item = item_from_message(msg)
-    ok = not isinstance(item, MissionResult) and item.frame in GLOBAL_FRAMES \
-        and math.isfinite(item.z)
-    result = v.goto(v.point(item.lat, item.lon, item.z, item.frame)) if ok else Result.DENIED
+    try:
+        limits.need(not isinstance(item, MissionResult) and item.frame in GLOBAL_FRAMES,
+                    "guided item: bad frame or coordinates")
+        result = v.goto(v.target(item.lat, item.lon, item.z, item.frame))
+    except limits.Refused as e:
+        v.refused(f"guided item: {e.text}")
+        result = Result.DENIED
     v.send("mission_ack", target_system=msg.get_srcSystem(),
            target_component=msg.get_srcComponent(),
            type=int(MissionResult.ACCEPTED if result == Result.ACCEPTED else MissionResult.ERROR),
@@ -133,7 +153,9 @@ def _guided_item(v: Vehicle, msg: Any) -> None:
 
 
 def _position_target(v: Vehicle, msg: Any) -> None:
-    if msg.type_mask & 0b111 or msg.coordinate_frame not in GLOBAL_FRAMES \
-            or not math.isfinite(msg.alt):
+    if msg.type_mask & 0b111 or msg.coordinate_frame not in GLOBAL_FRAMES:
         return  # velocity / acceleration targets are not simulated
-    v.goto(v.point(msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, msg.coordinate_frame))
+    try:
+        v.goto(v.target(msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, msg.coordinate_frame))
+    except limits.Refused as e:
+        v.refused(f"position target: {e.text}")

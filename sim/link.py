@@ -12,7 +12,9 @@ import hashlib
 import logging
 import os
 import socket
+import struct
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,6 +40,8 @@ class LinkStats:
     bad_signature: int = 0  # signing on: signature does not match the key
     replayed: int = 0  # signing on: correct signature, timestamp not newer (replay, too old)
     send_errors: int = 0
+    encode_errors: int = 0  # a message we could not pack (a field out of its type's range)
+    handler_errors: int = 0  # exceptions while handling a message or a step (sim.server)
 
 
 class _SigningMAVLink(mavlink.MAVLink):
@@ -115,10 +119,11 @@ class Link:
         self.sock.close()
 
     # --- receive -----------------------------------------------------------------------
-    def receive(self, now: float) -> list[Any]:
-        """Drain the socket; return the decoded, accepted messages that are due now."""
+    def receive(self, now: float) -> Iterator[list[Any]]:
+        """Drain the socket: for each datagram that is due now, the decoded, accepted
+        messages in it. Read lazily, so a caller that stops (its time budget is spent)
+        leaves the rest in the socket buffer, as a busy autopilot leaves its UART."""
         self._now = now
-        ready = []
         for _ in range(MAX_BATCH):  # bounded: a flood must not starve the physics
             try:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
@@ -128,12 +133,10 @@ class Link:
                 log.debug("sysid %d recv error %s", self.sysid, e)
                 break
             self.stats.datagrams_in += 1
-            ready.extend(self.rx.push((data, addr), now))
-        ready.extend(self.rx.pop_ready(now))
-        msgs = []
-        for data, addr in ready:
-            msgs.extend(self._decode(data, addr))
-        return msgs
+            for d, a in self.rx.push((data, addr), now):
+                yield self._decode(d, a)
+        for d, a in self.rx.pop_ready(now):
+            yield self._decode(d, a)
 
     def _decode(self, data: bytes, addr: tuple[str, int]) -> list[Any]:
         mav = self.mav
@@ -172,7 +175,13 @@ class Link:
         if self.signed:  # keep signing time with the wall clock (pymavlink only counts up),
             s = self.mav.signing  # or a ground station joining later rejects us as stale
             s.timestamp = max(s.timestamp, _signing_now())
-        getattr(self.mav, name + "_send")(**fields)
+        try:
+            getattr(self.mav, name + "_send")(**fields)
+        except (struct.error, OverflowError, ValueError, TypeError) as e:
+            self.stats.encode_errors += 1  # never let one bad field stop the vehicle
+            if self.stats.encode_errors <= 10 or self.stats.encode_errors % 1000 == 0:
+                log.warning("sysid %d: cannot encode %s (%s; %d so far)", self.sysid, name, e,
+                            self.stats.encode_errors)
 
     def _queue_out(self, buf: bytes) -> None:
         for d in self.tx.push(buf, self._now):

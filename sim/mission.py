@@ -19,6 +19,7 @@ from typing import Any
 
 from missions.mavlink import MissionItem
 
+from . import limits
 from .protocol import GLOBAL_FRAMES, Cmd, Frame, MissionResult, MissionType
 
 log = logging.getLogger(__name__)
@@ -58,7 +59,8 @@ def item_from_message(msg: Any) -> MissionItem | MissionResult:
 
 
 def validate(item: MissionItem, mission_type: int) -> MissionResult:
-    """ACCEPTED, or the MAV_MISSION_RESULT that says what is wrong with this item."""
+    """ACCEPTED, or the MAV_MISSION_RESULT that says what is wrong with this item (its
+    parameters; positions against home are checked by the vehicle's `check_position`)."""
     if mission_type == MissionType.FENCE:
         return MissionResult.ACCEPTED if item.command in FENCE_COMMANDS else \
             MissionResult.UNSUPPORTED
@@ -80,13 +82,25 @@ def validate(item: MissionItem, mission_type: int) -> MissionResult:
             return MissionResult.INVALID_PARAM7
     elif item.frame not in DO_FRAMES:
         return MissionResult.UNSUPPORTED_FRAME
-    if item.command in (Cmd.NAV_DELAY, Cmd.NAV_LOITER_TIME) and not math.isfinite(item.param1):
+    try:
+        if item.command in (Cmd.NAV_DELAY, Cmd.NAV_LOITER_TIME, Cmd.NAV_WAYPOINT):
+            limits.hold_time(item.param1, "param1")
+    except limits.Refused:
         return MissionResult.INVALID_PARAM1
-    if item.command == Cmd.DO_CHANGE_SPEED and not math.isfinite(item.param2):
-        return MissionResult.INVALID
-    if item.command == Cmd.DO_JUMP and not (math.isfinite(item.param1) and item.param1 >= 1
-                                            and math.isfinite(item.param2)):
-        return MissionResult.INVALID_PARAM1
+    if item.command == Cmd.DO_CHANGE_SPEED and item.param2 != -1:
+        try:
+            limits.speed(item.param2)
+        except limits.Refused:
+            return MissionResult.INVALID_PARAM2
+    if item.command == Cmd.DO_JUMP:
+        try:
+            limits.whole(item.param1, "param1", 1, CAPACITY - 1)
+        except limits.Refused:
+            return MissionResult.INVALID_PARAM1
+        try:
+            limits.whole(item.param2, "param2", -1, 65535)
+        except limits.Refused:
+            return MissionResult.INVALID_PARAM2
     return MissionResult.ACCEPTED
 
 
@@ -110,8 +124,10 @@ class MissionProtocol:
     list was replaced or cleared."""
 
     def __init__(self, *, send: Callable[..., None], home_item: Callable[[], MissionItem],
-                 on_replaced: Callable[[int], None], capacity: int = CAPACITY):
+                 on_replaced: Callable[[int], None], capacity: int = CAPACITY,
+                 check_position: Callable[[MissionItem], MissionResult] | None = None):
         self.send, self.home_item, self.on_replaced = send, home_item, on_replaced
+        self.check_position = check_position
         self.capacity = capacity
         self.lists: dict[int, list[MissionItem]] = {t: [] for t in MissionType}
         self.upload: _Upload | None = None
@@ -202,6 +218,9 @@ class MissionProtocol:
             return
         item = item_from_message(msg)
         result = item if isinstance(item, MissionResult) else validate(item, mtype)
+        if result == MissionResult.ACCEPTED and self.check_position is not None \
+                and mtype == MissionType.MISSION and item.seq > 0 and item.command in NAV_COMMANDS:
+            result = self.check_position(item)
         if result != MissionResult.ACCEPTED:
             log.info("upload from %s rejected at item %d: %s", peer, msg.seq, result.name)
             self.upload = None

@@ -8,12 +8,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from .limits import MAX_SPEED, MIN_SPEED
 from .protocol import PARAM_TYPE_REAL32
 
 DEFAULT_CRUISE_SPEED = 5.0  # [m/s]
 DEFAULT_LAND_SPEED = 50.0  # [cm/s] ArduCopter LAND_SPEED
 DEFAULT_WP_RADIUS = 2.0  # [m] reported only: the point mass passes exactly through waypoints
-MAX_SPEED = 100.0  # [m/s]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,9 +25,9 @@ class Param:
 
 
 PARAMS = (
-    Param(name="CRUISE_SPEED", lo=0.01, hi=MAX_SPEED),  # [m/s]
-    Param(name="WPNAV_SPEED", lo=1.0, hi=MAX_SPEED * 100),  # [cm/s] ArduCopter alias
-    Param(name="LAND_SPEED", lo=1.0, hi=MAX_SPEED * 100),  # [cm/s]
+    Param(name="CRUISE_SPEED", lo=MIN_SPEED, hi=MAX_SPEED),  # [m/s]
+    Param(name="WPNAV_SPEED", lo=MIN_SPEED * 100, hi=MAX_SPEED * 100),  # [cm/s] ArduCopter alias
+    Param(name="LAND_SPEED", lo=MIN_SPEED * 100, hi=MAX_SPEED * 100),  # [cm/s]
     Param(name="WP_RADIUS", lo=0.0, hi=1000.0),  # [m]
     Param(name="SYSID_THISMAV", read_only=True),
     Param(name="SIM_VEH_RADIUS", read_only=True),  # [m]

@@ -27,6 +27,8 @@ log = logging.getLogger(__name__)
 PHYSICS_DT = 0.02  # [s sim] fixed physics step
 BURST_GAP = 0.002  # [s wall] a command burst counts as over after this much silence
 BURST_MAX = 0.010  # [s wall] longest a step waits for a burst to finish
+BURST_LIMIT = 64  # [commands] more than this in one wait is a flood, not a burst
+INPUT_SLICE = 0.004  # [s wall] longest one vehicle's input is handled before the others'
 BURST_TYPES = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE"}
 LOG_FLUSH = 1.0  # [s wall] the flight log is flushed this often (readable while running)
 MAX_LAG = 0.5  # [s wall] behind by more than this: stop catching up (run flat out)
@@ -81,6 +83,7 @@ class Server:
         self._log_due = 0.0
         self._flushed = time.monotonic()
         self._last_cmd = 0.0  # [s wall] when the last command was handled
+        self._burst_cmds = 0  # commands handled in the current burst wait
         self._errors = 0
         self.closed = False
 
@@ -101,59 +104,84 @@ class Server:
         self._log_due = nxt if nxt > self.time else self.time + 1.0 / self.config.rate
 
     # --- input -------------------------------------------------------------------------
-    def _receive(self, i: int, now: float) -> int:
+    def _receive(self, i: int, now: float, deadline: float) -> int:
+        """Handle vehicle i's pending datagrams until `deadline` [s wall]; how many messages."""
         v = self.vehicles[i]
-        msgs = self.links[i].receive(now)
-        for msg in msgs:
-            if msg.get_type() in BURST_TYPES:
-                self._last_cmd = now
-            try:
-                v.handle(msg, now)
-            except Exception:
-                self._errors += 1
-                log.warning("vehicle %d: error handling %s", v.id, msg.get_type(), exc_info=True)
-        return len(msgs)
+        n = 0
+        for msgs in self.links[i].receive(now):
+            for msg in msgs:
+                if msg.get_type() in BURST_TYPES:
+                    self._last_cmd = now
+                    self._burst_cmds += 1
+                try:
+                    v.handle(msg, now)
+                except Exception:  # noqa: BLE001 - one message must never stop the server
+                    self._error(i, f"handling {msg.get_type()}")
+            n += len(msgs)
+            if time.monotonic() >= deadline:
+                break
+        return n
 
-    def poll(self, timeout: float) -> int:
-        """Wait up to `timeout` [s wall] for datagrams, handle what arrived; how many."""
+    def _error(self, i: int, what: str) -> None:
+        """Count and log (with traceback for the first few) an exception of vehicle i."""
+        st = self.links[i].stats
+        st.handler_errors += 1
+        self._errors += 1
+        if st.handler_errors <= 5 or st.handler_errors % 1000 == 0:
+            log.warning("vehicle %d: error %s (%d so far)", i + 1, what, st.handler_errors,
+                        exc_info=st.handler_errors <= 5)
+
+    def poll(self, timeout: float, deadline: float | None = None) -> int:
+        """Wait up to `timeout` [s wall] for datagrams, handle what arrived until `deadline`
+        [s wall, default: the end of the wait]; how many messages."""
         now = time.monotonic()
         n = 0
         if self.config.faults.active:  # delayed datagrams may be due on quiet sockets
             for i in range(len(self.links)):
-                n += self._receive(i, now)
+                n += self._receive(i, now, now + INPUT_SLICE)
                 self.links[i].flush(now)
             timeout = min(timeout, 0.005)
+        end = now + max(timeout, INPUT_SLICE) if deadline is None else deadline
         events = self.selector.select(timeout)
         now = time.monotonic()
-        for key, _ in events:
-            n += self._receive(key.data, now)
+        for key, _ in events:  # each vehicle gets a slice, so one flooded link starves none
+            n += self._receive(key.data, now, min(end, now + INPUT_SLICE))
         return n
 
     def _drain_burst(self) -> None:
-        """Take everything pending; while a burst of commands is still arriving (one came
+        """Take what is pending; while a burst of commands is still arriving (one came
         within BURST_GAP, e.g. MISSION_START to every vehicle) wait for it to end, so it lands
-        in one physics step. Mission transfers and other traffic never delay a step."""
+        in one physics step. Mission transfers, other traffic and floods (more than
+        BURST_LIMIT commands) never delay a step."""
         end = time.monotonic() + BURST_MAX
+        self._burst_cmds = 0
         while True:
-            self.poll(0.0)
+            self.poll(0.0, end)
             now = time.monotonic()
-            if now - self._last_cmd >= BURST_GAP or now >= end:
+            if now - self._last_cmd >= BURST_GAP or now >= end \
+                    or self._burst_cmds > BURST_LIMIT:
                 return
-            self.poll(min(BURST_GAP, end - now))
+            self.poll(min(BURST_GAP, end - now), end)
 
     # --- physics -----------------------------------------------------------------------
     def step(self) -> None:
         """One physics step for every vehicle, then collisions, telemetry and the log."""
         dt = self.dt
-        for v in self.vehicles:
-            v.step(dt)
+        for i, v in enumerate(self.vehicles):
+            try:
+                v.step(dt)
+            except Exception:  # noqa: BLE001
+                self._error(i, "in the physics step")
         self.steps += 1
         self.time = self.steps * dt
         self._collisions()
         now = time.monotonic()
-        for v, link in zip(self.vehicles, self.links, strict=True):
-            v.protocol.tick(now)
-            v.telemetry.tick(self.time)
+        for i, (v, link) in enumerate(zip(self.vehicles, self.links, strict=True)):
+            try:
+                v.protocol.tick(now)
+                v.telemetry.tick(self.time)
+            except Exception:  # noqa: BLE001
+                self._error(i, "sending telemetry")
             link.flush(now)
         self._log_positions()
         if now - self._flushed > LOG_FLUSH:
@@ -203,8 +231,8 @@ class Server:
                     break
                 due = wall0 + (self.steps + 1) * self.dt / speedup
                 now = time.monotonic()
-                if now < due:
-                    self.poll(min(due - now, 0.05))
+                if now < due:  # input until the step is due, never past it
+                    self.poll(min(due - now, 0.05), due)
                     continue
                 if now - due > MAX_LAG:
                     wall0 += now - due  # cannot keep up: run flat out from here

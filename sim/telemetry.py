@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from . import limits
 from .protocol import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_TYPE_QUADROTOR,
@@ -65,25 +66,27 @@ class Telemetry:
 
     # --- requests ----------------------------------------------------------------------
     def check_request(self, cmd: int, p: list[float]) -> Result:
+        """Check REQUEST_MESSAGE / SET_MESSAGE_INTERVAL (applied here) and the other requests;
+        bad numbers raise limits.Refused."""
         if cmd in (Cmd.GET_HOME_POSITION, Cmd.REQUEST_AUTOPILOT_CAPABILITIES):
             return Result.ACCEPTED
-        msg_id = int(p[0])
+        msg_id = limits.whole(p[0], "param1 (message id)", 0, 2**24 - 1)
         name = NAMES.get(msg_id)
         if name is None:
             return Result.UNSUPPORTED
         if cmd == Cmd.SET_MESSAGE_INTERVAL:
-            us = p[1]
             if name not in self.intervals:
                 return Result.UNSUPPORTED
+            us = limits.finite(p[1], "param2 (interval)")
             if us == -1:
                 self.intervals[name] = 0.0
             elif us == 0:
                 self.intervals[name] = self.defaults[name]
-            elif us > 0:
-                self.intervals[name] = max(us / 1e6, 0.001)
-                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
             else:
-                return Result.DENIED
+                limits.in_range(us, "interval", limits.MIN_INTERVAL_US, limits.MAX_INTERVAL_US,
+                                " us")
+                self.intervals[name] = us / 1e6
+                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
             self._next = self.v.time  # re-plan at the next tick
         return Result.ACCEPTED
 
@@ -129,7 +132,8 @@ class Telemetry:
                errors_comm=_u16(st.bad_data if st else 0),
                errors_count1=_u16(st.unsigned_rejected if st else 0),
                errors_count2=_u16(st.bad_signature if st else 0),
-               errors_count3=_u16(st.replayed if st else 0), errors_count4=0)
+               errors_count3=_u16(st.replayed if st else 0),
+               errors_count4=_u16(st.handler_errors + st.encode_errors if st else 0))
 
     def global_position_int(self) -> None:
         v = self.v
@@ -137,7 +141,7 @@ class Telemetry:
         ilat, ilon = _ints(lat, lon)
         vel = v.vel * v.scale * 100.0  # [cm/s] map frame (east, north, up)
         v.send("global_position_int", time_boot_ms=self._ms, lat=ilat, lon=ilon,
-               alt=round(alt * 1000), relative_alt=round((alt - v.home_alt) * 1000),
+               alt=_i32(alt * 1000), relative_alt=_i32((alt - v.home_alt) * 1000),
                vx=_i16(vel[1]), vy=_i16(vel[0]), vz=_i16(-vel[2]),
                hdg=round(v.heading * 100) % 36000)
 
@@ -160,7 +164,7 @@ class Telemetry:
         lat, lon, alt = v.geodetic(v.home)
         ilat, ilon = _ints(lat, lon)
         d = (v.home - v.origin) * v.scale
-        v.send("home_position", latitude=ilat, longitude=ilon, altitude=round(alt * 1000),
+        v.send("home_position", latitude=ilat, longitude=ilon, altitude=_i32(alt * 1000),
                x=float(d[1]), y=float(d[0]), z=float(-d[2]), q=[1.0, 0.0, 0.0, 0.0],
                approach_x=0.0, approach_y=0.0, approach_z=0.0,
                time_usec=int(v.time * 1e6))
@@ -188,7 +192,12 @@ class Telemetry:
 
 
 def _ints(lat: float, lon: float) -> tuple[int, int]:
-    return round(lat * 1e7), round(lon * 1e7)
+    return _i32(lat * 1e7), _i32(lon * 1e7)
+
+
+def _i32(x: float) -> int:
+    """Rounded and clamped to int32 (NaN -> 0): a message field never overflows."""
+    return max(-2**31, min(2**31 - 1, round(x))) if math.isfinite(x) else 0
 
 
 def _u16(n: int) -> int:
@@ -196,7 +205,7 @@ def _u16(n: int) -> int:
 
 
 def _i16(x: float) -> int:
-    return max(-32768, min(32767, round(x)))
+    return max(-32768, min(32767, round(x))) if math.isfinite(x) else 0
 
 
 __all__ = ["LandedState", "Telemetry"]

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ import numpy as np
 
 from missions import World, from_geodetic, to_geodetic, to_int
 
-from . import inbox
+from . import inbox, limits
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
 from .params import MAX_SPEED, Parameters
 from .physics import EPS, heading_deg, move_toward
@@ -27,6 +28,7 @@ from .protocol import (
     CopterMode,
     Frame,
     LandedState,
+    MissionResult,
     MissionState,
     MissionType,
     Result,
@@ -36,6 +38,8 @@ from .telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 
+REFUSAL_WINDOW = 1.0  # [s wall]
+REFUSAL_BURST = 10  # [STATUSTEXTs] at most this many refusal texts per window
 LAND_CLEARANCE = 1e-4  # [map units] gap kept between a landed sphere and the surface
 
 
@@ -85,8 +89,11 @@ class Vehicle:
         self.last_seq: int | None = None  # MISSION_START's last item
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
         self.protocol = MissionProtocol(send=send, home_item=self.home_item,
-                                        on_replaced=self._mission_replaced)
+                                        on_replaced=self._mission_replaced,
+                                        check_position=self._check_item)
         self.telemetry = Telemetry(self, rate=rate)
+        self.refusals = 0  # commands and messages refused by sim.limits
+        self._refusal_window, self._refusal_sent = 0.0, 0
 
     # --- geometry ----------------------------------------------------------------------
     @property
@@ -111,6 +118,36 @@ class Vehicle:
         if frame in RELATIVE_FRAMES:
             alt += self.home_alt
         return from_geodetic(self.world.geo, lat, lon, alt)
+
+    def target(self, lat: float, lon: float, alt: float, frame: int) -> np.ndarray:
+        """point() of a commanded target, checked (sim.limits): valid lat/lon [deg] within
+        MAX_RANGE of home, altitude [m] in the band around home; else limits.Refused."""
+        lat, lon = limits.lat_lon(lat, lon)
+        alt = limits.finite(alt, "altitude")
+        rel = alt if frame in RELATIVE_FRAMES else alt - self.home_alt
+        limits.need(-limits.ALT_BELOW_HOME <= rel <= limits.ALT_ABOVE_HOME,
+                    f"altitude {rel:.4g} m from home out of -{limits.ALT_BELOW_HOME:g}.."
+                    f"{limits.ALT_ABOVE_HOME:g} m")
+        p = self.point(lat, lon, alt, frame)
+        far = float(np.hypot(*(p[:2] - self.home[:2]))) * self.scale
+        limits.need(far <= limits.MAX_RANGE,
+                    f"target {far / 1000:.4g} km from home, over {limits.MAX_RANGE / 1000:g} km")
+        return p
+
+    def _check_item(self, item: MissionItem) -> MissionResult:
+        """A navigation item's position against home (as target()); lat = lon = 0 is here."""
+        try:
+            if item.x == 0 and item.y == 0:
+                lat, lon, _ = self.geodetic(self.home)
+                self.target(lat, lon, item.z, item.frame)
+            else:
+                self.target(item.lat, item.lon, item.z, item.frame)
+        except limits.Refused as e:
+            self.refused(f"mission item {item.seq}: {e.text}")
+            return MissionResult.INVALID_PARAM7 if "altitude" in e.text else \
+                MissionResult.INVALID_PARAM6_Y if "longitude" in e.text else \
+                MissionResult.INVALID_PARAM5_X
+        return MissionResult.ACCEPTED
 
     def _item_point(self, item: MissionItem) -> np.ndarray:
         """An item's position; lat = lon = 0 means here (ArduPilot), alt 0 in a relative
@@ -143,6 +180,18 @@ class Vehicle:
 
     def statustext(self, text: str, severity: Severity = Severity.INFO) -> None:
         self.send("statustext", severity=int(severity), text=text.encode()[:50])
+
+    def refused(self, text: str) -> None:
+        """Say why a command or message was refused (STATUSTEXT WARNING), at most
+        REFUSAL_BURST per REFUSAL_WINDOW: a flood of bad input is not echoed as a flood."""
+        self.refusals += 1
+        now = time.monotonic()
+        if now - self._refusal_window > REFUSAL_WINDOW:
+            self._refusal_window, self._refusal_sent = now, 0
+        if self._refusal_sent < REFUSAL_BURST:
+            self._refusal_sent += 1
+            self.statustext(text, Severity.WARNING)
+        log.debug("vehicle %d refused: %s", self.id, text)
 
     # --- the physics step --------------------------------------------------------------
     def step(self, dt: float) -> None:
@@ -375,11 +424,13 @@ class Vehicle:
         return len(m) > 1 and m[1].command == Cmd.NAV_TAKEOFF
 
     def takeoff(self, alt: float, frame: int) -> Result:
+        """GUIDED takeoff to `alt` [m] (AMSL in GLOBAL frames, else above home), checked."""
+        alt = limits.finite(alt, "takeoff altitude")
+        amsl = alt if frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else self.home_alt + alt
+        limits.in_range(amsl - self.home_alt, "takeoff altitude", 0.0, limits.ALT_ABOVE_HOME,
+                        " m above home")
         if not self.armed or self.crashed or self.mode == CopterMode.AUTO:
             return Result.FAILED
-        if not math.isfinite(alt):
-            return Result.DENIED
-        amsl = alt if frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else self.home_alt + alt
         z = (amsl - self.world.geo.alt) / self.scale
         if self.mode != CopterMode.GUIDED:
             self.mode = CopterMode.GUIDED
@@ -440,14 +491,12 @@ class Vehicle:
         return True
 
     def set_home(self, p: list[float], frame: int) -> Result:
-        if p[0] == 1:
+        """DO_SET_HOME: param1 1 = here, 0 = the given position (checked, limits.Refused)."""
+        use_current = limits.whole(p[0], "DO_SET_HOME param1", 0, 1)
+        if use_current:
             self.home = self.pos.copy()
         else:
-            lat, lon, alt = p[4], p[5], p[6]
-            if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) \
-                    or abs(lat) > 90 or abs(lon) > 180:
-                return Result.DENIED
-            self.home = self.point(lat, lon, alt, Frame.GLOBAL)
+            self.home = self.target(p[4], p[5], p[6], Frame.GLOBAL)
         self.telemetry.home_position()
         return Result.ACCEPTED
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_harness import command, hello, mavlink, reached_until_complete, wait_msg
+from sim_harness import command, hello, item, mavlink, reached_until_complete, upload, wait_msg
 from test_sim_flight import fly, mission_for
 
 import missions
@@ -146,3 +146,35 @@ def test_guided_goto_three_ways(sim_factory):
     arrive(2)
     conn.mav.mission_request_list_send(1, 1, 0)
     assert wait_msg(conn, "MISSION_COUNT", 3).count == 1  # a guided item is not stored
+
+
+def test_known_killers_refused_with_a_reason(sim_factory):
+    """The values that once killed or stalled `sim serve` are refused with a STATUSTEXT, and
+    the vehicle goes on (HOME_POSITION, sent every 5 s, once overflowed its altitude field)."""
+    sim = sim_factory("--speedup", "40", vehicles=1)
+    conn = sim.conns[0]
+    hello(conn)
+    denied = mavlink.MAV_RESULT_DENIED
+    cases = [
+        (mavlink.MAV_CMD_DO_SET_HOME, (0, 0, 0, 0, 47.39, 8.54, 3e6), "altitude"),
+        (mavlink.MAV_CMD_DO_REPOSITION, (-1, 0, 0, 0, 500.0, 8.54, 10.0), "latitude"),
+        (mavlink.MAV_CMD_DO_CHANGE_SPEED, (1, 1e-30, -1), "speed"),
+        (mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, (33, 1e30), "interval"),
+        (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (float("nan"),), "arm"),
+        (mavlink.MAV_CMD_DO_SET_MODE, (1, float("inf")), "custom mode"),
+        (mavlink.MAV_CMD_MISSION_START, (-2**31, 0), "first item"),
+    ]
+    for cmd, params, word in cases:
+        conn.mav.command_long_send(1, 1, cmd, 0, *params, *[0.0] * (7 - len(params)))
+        text = wait_msg(conn, "STATUSTEXT", 3, cond=lambda m, w=word: w in m.text)
+        assert text is not None and text.severity == mavlink.MAV_SEVERITY_WARNING, cmd
+        ack = wait_msg(conn, "COMMAND_ACK", 3, cond=lambda m, c=cmd: m.command == c)
+        assert ack.result == denied, (cmd, ack.result)
+    # a mission item 3000 km up is refused with the parameter it is in
+    items = [item(0, 16), item(1, 22, alt=10), item(2, 16, 47.39, 8.54, 3e6)]
+    assert upload(conn, items) == mavlink.MAV_MISSION_INVALID_PARAM7
+    for _ in range(2):  # two more periodic HOME_POSITIONs: still alive and well
+        assert wait_msg(conn, "HOME_POSITION", 5) is not None
+    assert sim.proc.poll() is None
+    sim.stop()
+    assert "0 handler errors, 0 encode errors" in sim.stderr_path.read_text()

@@ -6,12 +6,15 @@ flies, and the flights under fire kept their exact timing."""
 from __future__ import annotations
 
 import json
+import re
+import select
 import socket
 import struct
 import time
 
 import numpy as np
 import pytest
+from hostile_frames import ACKED_IDS, hostile_frames, msg_id
 from sim_harness import command, hello, mavlink, wait_msg
 from test_sim_flight import ARENA, events, fly, mission_for
 
@@ -176,3 +179,84 @@ def test_fuzz_every_vehicle_survives(sim_factory, arena):
         assert t1 - t0 == pytest.approx(40.0, abs=2e-3), "fuzzing disturbed the flight"
         assert not events(recs, vid, "collision") and not events(recs, vid, "crash")
     assert events(recs, 1, "mission_complete")
+
+
+N_HOSTILE = 15_000  # benchmarks/sim_hostile.py sends 100 000
+ACK_WINDOW = 4  # [COMMAND_ACKs] outstanding at most: send fast, but not into a full buffer
+
+
+def exit_counters(sim) -> dict[str, int]:
+    """The per-vehicle counters `sim serve` logs when it stops (vehicle 1)."""
+    text = sim.stderr_path.read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("sim: vehicle 1: ")
+                and "datagrams in" in ln)
+    return {name: int(n) for n, name in re.findall(r"(\d+) ([a-z ]+?)(?:,|$)", line[16:])}
+
+
+def test_hostile_values_while_a_mission_flies(sim_factory, arena):
+    """Valid frames of every handled message with NaN/inf/1e38/integer-limit fields: no
+    exception anywhere (0 handler and encode errors), heartbeats at 1 Hz of sim time, and the
+    mission takes exactly as long as without the attack (80 m at 2 m/s = 40 s)."""
+    world = missions.load_map(str(arena))
+    sim = sim_factory("--speedup", "10", vehicles=1, map_name=str(arena))
+    conn = sim.conns[0]
+    fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))
+    frames = hostile_frames(N_HOSTILE, 1, seed=7)
+    port = sim.listen_ports()[1]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    sock.bind(("127.0.0.1", 0))
+    sock.setblocking(False)
+    beats, stamps, complete = 0, [], False
+    commands, acks = 0, 0
+
+    def drain():
+        nonlocal beats, complete, acks
+        while (m := conn.recv_match(blocking=False)) is not None:
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                beats += 1
+            elif kind == "GLOBAL_POSITION_INT":
+                stamps.append(m.time_boot_ms)
+            elif kind == "STATUSTEXT" and m.text == "Mission complete":
+                complete = True
+        while True:
+            try:
+                d = sock.recv(4096)
+            except BlockingIOError:
+                break
+            acks += msg_id(d) == 77  # COMMAND_ACK
+
+    try:
+        drain()
+        beats, stamps = 0, []
+        for k, f in enumerate(frames):
+            sock.sendto(f, ("127.0.0.1", port))
+            commands += msg_id(f) in ACKED_IDS
+            while commands - acks > ACK_WINDOW:
+                if sim.proc.poll() is not None:
+                    break
+                select.select([sock], [], [], 0.05)
+                drain()
+            if k % 100 == 0:
+                drain()
+        drain()
+    finally:
+        sock.close()
+    assert sim.proc.poll() is None, "the simulator died"
+    span = (stamps[-1] - stamps[0]) / 1000  # [s sim] the attack's duration
+    assert span > 1.0
+    assert abs(beats - span) <= 2, f"{beats} heartbeats in {span:.1f} s of sim time"
+    assert complete or wait_msg(conn, "STATUSTEXT", 30, cond=lambda m: m.text == "Mission complete")
+    sim.stop()
+    counters = exit_counters(sim)
+    assert counters["handler errors"] == 0 and counters["encode errors"] == 0
+    assert counters["datagrams in"] >= N_HOSTILE
+    recs = [json.loads(x) for x in sim.log_path.read_text().splitlines()]
+    t0 = events(recs, 1, "mission_start")[0]["t"]
+    t1 = events(recs, 1, "item_reached 3")[0]["t"]
+    assert t0 < stamps[0] / 1000 < t1  # the attack began while the vehicle flew
+    assert t1 - t0 == pytest.approx(40.0, abs=2e-3), "the attack disturbed the flight"
+    assert [r["event"] for r in events(recs, 1)] == [  # the attack caused no event at all
+        "mission_replaced 4", "armed", "mode AUTO", "mission_start", "takeoff", "item_reached 1",
+        "item_reached 3", "mission_complete"]

@@ -3,10 +3,12 @@ and rally lists (mavlink.io "Mission Protocol", with ArduPilot's choices where t
 room).
 
 Upload: MISSION_COUNT -> we send MISSION_REQUEST_INT(0..n-1) -> MISSION_ITEM_INT (or the float
-MISSION_ITEM) -> MISSION_ACK. The new list replaces the old one only when the last item
-arrived and every item was valid, so a failed or abandoned upload leaves the previous
-mission intact. Mission item 0 is home (ArduPilot): it is stored as uploaded but a download
-returns the vehicle's current home in its place; an empty mission downloads as count 1.
+MISSION_ITEM) -> MISSION_ACK. Stale and duplicate items are ignored and a lost request is
+repeated on a timer only, so a duplicating link does not multiply the traffic. The new list
+replaces the old one only when the last item arrived and every item was valid, so a failed
+or abandoned upload leaves the previous mission intact. Mission item 0 is home (ArduPilot):
+it is stored as uploaded but a download returns the vehicle's current home in its place; an
+empty mission downloads as count 1.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from .protocol import GLOBAL_FRAMES, Cmd, Frame, MissionResult, MissionType
 log = logging.getLogger(__name__)
 
 CAPACITY = 10_000  # [items] per mission type, including item 0 (home)
-REREQUEST_INTERVAL = 0.5  # [s wall] re-send MISSION_REQUEST_INT while waiting for an item
+REREQUEST_INTERVAL = 0.5  # [s wall] re-send MISSION_REQUEST_INT after this long without the
+# awaited item (the only re-request: duplicates and stale items are never answered)
 IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
 
 NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME,
@@ -112,6 +115,7 @@ class _Upload:
     count: int
     last_rx: float
     last_request: float
+    started: float  # [s wall] when its MISSION_COUNT came
 
     @property
     def expected(self) -> int:
@@ -180,9 +184,13 @@ class MissionProtocol:
 
     # --- upload ------------------------------------------------------------------------
     def _on_count(self, peer, count: int, mtype: int, now: float) -> None:
-        if self.upload is not None and self.upload.peer != peer:
+        up = self.upload
+        if up is not None and up.peer != peer:
             self._ack(peer, MissionResult.DENIED, mtype)  # one uploader at a time
             return
+        if up is not None and (up.mission_type, up.count) == (mtype, count) \
+                and now - up.started < REREQUEST_INTERVAL:
+            return  # the same MISSION_COUNT again at once: a duplicate, not a restart
         self.upload = None
         if count == 0:
             self.lists[mtype] = []
@@ -193,7 +201,7 @@ class MissionProtocol:
             self._ack(peer, MissionResult.NO_SPACE, mtype)
             return
         self.upload = _Upload(peer=peer, mission_type=mtype, items=[], count=count,
-                              last_rx=now, last_request=now)
+                              last_rx=now, last_request=now, started=now)
         self._done = None
         self._request(self.upload, now)
 
@@ -209,12 +217,10 @@ class MissionProtocol:
         if mtype != up.mission_type:
             return
         up.last_rx = now
-        if msg.seq < up.expected:  # a duplicate or late repeat: ask again for the next one
-            self._request(up, now)
-            return
-        if msg.seq > up.expected:  # not aborting (ArduPilot), re-request the expected one
+        if msg.seq < up.expected:  # a duplicate or late repeat: ignored (tick() re-requests
+            return  # on a timeout; answering each would multiply a duplicating link's load)
+        if msg.seq > up.expected:  # not aborting (ArduPilot); tick() re-requests
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
-            self._request(up, now)
             return
         item = item_from_message(msg)
         result = item if isinstance(item, MissionResult) else validate(item, mtype)

@@ -134,3 +134,27 @@ def test_fence_and_float_items(sim_factory):
     conn.mav.mission_request_send(1, 1, 3, 0)
     m = wait_msg(conn, "MISSION_ITEM", 3)
     assert abs(m.x - items[3]["x"] / 1e7) < 1e-5  # float32 on the wire: ~2e-6 deg
+
+
+def test_duplicating_link_is_not_amplified(sim_factory):
+    """At 30 % duplication in both directions the upload succeeds and the vehicle sends at
+    most about one request per item (duplicates and stale items are not answered); before,
+    each duplicate item drew a new request and the traffic grew without bound."""
+    sim = sim_factory("--duplicate", "0.3", "--seed", "5", vehicles=1)
+    conn = sim.conns[0]
+    hello(conn)
+    items = sample_items(30)
+    conn.mav.mission_count_send(1, 1, len(items), 0)
+    requests, ack = 0, None
+    while ack is None:
+        m = wait_msg(conn, ["MISSION_REQUEST_INT", "MISSION_ACK"], 5)
+        assert m is not None, "upload stalled"
+        if m.get_type() == "MISSION_ACK":
+            ack = m
+            continue
+        requests += 1
+        conn.mav.mission_item_int_send(1, 1, **items[m.seq])  # answer every request
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED
+    # 30 requests, ~30 % of them duplicated on the way, a few timer re-requests at most
+    assert requests <= 2 * len(items), requests
+    assert [m.seq for m in download(conn)] == list(range(30))

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import logging
 import signal
 import sys
 from enum import IntEnum
-from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from missions import MapError, load_map
+from missions.mavlink import read_signing_key
 
 from .faults import FaultConfig
 
@@ -60,23 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def read_key(path: str) -> bytes:
-    """A signing key file: 32 raw bytes, 64 hex digits, or a passphrase (SHA-256 of it, as
-    MAVProxy's `signing setup` does)."""
+    """The --signing-key file, read by the shared core (missions.mavlink.read_signing_key)."""
     try:
-        raw = Path(path).read_bytes()
-    except OSError as e:
-        raise UsageError(f"--signing-key {path}: cannot read ({e.strerror or e})") from None
-    if len(raw) == 32:
-        return raw
-    text = raw.decode("utf-8", "replace").strip()
-    if not text:
-        raise UsageError(f"--signing-key {path}: empty key file")
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text)
-    except ValueError:
-        pass
-    return hashlib.sha256(text.encode()).digest()
+        return read_signing_key(path)
+    except ValueError as e:
+        raise UsageError(f"--signing-key {e}") from None
 
 
 def _port(text: str, what: str) -> int:

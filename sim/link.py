@@ -18,6 +18,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
+from missions.mavlink import signing_timestamp
+
 from .faults import FaultyChannel
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported anywhere in this process
@@ -25,7 +27,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 log = logging.getLogger(__name__)
 
-SIGNING_EPOCH = 1420070400  # [s] MAVLink signing timestamps count 10 us since 2015-01-01
 MAX_DATAGRAM = 65535
 MAX_BATCH = 512  # datagrams taken from one socket per poll
 
@@ -105,7 +106,7 @@ class Link:
             s.sign_outgoing = True
             s.link_id = 0
             s.allow_unsigned_callback = None
-            s.timestamp = _signing_now()
+            s.timestamp = signing_timestamp()
         self._now = time.monotonic()
 
     @property
@@ -174,7 +175,7 @@ class Link:
         """Send message `name` (e.g. "heartbeat") with pymavlink's field names."""
         if self.signed:  # keep signing time with the wall clock (pymavlink only counts up),
             s = self.mav.signing  # or a ground station joining later rejects us as stale
-            s.timestamp = max(s.timestamp, _signing_now())
+            s.timestamp = max(s.timestamp, signing_timestamp())
         try:
             getattr(self.mav, name + "_send")(**fields)
         except (struct.error, OverflowError, ValueError, TypeError) as e:
@@ -204,9 +205,3 @@ class Link:
             except OSError as e:
                 self.stats.send_errors += 1
                 log.debug("sysid %d send to %s failed: %s", self.sysid, t, e)
-
-
-
-def _signing_now() -> int:
-    """MAVLink signing timestamp of the wall clock [10 us since 2015-01-01]."""
-    return int((max(time.time(), SIGNING_EPOCH) - SIGNING_EPOCH) * 100_000)

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from missions.mavlink import MissionItem
+from missions.mavlink import BadItem, MissionItem
 
 from . import limits
 from .protocol import GLOBAL_FRAMES, Cmd, Frame, MissionResult, MissionType
@@ -41,24 +41,12 @@ DO_FRAMES = {Frame.MISSION, *GLOBAL_FRAMES}  # DO_/DELAY items ignore position; 
 
 
 def item_from_message(msg: Any) -> MissionItem | MissionResult:
-    """MISSION_ITEM_INT or MISSION_ITEM -> MissionItem, or the result code that rejects it."""
-    x, y = msg.x, msg.y
-    if msg.get_type() == "MISSION_ITEM":
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return MissionResult.INVALID_PARAM5_X if not math.isfinite(x) else \
-                MissionResult.INVALID_PARAM6_Y
-        k = 1e7 if msg.frame in GLOBAL_FRAMES else 1e4
-        x, y = round(x * k), round(y * k)
-        if not (-2**31 <= x < 2**31):
-            return MissionResult.INVALID_PARAM5_X
-        if not (-2**31 <= y < 2**31):
-            return MissionResult.INVALID_PARAM6_Y
-    return MissionItem(
-        seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
-        autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
-        param3=msg.param3, param4=msg.param4, x=int(x), y=int(y), z=msg.z,
-        mission_type=getattr(msg, "mission_type", 0),
-    )
+    """MISSION_ITEM_INT or MISSION_ITEM -> MissionItem (the core's conversion), or the result
+    code that rejects it."""
+    try:
+        return MissionItem.from_message(msg)
+    except BadItem as e:
+        return e.result
 
 
 def validate(item: MissionItem, mission_type: int) -> MissionResult:
@@ -258,12 +246,7 @@ class MissionProtocol:
         else:
             item = items[seq]
         item = replace(item, seq=seq, mission_type=mtype)
-        fields = {
-            "target_system": peer[0], "target_component": peer[1], "seq": seq, "frame": item.frame,
-            "command": item.command, "current": item.current, "autocontinue": item.autocontinue,
-            "param1": item.param1, "param2": item.param2, "param3": item.param3, "param4": item.param4,
-            "x": item.x, "y": item.y, "z": item.z, "mission_type": mtype,
-        }
+        fields = {"target_system": peer[0], "target_component": peer[1], **item.fields()}
         if as_int:
             self.send("mission_item_int", **fields)
         else:

@@ -1,6 +1,6 @@
-"""MAVLink constants the simulator uses, as Enums (values from the MAVLink common and
-ardupilotmega dialects; tests/sim/test_sim_commands.py checks them against pymavlink). The
-mission-protocol ones are shared with the ground station through missions.mavlink."""
+"""MAVLink constants the simulator uses, as Enums: the shared core (missions.mavlink,
+re-exported) plus a few only a vehicle needs (tests/sim/test_sim_commands.py checks them
+against pymavlink)."""
 
 from __future__ import annotations
 
@@ -9,26 +9,22 @@ from enum import IntEnum, IntFlag
 from missions.mavlink import (  # noqa: F401 - re-exported for the simulator's modules
     GLOBAL_FRAMES,
     RELATIVE_FRAMES,
+    Autopilot,
     Cmd,
     CopterMode,
     Frame,
+    MavType,
     MissionResult,
     MissionState,
     MissionType,
+    ModeFlag,
+    Px4AutoMode,
+    Px4MainMode,
+    Result,
+    Severity,
+    px4_custom_mode,
+    px4_mode_of,
 )
-
-
-class Result(IntEnum):
-    """MAV_RESULT for COMMAND_ACK."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-
-
 
 
 class LandedState(IntEnum):
@@ -43,24 +39,6 @@ class MavState(IntEnum):
     STANDBY = 3
     ACTIVE = 4
     EMERGENCY = 6
-
-
-class Severity(IntEnum):
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
-class ModeFlag(IntFlag):
-    CUSTOM_MODE_ENABLED = 1
-    AUTO_ENABLED = 4
-    GUIDED_ENABLED = 8
-    STABILIZE_ENABLED = 16
-    SAFETY_ARMED = 128
 
 
 class Sensor(IntFlag):
@@ -89,9 +67,6 @@ class Capability(IntFlag):
     MISSION_RALLY = 32768
 
 
-MAV_TYPE_QUADROTOR = 2
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_GCS = 6
 PARAM_TYPE_REAL32 = 9
 FORCE_ARM_MAGIC = 21196  # ARM_DISARM param2 that forces (dis)arming
 

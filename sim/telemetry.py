@@ -10,14 +10,14 @@ from typing import TYPE_CHECKING
 
 from . import limits
 from .protocol import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    MAV_TYPE_QUADROTOR,
     MSG_IDS,
+    Autopilot,
     Capability,
     Cmd,
     CopterMode,
     LandedState,
     MavState,
+    MavType,
     MissionState,
     ModeFlag,
     Result,
@@ -114,7 +114,7 @@ class Telemetry:
             base |= ModeFlag.SAFETY_ARMED
         state = MavState.EMERGENCY if v.crashed else \
             MavState.ACTIVE if v.armed else MavState.STANDBY
-        v.send("heartbeat", type=MAV_TYPE_QUADROTOR, autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA,
+        v.send("heartbeat", type=int(MavType.QUADROTOR), autopilot=int(Autopilot.ARDUPILOTMEGA),
                base_mode=int(base), custom_mode=int(v.mode), system_status=int(state),
                mavlink_version=3)
 

@@ -126,19 +126,18 @@ def test_clean_shutdown_flushes_log(sim_factory, sig):
     assert "flight log closed" in sim.stderr_path.read_text()
 
 
-def test_signing_key_file_formats(tmp_path):
+def test_signing_key_file_is_read_by_the_core(tmp_path):
+    """`sim serve` reads keys with the shared core's reader (one reader for both ends;
+    tests/missions/test_mavlink.py covers its formats); a bad file is a one-line error."""
     import hashlib
 
-    from sim.cli import UsageError, read_key
+    from missions.mavlink import read_signing_key
+    from sim.cli import read_key
 
-    raw = bytes(range(32))
-    (tmp_path / "raw").write_bytes(raw)
-    (tmp_path / "hex").write_text(raw.hex() + "\n")
     (tmp_path / "phrase").write_text("correct horse battery staple\n")
-    (tmp_path / "empty").write_text("  \n")
-    assert read_key(str(tmp_path / "raw")) == raw
-    assert read_key(str(tmp_path / "hex")) == raw
-    assert read_key(str(tmp_path / "phrase")) == \
+    assert read_key(str(tmp_path / "phrase")) == read_signing_key(tmp_path / "phrase") == \
         hashlib.sha256(b"correct horse battery staple").digest()
-    with pytest.raises(UsageError, match="empty key file"):
-        read_key(str(tmp_path / "empty"))
+    (tmp_path / "empty").write_text("  \n")
+    r = run_cli("serve", "--map", "map1", "--signing-key", str(tmp_path / "empty"))
+    assert r.returncode == 2 and "empty signing key file" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

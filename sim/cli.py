@@ -47,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reorder", type=float, default=0.0, help="reorder probability")
     s.add_argument("--latency", type=float, default=0.0, help="one-way delay [ms]")
     s.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file")
+    s.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
+                   help="which autopilot the vehicles behave as (HEARTBEAT, modes, missions)")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
     s.add_argument("--quiet", action="store_true", help="no per-vehicle lines, warnings only")
     c = sub.add_parser("check", help="conformance check of one vehicle with plain pymavlink")
@@ -108,7 +110,7 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
     key = read_key(args.signing_key) if args.signing_key else None
     return ServeConfig(world=world, vehicles=n, out_addrs=[(args.host, p) for p in ports[:n]],
                        host=args.host, speedup=args.speedup, rate=args.rate, log_path=args.log,
-                       seed=args.seed, faults=faults, signing_key=key)
+                       seed=args.seed, faults=faults, signing_key=key, autopilot=args.autopilot)
 
 
 def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:

@@ -53,7 +53,8 @@ def handle(v: Vehicle, msg: Any, now: float) -> None:
     elif kind.startswith("MISSION_"):
         v.protocol.handle(msg, now)
     elif kind == "SET_MODE":
-        ok = v.set_mode(msg.custom_mode) if msg.base_mode & 1 else Result.UNSUPPORTED
+        ok = v.request_mode(v.personality.mode_request_custom(msg.custom_mode)) \
+            if msg.base_mode & 1 else Result.UNSUPPORTED
         v.send("command_ack", command=MAV_CMD_SET_MODE_MSG, result=int(ok))
     elif kind.startswith("PARAM_"):
         v.params.handle(msg)
@@ -100,7 +101,10 @@ def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
         base = limits.whole(p[0], "param1 (base mode)", 0, 255)
         if not base & 1:
             return Result.UNSUPPORTED  # only custom modes
-        return v.set_mode(limits.whole(p[1], "param2 (custom mode)", 0, 255))
+        main = limits.whole(p[1], "param2 (custom mode)", 0, 255)
+        sub = limits.whole(p[2], "param3 (sub mode)", 0, 255) \
+            if v.personality.uses_sub_mode else 0
+        return v.request_mode(v.personality.mode_request(main, sub))
     if cmd == Cmd.NAV_TAKEOFF:
         return v.takeoff(p[6], frame)
     if cmd == Cmd.MISSION_START:

@@ -49,16 +49,17 @@ def item_from_message(msg: Any) -> MissionItem | MissionResult:
         return e.result
 
 
-def validate(item: MissionItem, mission_type: int) -> MissionResult:
+def validate(item: MissionItem, mission_type: int, first: int = 1) -> MissionResult:
     """ACCEPTED, or the MAV_MISSION_RESULT that says what is wrong with this item (its
-    parameters; positions against home are checked by the vehicle's `check_position`)."""
+    parameters; positions against home are checked by the vehicle's `check_position`).
+    `first`: seq of the first real item (1: seq 0 is home, ArduPilot; 0: PX4)."""
     if mission_type == MissionType.FENCE:
         return MissionResult.ACCEPTED if item.command in FENCE_COMMANDS else \
             MissionResult.UNSUPPORTED
     if mission_type == MissionType.RALLY:
         return MissionResult.ACCEPTED if item.command in RALLY_COMMANDS else \
             MissionResult.UNSUPPORTED
-    if item.seq == 0:
+    if item.seq < first:
         return MissionResult.ACCEPTED  # home: replaced by the vehicle's own
     if item.command not in MISSION_COMMANDS:
         return MissionResult.UNSUPPORTED
@@ -112,13 +113,15 @@ class _Upload:
 
 class MissionProtocol:
     """Mission transfer state of one vehicle. `send(name, **fields)` emits a message;
-    `home_item()` gives item 0 for downloads; `on_replaced(mission_type)` is called after a
-    list was replaced or cleared."""
+    `home_item()` gives item 0 for downloads (None: there is no home item, PX4);
+    `on_replaced(mission_type)` is called after a list was replaced or cleared."""
 
-    def __init__(self, *, send: Callable[..., None], home_item: Callable[[], MissionItem],
+    def __init__(self, *, send: Callable[..., None],
+                 home_item: Callable[[], MissionItem] | None,
                  on_replaced: Callable[[int], None], capacity: int = CAPACITY,
                  check_position: Callable[[MissionItem], MissionResult] | None = None):
         self.send, self.home_item, self.on_replaced = send, home_item, on_replaced
+        self.first = 1 if home_item is not None else 0  # no home item: PX4's numbering
         self.check_position = check_position
         self.capacity = capacity
         self.lists: dict[int, list[MissionItem]] = {t: [] for t in MissionType}
@@ -131,7 +134,7 @@ class MissionProtocol:
 
     def count(self, mission_type: int) -> int:
         n = len(self.lists[mission_type])
-        return max(n, 1) if mission_type == MissionType.MISSION else n
+        return max(n, self.first) if mission_type == MissionType.MISSION else n
 
     # --- dispatch ----------------------------------------------------------------------
     def handle(self, msg: Any, now: float) -> None:
@@ -211,9 +214,10 @@ class MissionProtocol:
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
             return
         item = item_from_message(msg)
-        result = item if isinstance(item, MissionResult) else validate(item, mtype)
+        result = item if isinstance(item, MissionResult) else validate(item, mtype, self.first)
         if result == MissionResult.ACCEPTED and self.check_position is not None \
-                and mtype == MissionType.MISSION and item.seq > 0 and item.command in NAV_COMMANDS:
+                and mtype == MissionType.MISSION and item.seq >= self.first \
+                and item.command in NAV_COMMANDS:
             result = self.check_position(item)
         if result != MissionResult.ACCEPTED:
             log.info("upload from %s rejected at item %d: %s", peer, msg.seq, result.name)
@@ -241,7 +245,7 @@ class MissionProtocol:
         if not 0 <= seq < self.count(mtype):
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
             return
-        if mtype == MissionType.MISSION and seq == 0:
+        if mtype == MissionType.MISSION and seq == 0 and self.home_item is not None:
             item = self.home_item()
         else:
             item = items[seq]

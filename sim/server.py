@@ -20,6 +20,7 @@ from .collision import ObstacleSet, vehicle_contacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
+from .personality import personality
 from .vehicle import Vehicle
 
 log = logging.getLogger(__name__)
@@ -47,6 +48,7 @@ class ServeConfig:
     faults: FaultConfig = field(default_factory=FaultConfig)
     signing_key: bytes | None = None
     dt: float = PHYSICS_DT
+    autopilot: str = "ardupilot"  # the vehicles' personality (sim.personality)
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -76,7 +78,7 @@ class Server:
                         signing_key=config.signing_key)
             self.links.append(link)
             v = Vehicle(vid=i + 1, world=world, send=link.send, event=self._on_event,
-                        rate=config.rate)
+                        rate=config.rate, personality=personality(config.autopilot))
             v.telemetry.link = link.stats
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)

@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING
 from . import limits
 from .protocol import (
     MSG_IDS,
-    Autopilot,
     Capability,
     Cmd,
     CopterMode,
@@ -19,7 +18,6 @@ from .protocol import (
     MavState,
     MavType,
     MissionState,
-    ModeFlag,
     Result,
     Sensor,
 )
@@ -29,10 +27,7 @@ if TYPE_CHECKING:
 
 SENSORS = (Sensor.GYRO | Sensor.ACCEL | Sensor.MAG | Sensor.PRESSURE | Sensor.GPS
            | Sensor.MOTOR_OUTPUTS | Sensor.AHRS | Sensor.PREARM_CHECK)
-GUIDED_MODES = {CopterMode.GUIDED, CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND}
-AUTO_MODES = {CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND}
 HOME_INTERVAL = 5.0  # [s sim]
-FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255  # "4.5.0 official" encoding
 NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
@@ -104,19 +99,15 @@ class Telemetry:
         return round(self.v.time * 1000) & 0xFFFFFFFF
 
     def heartbeat(self) -> None:
+        """HEARTBEAT as the personality's autopilot sends it; system_status as ArduCopter's:
+        STANDBY on the ground, ACTIVE in the air, EMERGENCY after a crash."""
         v = self.v
-        base = ModeFlag.CUSTOM_MODE_ENABLED | ModeFlag.STABILIZE_ENABLED
-        if v.mode in GUIDED_MODES:
-            base |= ModeFlag.GUIDED_ENABLED
-        if v.mode in AUTO_MODES:
-            base |= ModeFlag.AUTO_ENABLED
-        if v.armed:
-            base |= ModeFlag.SAFETY_ARMED
+        pers = v.personality
         state = MavState.EMERGENCY if v.crashed else \
-            MavState.ACTIVE if v.armed else MavState.STANDBY
-        v.send("heartbeat", type=int(MavType.QUADROTOR), autopilot=int(Autopilot.ARDUPILOTMEGA),
-               base_mode=int(base), custom_mode=int(v.mode), system_status=int(state),
-               mavlink_version=3)
+            MavState.STANDBY if v.landed_state == LandedState.ON_GROUND else MavState.ACTIVE
+        v.send("heartbeat", type=int(MavType.QUADROTOR), autopilot=int(pers.autopilot),
+               base_mode=pers.base_mode(v), custom_mode=pers.custom_mode(v),
+               system_status=int(state), mavlink_version=3)
 
     def sys_status(self) -> None:
         v = self.v
@@ -175,8 +166,8 @@ class Telemetry:
     def mission_current(self) -> None:
         v = self.v
         n = len(v.protocol.mission)
-        total = n - 1 if n >= 2 else 0xFFFF  # home excluded; UINT16_MAX = no mission
-        state = v.mission_state if n >= 2 else MissionState.NO_MISSION
+        total = n - v.first if v.has_mission else 0xFFFF  # home excluded; UINT16_MAX: none
+        state = v.mission_state if v.has_mission else MissionState.NO_MISSION
         v.send("mission_current", seq=int(v.current), total=total, mission_state=int(state),
                mission_mode=1 if v.mode == CopterMode.AUTO else 2)
 
@@ -185,7 +176,7 @@ class Telemetry:
                 | Capability.COMMAND_INT | Capability.MAVLINK2 | Capability.MISSION_FENCE
                 | Capability.MISSION_RALLY)
         self.v.send("autopilot_version", capabilities=int(caps),
-                    flight_sw_version=FLIGHT_SW_VERSION, middleware_sw_version=0,
+                    flight_sw_version=self.v.personality.flight_sw_version, middleware_sw_version=0,
                     os_sw_version=0, board_version=0, flight_custom_version=[0] * 8,
                     middleware_custom_version=[0] * 8, os_custom_version=[0] * 8,
                     vendor_id=0, product_id=0, uid=self.v.id)

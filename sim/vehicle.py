@@ -21,6 +21,7 @@ from missions import World, from_geodetic, to_geodetic, to_int
 from . import inbox, limits
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
 from .params import MAX_SPEED, Parameters
+from .personality import PX4, PX4_MIS_TAKEOFF_ALT, ArduPilot, ModeRequest
 from .physics import EPS, heading_deg, move_toward
 from .protocol import (
     RELATIVE_FRAMES,
@@ -63,7 +64,8 @@ class Vehicle:
     """State and behaviour of vehicle `vid` (1-based = system id) of `world` (3D)."""
 
     def __init__(self, *, vid: int, world: World, send: Callable[..., None],
-                 event: Callable[[Vehicle, str], None], rate: float):
+                 event: Callable[[Vehicle, str], None], rate: float,
+                 personality: ArduPilot | PX4 | None = None):
         self.id = vid
         self.world = world
         self.send = send
@@ -88,7 +90,10 @@ class Vehicle:
         self.mission_state = MissionState.NO_MISSION
         self.last_seq: int | None = None  # MISSION_START's last item
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
-        self.protocol = MissionProtocol(send=send, home_item=self.home_item,
+        self.personality = personality or ArduPilot()
+        self.first = self.personality.first_item  # seq of the first flown item (0 or 1)
+        self.protocol = MissionProtocol(send=send,
+                                        home_item=self.home_item if self.first else None,
                                         on_replaced=self._mission_replaced,
                                         check_position=self._check_item)
         self.telemetry = Telemetry(self, rate=rate)
@@ -107,6 +112,11 @@ class Vehicle:
     @property
     def home_alt(self) -> float:
         return self.geodetic(self.home)[2]  # [m AMSL]
+
+    @property
+    def has_mission(self) -> bool:
+        """Is there an item to fly (beyond ArduPilot's home item)?"""
+        return len(self.protocol.mission) > self.first
 
     def home_item(self) -> MissionItem:
         lat, lon, alt = self.geodetic(self.home)
@@ -282,11 +292,15 @@ class Vehicle:
         mission = self.protocol.mission
         if self.mode != CopterMode.AUTO or self.mission_state != MissionState.ACTIVE:
             return False
-        if not 1 <= self.current < len(mission):
+        if not self.first <= self.current < len(mission):
             self._complete()
             return False
         item = mission[self.current]
         seq, cmd = self.current, item.command
+        if self.landed_state == LandedState.ON_GROUND and self.personality.auto_takeoff \
+                and cmd in NAV_COMMANDS and cmd not in (Cmd.NAV_TAKEOFF, Cmd.NAV_LAND):
+            self._queue_takeoff(self._item_point(item)[2])  # PX4: climb first, then the item
+            return True
         if cmd == Cmd.DO_CHANGE_SPEED:
             if item.param2 > 0:
                 self.params["CRUISE_SPEED"] = min(float(item.param2), MAX_SPEED)
@@ -294,7 +308,7 @@ class Vehicle:
         elif cmd == Cmd.DO_JUMP:  # param1 target item, param2 repeats (-1: for ever)
             left = self.jumps.get(seq, int(item.param2))
             target = int(item.param1)
-            if left != 0 and 1 <= target < len(mission) and target != seq:
+            if left != 0 and self.first <= target < len(mission) and target != seq:
                 self.jumps[seq] = left - 1 if left > 0 else left
                 self.current = target
                 self.telemetry.mission_current()
@@ -374,6 +388,9 @@ class Vehicle:
             if not self.armed:
                 self.armed = True
                 self.event("armed")
+                if self.personality.auto_takeoff and self.mode == CopterMode.AUTO \
+                        and self.has_mission:
+                    self._start_or_resume(0)  # PX4: armed in AUTO.MISSION flies it
             return Result.ACCEPTED
         if not self.armed:
             return Result.ACCEPTED
@@ -391,13 +408,26 @@ class Vehicle:
         self.event("disarmed")
         log.info("vehicle %d disarmed (%s)", self.id, why)
 
+    def request_mode(self, req: ModeRequest | None) -> Result:
+        """A mode request read by the personality (None: no such mode -> FAILED)."""
+        if req is None:
+            return Result.FAILED
+        if req.takeoff:  # PX4's AUTO.TAKEOFF
+            return self.takeoff(PX4_MIS_TAKEOFF_ALT, Frame.GLOBAL_RELATIVE_ALT)
+        return self.set_mode(req.mode)
+
     def set_mode(self, custom: int) -> Result:
         try:
             mode = CopterMode(custom)
         except ValueError:
             return Result.FAILED
         in_air = self.landed_state != LandedState.ON_GROUND and not self.crashed
-        if mode == CopterMode.AUTO and self.armed and not in_air and not self._starts_with_takeoff():
+        auto_takeoff = self.personality.auto_takeoff
+        if mode == CopterMode.AUTO and auto_takeoff and not self.has_mission:
+            self.statustext("Auto: no mission available", Severity.WARNING)
+            return Result.FAILED
+        if mode == CopterMode.AUTO and self.armed and not in_air and not auto_takeoff \
+                and not self._starts_with_takeoff():
             self.statustext("Auto: Missing Takeoff Cmd", Severity.WARNING)
             return Result.FAILED
         if mode == self.mode:
@@ -407,7 +437,7 @@ class Vehicle:
             self.mission_state = MissionState.PAUSED
         self.mode = mode
         self.event(f"mode {mode.name}")
-        if mode == CopterMode.AUTO and in_air and self.armed:
+        if mode == CopterMode.AUTO and (in_air or auto_takeoff) and self.armed:
             self._start_or_resume(0)
         elif mode == CopterMode.RTL and in_air and self.armed:
             self._queue_rtl()
@@ -421,7 +451,7 @@ class Vehicle:
 
     def _starts_with_takeoff(self) -> bool:
         m = self.protocol.mission
-        return len(m) > 1 and m[1].command == Cmd.NAV_TAKEOFF
+        return len(m) > self.first and m[self.first].command == Cmd.NAV_TAKEOFF
 
     def takeoff(self, alt: float, frame: int) -> Result:
         """GUIDED takeoff to `alt` [m] (AMSL in GLOBAL frames, else above home), checked."""
@@ -449,7 +479,7 @@ class Vehicle:
         return Result.ACCEPTED
 
     def mission_start(self, first: int, last: int) -> Result:
-        if not self.armed or self.crashed or len(self.protocol.mission) < 2:
+        if not self.armed or self.crashed or not self.has_mission:
             return Result.FAILED
         if first >= len(self.protocol.mission):
             return Result.DENIED
@@ -464,17 +494,17 @@ class Vehicle:
 
     def _start_or_resume(self, first: int) -> None:
         self.tasks.clear()
-        restart = first >= 1 or self.current < 1 or self.mission_state in (
+        restart = first >= 1 or self.current < self.first or self.mission_state in (
             MissionState.COMPLETE, MissionState.NO_MISSION, MissionState.NOT_STARTED)
         if restart:
             if first >= 1:
                 self.current = first
             elif self.mission_state == MissionState.NOT_STARTED:
-                self.current = max(self.current, 1)  # from DO_SET_MISSION_CURRENT, if set
+                self.current = max(self.current, self.first)  # DO_SET_MISSION_CURRENT's
             else:
-                self.current = 1
+                self.current = self.first
             self.jumps.clear()
-        if len(self.protocol.mission) < 2:
+        if not self.has_mission:
             self.mission_state = MissionState.NO_MISSION
             return
         self.mission_state = MissionState.ACTIVE
@@ -510,8 +540,9 @@ class Vehicle:
             return
         self.tasks.clear()
         self.jumps.clear()
-        self.current = 0 if n < 2 else min(max(self.current, 0), n - 1)
-        self.mission_state = MissionState.NOT_STARTED if n >= 2 else MissionState.NO_MISSION
+        self.current = 0 if not self.has_mission else min(max(self.current, 0), n - 1)
+        self.mission_state = MissionState.NOT_STARTED if self.has_mission \
+            else MissionState.NO_MISSION
         self.telemetry.mission_current()
 
 

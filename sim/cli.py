@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reorder", type=float, default=0.0, help="reorder probability")
     s.add_argument("--latency", type=float, default=0.0, help="one-way delay [ms]")
     s.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file")
+    s.add_argument("--signing-state", default=None,
+                   help="file keeping signing timestamps across restarts (default: KEY.state.json"
+                        " next to the key file)")
     s.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
                    help="which autopilot the vehicles behave as (HEARTBEAT, modes, missions)")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
@@ -108,9 +111,11 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
     except ValueError as e:
         raise UsageError(str(e)) from None
     key = read_key(args.signing_key) if args.signing_key else None
+    state = args.signing_state or (f"{args.signing_key}.state.json" if key else None)
     return ServeConfig(world=world, vehicles=n, out_addrs=[(args.host, p) for p in ports[:n]],
                        host=args.host, speedup=args.speedup, rate=args.rate, log_path=args.log,
-                       seed=args.seed, faults=faults, signing_key=key, autopilot=args.autopilot)
+                       seed=args.seed, faults=faults, signing_key=key, signing_state=state,
+                       autopilot=args.autopilot)
 
 
 def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:

@@ -86,7 +86,9 @@ class Link:
     """UDP socket + pymavlink encoder/decoder for one vehicle (system id `sysid`, comp 1)."""
 
     def __init__(self, *, sysid: int, host: str, out_addr: tuple[str, int],
-                 tx: FaultyChannel, rx: FaultyChannel, signing_key: bytes | None = None):
+                 tx: FaultyChannel, rx: FaultyChannel, signing_key: bytes | None = None,
+                 signing_timestamp_min: int = 0,
+                 streams: dict[tuple[int, int, int], int] | None = None):
         self.sysid = sysid
         self.out_addr = out_addr
         self.peer: tuple[str, int] | None = None
@@ -106,8 +108,15 @@ class Link:
             s.sign_outgoing = True
             s.link_id = 0
             s.allow_unsigned_callback = None
-            s.timestamp = signing_timestamp()
+            # the larger of the clock and the stored timestamp (sim.signing_state)
+            s.timestamp = max(signing_timestamp(), signing_timestamp_min + 1)
+            s.stream_timestamps.update(streams or {})
         self._now = time.monotonic()
+
+    def signing_snapshot(self) -> tuple[int, dict[tuple[int, int, int], int]]:
+        """(local signing timestamp, last timestamp of each stream) to store."""
+        s = self.mav.signing
+        return s.timestamp, dict(s.stream_timestamps)
 
     @property
     def address(self) -> tuple[str, int]:

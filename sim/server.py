@@ -21,6 +21,7 @@ from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
 from .personality import personality
+from .signing_state import STORE_INTERVAL, SigningState
 from .vehicle import Vehicle
 
 log = logging.getLogger(__name__)
@@ -47,6 +48,7 @@ class ServeConfig:
     seed: int = 0
     faults: FaultConfig = field(default_factory=FaultConfig)
     signing_key: bytes | None = None
+    signing_state: str | None = None  # file of stored signing timestamps (sim.signing_state)
     dt: float = PHYSICS_DT
     autopilot: str = "ardupilot"  # the vehicles' personality (sim.personality)
 
@@ -70,12 +72,16 @@ class Server:
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
         self.selector = selectors.DefaultSelector()
+        self.signing = SigningState(config.signing_state) \
+            if config.signing_key is not None and config.signing_state else None
+        stored = self.signing.timestamp if self.signing else 0
         seeds = np.random.SeedSequence(config.seed).spawn(2 * config.vehicles)
         for i in range(config.vehicles):
             link = Link(sysid=i + 1, host=config.host, out_addr=config.out_addrs[i],
                         tx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i])),
                         rx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i + 1])),
-                        signing_key=config.signing_key)
+                        signing_key=config.signing_key, signing_timestamp_min=stored,
+                        streams=self.signing.streams.get(i + 1) if self.signing else None)
             self.links.append(link)
             v = Vehicle(vid=i + 1, world=world, send=link.send, event=self._on_event,
                         rate=config.rate, personality=personality(config.autopilot))
@@ -83,7 +89,7 @@ class Server:
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)
         self._log_due = 0.0
-        self._flushed = time.monotonic()
+        self._flushed = self._stored = time.monotonic()
         self._last_cmd = 0.0  # [s wall] when the last command was handled
         self._burst_cmds = 0  # commands handled in the current burst wait
         self._errors = 0
@@ -189,6 +195,16 @@ class Server:
         if now - self._flushed > LOG_FLUSH:
             self.flightlog.flush()
             self._flushed = now
+        if self.signing is not None and now - self._stored > STORE_INTERVAL:
+            self._store_signing()
+            self._stored = now
+
+    def _store_signing(self) -> None:
+        try:
+            self.signing.store_now({i + 1: link.signing_snapshot()
+                                    for i, link in enumerate(self.links)})
+        except ValueError as e:  # a full disk must not stop the vehicles
+            log.warning("%s", e)
 
     def _collisions(self) -> None:
         p0 = np.array([v.prev for v in self.vehicles])
@@ -257,6 +273,8 @@ class Server:
             return
         self.closed = True
         self.flightlog.close()
+        if self.signing is not None:
+            self._store_signing()
         for link in self.links:
             self.selector.unregister(link.sock)
             link.close()

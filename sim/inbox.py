@@ -10,7 +10,7 @@ from . import limits
 from .mission import item_from_message
 from .protocol import (
     FORCE_ARM_MAGIC,
-    GLOBAL_FRAMES,
+    POSITION_FRAMES,
     Cmd,
     CopterMode,
     Frame,
@@ -64,7 +64,7 @@ def _command_message(v: Vehicle, msg: Any) -> None:
     p = [msg.param1, msg.param2, msg.param3, msg.param4]
     if msg.get_type() == "COMMAND_INT":
         frame = msg.frame
-        p += [msg.x / 1e7, msg.y / 1e7, msg.z] if frame in GLOBAL_FRAMES else \
+        p += [msg.x / 1e7, msg.y / 1e7, msg.z] if frame in POSITION_FRAMES else \
             [msg.x, msg.y, msg.z]
     else:
         frame = Frame.GLOBAL_RELATIVE_ALT
@@ -144,7 +144,7 @@ def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
 def _guided_item(v: Vehicle, msg: Any) -> None:
     item = item_from_message(msg)
     try:
-        limits.need(not isinstance(item, MissionResult) and item.frame in GLOBAL_FRAMES,
+        limits.need(not isinstance(item, MissionResult) and item.frame in POSITION_FRAMES,
                     "guided item: bad frame or coordinates")
         result = v.goto(v.target(item.lat, item.lon, item.z, item.frame))
     except limits.Refused as e:
@@ -157,7 +157,7 @@ def _guided_item(v: Vehicle, msg: Any) -> None:
 
 
 def _position_target(v: Vehicle, msg: Any) -> None:
-    if msg.type_mask & 0b111 or msg.coordinate_frame not in GLOBAL_FRAMES:
+    if msg.type_mask & 0b111 or msg.coordinate_frame not in POSITION_FRAMES:
         return  # velocity / acceleration targets are not simulated
     try:
         v.goto(v.target(msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt, msg.coordinate_frame))

@@ -22,7 +22,8 @@ from typing import Any
 from missions.mavlink import BadItem, MissionItem
 
 from . import limits
-from .protocol import GLOBAL_FRAMES, Cmd, Frame, MissionResult, MissionType
+from .executor import MISSION_COMMANDS
+from .protocol import POSITION_FRAMES, Cmd, Frame, MissionResult, MissionType
 
 log = logging.getLogger(__name__)
 
@@ -31,13 +32,14 @@ REREQUEST_INTERVAL = 0.5  # [s wall] re-send MISSION_REQUEST_INT after this long
 # awaited item (the only re-request: duplicates and stale items are never answered)
 IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
 
-NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME,
-                Cmd.NAV_RETURN_TO_LAUNCH, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
-MISSION_COMMANDS = NAV_COMMANDS | {Cmd.NAV_DELAY, Cmd.DO_CHANGE_SPEED, Cmd.DO_JUMP}
+# navigation items with a position (checked against home); RTL and NAV_DELAY have none
+NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME, Cmd.NAV_LAND,
+                Cmd.NAV_TAKEOFF, Cmd.NAV_SPLINE_WAYPOINT, Cmd.NAV_LOITER_TURNS}
+POSITIONED_DO = {Cmd.DO_SET_ROI_LOCATION, Cmd.DO_SET_ROI, Cmd.DO_SET_HOME, Cmd.DO_LAND_START}
 FENCE_COMMANDS = {5000, 5001, 5002, 5003, 5004}
 RALLY_COMMANDS = {5100}
-NAV_FRAMES = GLOBAL_FRAMES
-DO_FRAMES = {Frame.MISSION, *GLOBAL_FRAMES}  # DO_/DELAY items ignore position; accept common
+NAV_FRAMES = POSITION_FRAMES
+DO_FRAMES = {Frame.MISSION, *POSITION_FRAMES}  # position-less items: any common frame
 
 
 def item_from_message(msg: Any) -> MissionItem | MissionResult:
@@ -47,6 +49,28 @@ def item_from_message(msg: Any) -> MissionItem | MissionResult:
         return MissionItem.from_message(msg)
     except BadItem as e:
         return e.result
+
+
+_P1, _P2, _P3 = MissionResult.INVALID_PARAM1, MissionResult.INVALID_PARAM2, \
+    MissionResult.INVALID_PARAM3
+_hold = (lambda it: limits.hold_time(it.param1, "param1"), _P1)
+PARAM_CHECKS = {  # per command: (check raising limits.Refused, the result that says so)
+    Cmd.NAV_WAYPOINT: [_hold], Cmd.NAV_SPLINE_WAYPOINT: [_hold], Cmd.NAV_LOITER_TIME: [_hold],
+    Cmd.NAV_DELAY: [_hold], Cmd.CONDITION_DELAY: [_hold],
+    Cmd.NAV_LOITER_TURNS: [(lambda it: limits.whole(it.param1, "turns", 0, 255), _P1),
+                           (lambda it: limits.in_range(it.param3, "radius", -255, 255), _P3)],
+    Cmd.CONDITION_DISTANCE: [(lambda it: limits.in_range(it.param1, "distance", 0,
+                                                         limits.MAX_RANGE), _P1)],
+    Cmd.CONDITION_YAW: [(lambda it: limits.in_range(it.param1, "angle", -360, 360), _P1)],
+    Cmd.DO_CHANGE_SPEED: [(lambda it: it.param2 == -1 or limits.speed(it.param2), _P2)],
+    Cmd.DO_JUMP: [(lambda it: limits.whole(it.param1, "param1", 1, CAPACITY - 1), _P1),
+                  (lambda it: limits.whole(it.param2, "param2", -1, 65535), _P2)],
+    Cmd.DO_SET_HOME: [(lambda it: limits.whole(it.param1, "param1", 0, 1), _P1)],
+    Cmd.DO_SET_SERVO: [(lambda it: limits.whole(it.param1, "servo", 1, 32), _P1),
+                       (lambda it: limits.in_range(it.param2, "PWM", 0, 65535), _P2)],
+    Cmd.DO_SET_RELAY: [(lambda it: limits.whole(it.param1, "relay", 0, 255), _P1),
+                       (lambda it: limits.whole(it.param2, "state", 0, 2), _P2)],
+}
 
 
 def validate(item: MissionItem, mission_type: int, first: int = 1) -> MissionResult:
@@ -66,33 +90,23 @@ def validate(item: MissionItem, mission_type: int, first: int = 1) -> MissionRes
     if item.command in NAV_COMMANDS:
         if item.frame not in NAV_FRAMES:
             return MissionResult.UNSUPPORTED_FRAME
+    elif item.frame not in DO_FRAMES:
+        return MissionResult.UNSUPPORTED_FRAME
+    if item.command == Cmd.DO_SET_HOME and item.param1 == 0 and item.frame not in POSITION_FRAMES:
+        return MissionResult.UNSUPPORTED_FRAME  # a new home needs a global position
+    if item.command in NAV_COMMANDS or (item.command in POSITIONED_DO
+                                        and item.frame in POSITION_FRAMES):
         if not -90e7 <= item.x <= 90e7:
             return MissionResult.INVALID_PARAM5_X
         if not -180e7 <= item.y <= 180e7:
             return MissionResult.INVALID_PARAM6_Y
         if not math.isfinite(item.z):
             return MissionResult.INVALID_PARAM7
-    elif item.frame not in DO_FRAMES:
-        return MissionResult.UNSUPPORTED_FRAME
-    try:
-        if item.command in (Cmd.NAV_DELAY, Cmd.NAV_LOITER_TIME, Cmd.NAV_WAYPOINT):
-            limits.hold_time(item.param1, "param1")
-    except limits.Refused:
-        return MissionResult.INVALID_PARAM1
-    if item.command == Cmd.DO_CHANGE_SPEED and item.param2 != -1:
+    for check, result in PARAM_CHECKS.get(item.command, ()):
         try:
-            limits.speed(item.param2)
+            check(item)
         except limits.Refused:
-            return MissionResult.INVALID_PARAM2
-    if item.command == Cmd.DO_JUMP:
-        try:
-            limits.whole(item.param1, "param1", 1, CAPACITY - 1)
-        except limits.Refused:
-            return MissionResult.INVALID_PARAM1
-        try:
-            limits.whole(item.param2, "param2", -1, 65535)
-        except limits.Refused:
-            return MissionResult.INVALID_PARAM2
+            return result
     return MissionResult.ACCEPTED
 
 
@@ -217,7 +231,8 @@ class MissionProtocol:
         result = item if isinstance(item, MissionResult) else validate(item, mtype, self.first)
         if result == MissionResult.ACCEPTED and self.check_position is not None \
                 and mtype == MissionType.MISSION and item.seq >= self.first \
-                and item.command in NAV_COMMANDS:
+                and (item.command in NAV_COMMANDS or item.command in POSITIONED_DO
+                     and item.frame in POSITION_FRAMES and (item.x or item.y)):
             result = self.check_position(item)
         if result != MissionResult.ACCEPTED:
             log.info("upload from %s rejected at item %d: %s", peer, msg.seq, result.name)
@@ -254,7 +269,7 @@ class MissionProtocol:
         if as_int:
             self.send("mission_item_int", **fields)
         else:
-            k = 1e7 if item.frame in GLOBAL_FRAMES else 1e4
+            k = 1e7 if item.frame in POSITION_FRAMES else 1e4
             fields["x"], fields["y"] = item.x / k, item.y / k
             self.send("mission_item", **fields)
 

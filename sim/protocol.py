@@ -26,6 +26,10 @@ from missions.mavlink import (  # noqa: F401 - re-exported for the simulator's m
     px4_mode_of,
 )
 
+TERRAIN_FRAMES = frozenset({Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT})
+POSITION_FRAMES = GLOBAL_FRAMES | TERRAIN_FRAMES  # lat/lon frames the vehicle flies
+ABOVE_HOME_FRAMES = RELATIVE_FRAMES | TERRAIN_FRAMES  # terrain is flat at home's altitude
+
 
 class LandedState(IntEnum):
     UNDEFINED = 0

@@ -18,13 +18,13 @@ import numpy as np
 
 from missions import World, from_geodetic, to_geodetic, to_int
 
-from . import inbox, limits
+from . import executor, inbox, limits
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
-from .params import MAX_SPEED, Parameters
+from .params import Parameters
 from .personality import PX4, PX4_MIS_TAKEOFF_ALT, ArduPilot, ModeRequest
 from .physics import EPS, heading_deg, move_toward
 from .protocol import (
-    RELATIVE_FRAMES,
+    ABOVE_HOME_FRAMES,
     Cmd,
     CopterMode,
     Frame,
@@ -90,6 +90,9 @@ class Vehicle:
         self.mission_state = MissionState.NO_MISSION
         self.last_seq: int | None = None  # MISSION_START's last item
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
+        self.do_cursor: int | None = None  # next DO/CONDITION item to run (sim.executor)
+        self.condition: tuple[int, float] | None = None  # (seq, sim start time) pending
+        self.nav_target: np.ndarray | None = None  # the navigation item's position
         self.personality = personality or ArduPilot()
         self.first = self.personality.first_item  # seq of the first flown item (0 or 1)
         self.protocol = MissionProtocol(send=send,
@@ -125,7 +128,7 @@ class Vehicle:
 
     def point(self, lat: float, lon: float, alt: float, frame: int) -> np.ndarray:
         """A global position (alt AMSL or relative to home per frame) in map coordinates."""
-        if frame in RELATIVE_FRAMES:
+        if frame in ABOVE_HOME_FRAMES:  # terrain frames: flat terrain at home's altitude
             alt += self.home_alt
         return from_geodetic(self.world.geo, lat, lon, alt)
 
@@ -134,7 +137,7 @@ class Vehicle:
         MAX_RANGE of home, altitude [m] in the band around home; else limits.Refused."""
         lat, lon = limits.lat_lon(lat, lon)
         alt = limits.finite(alt, "altitude")
-        rel = alt if frame in RELATIVE_FRAMES else alt - self.home_alt
+        rel = alt if frame in ABOVE_HOME_FRAMES else alt - self.home_alt
         limits.need(-limits.ALT_BELOW_HOME <= rel <= limits.ALT_ABOVE_HOME,
                     f"altitude {rel:.4g} m from home out of -{limits.ALT_BELOW_HOME:g}.."
                     f"{limits.ALT_ABOVE_HOME:g} m")
@@ -146,12 +149,15 @@ class Vehicle:
 
     def _check_item(self, item: MissionItem) -> MissionResult:
         """A navigation item's position against home (as target()); lat = lon = 0 is here."""
+        frame, z = item.frame, item.z
+        if item.command not in executor.NAV:  # ROI, home, land start: the position only
+            frame, z = Frame.GLOBAL_RELATIVE_ALT, 0.0
         try:
             if item.x == 0 and item.y == 0:
                 lat, lon, _ = self.geodetic(self.home)
-                self.target(lat, lon, item.z, item.frame)
+                self.target(lat, lon, z, frame)
             else:
-                self.target(item.lat, item.lon, item.z, item.frame)
+                self.target(item.lat, item.lon, z, frame)
         except limits.Refused as e:
             self.refused(f"mission item {item.seq}: {e.text}")
             return MissionResult.INVALID_PARAM7 if "altitude" in e.text else \
@@ -159,7 +165,7 @@ class Vehicle:
                 MissionResult.INVALID_PARAM5_X
         return MissionResult.ACCEPTED
 
-    def _item_point(self, item: MissionItem) -> np.ndarray:
+    def item_point(self, item: MissionItem) -> np.ndarray:
         """An item's position; lat = lon = 0 means here (ArduPilot), alt 0 in a relative
         frame on a takeoff/land keeps the current altitude's reference as given."""
         p = self.point(item.lat, item.lon, item.z, item.frame)
@@ -209,6 +215,10 @@ class Vehicle:
         self.prev = self.pos.copy()
         if self.armed and not self.crashed:
             self._fly(dt)
+            self.substep = dt
+            if self.condition is not None and self.mode == CopterMode.AUTO \
+                    and self.mission_state == MissionState.ACTIVE:
+                executor.run_do(self)  # a CONDITION may be met now
             self.substep = 0.0
         self.time += dt
         self.settle(dt)
@@ -271,13 +281,12 @@ class Vehicle:
             self._complete()
 
     def _advance(self) -> None:
-        last = len(self.protocol.mission) - 1
-        if self.last_seq is not None:
-            last = min(last, self.last_seq)
-        if self.current >= last or not self.armed:
+        """The current navigation item is done: on to the next (sim.executor), or complete."""
+        nav = executor.find_nav(self, self.current + 1) if self.armed else None
+        if nav is None:
             self._complete()
             return
-        self.current += 1
+        self.current = nav
         self.telemetry.mission_current()
 
     def _complete(self) -> None:
@@ -289,58 +298,26 @@ class Vehicle:
 
     def _refill(self) -> bool:
         """Queue the tasks of the current mission item (AUTO only); False if nothing to do."""
-        mission = self.protocol.mission
         if self.mode != CopterMode.AUTO or self.mission_state != MissionState.ACTIVE:
             return False
-        if not self.first <= self.current < len(mission):
+        if not executor.start(self):
             self._complete()
             return False
-        item = mission[self.current]
-        seq, cmd = self.current, item.command
-        if self.landed_state == LandedState.ON_GROUND and self.personality.auto_takeoff \
-                and cmd in NAV_COMMANDS and cmd not in (Cmd.NAV_TAKEOFF, Cmd.NAV_LAND):
-            self._queue_takeoff(self._item_point(item)[2])  # PX4: climb first, then the item
-            return True
-        if cmd == Cmd.DO_CHANGE_SPEED:
-            if item.param2 > 0:
-                self.params["CRUISE_SPEED"] = min(float(item.param2), MAX_SPEED)
-            self._advance()
-        elif cmd == Cmd.DO_JUMP:  # param1 target item, param2 repeats (-1: for ever)
-            left = self.jumps.get(seq, int(item.param2))
-            target = int(item.param1)
-            if left != 0 and self.first <= target < len(mission) and target != seq:
-                self.jumps[seq] = left - 1 if left > 0 else left
-                self.current = target
-                self.telemetry.mission_current()
-            else:
-                self._advance()
-        elif cmd == Cmd.NAV_TAKEOFF:
-            self._queue_takeoff(self._item_point(item)[2], reach_seq=seq, advance=True)
-        elif cmd == Cmd.NAV_WAYPOINT:
-            hold = max(item.param1, 0.0)
-            self.tasks.append(Task(kind=TaskKind.GOTO, target=self._item_point(item),
-                                   reach_seq=seq, advance=hold <= 0))
-            if hold > 0:
-                self.tasks.append(Task(kind=TaskKind.HOLD, duration=hold, advance=True))
-        elif cmd in (Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME):
-            self.tasks.append(Task(kind=TaskKind.GOTO, target=self._item_point(item),
-                                   reach_seq=seq))
-            forever = cmd == Cmd.NAV_LOITER_UNLIM
-            self.tasks.append(Task(kind=TaskKind.HOLD, advance=not forever,
-                                   duration=math.inf if forever else max(item.param1, 0.0)))
-        elif cmd == Cmd.NAV_DELAY:
-            self.tasks.append(Task(kind=TaskKind.HOLD, duration=max(item.param1, 0.0),
-                                   reach_seq=seq, advance=True))
-        elif cmd == Cmd.NAV_LAND:
-            xy = self._item_point(item)[:2] if (item.x or item.y) else self.pos[:2]
-            self._queue_land(xy, reach_seq=seq)
-        elif cmd == Cmd.NAV_RETURN_TO_LAUNCH:
-            self._queue_rtl(reach_seq=seq)
-        else:
-            self._advance()  # unreachable: uploads reject other commands
         return True
 
-    def _queue_takeoff(self, z: float, **kw) -> None:
+    def queue_goto(self, target: np.ndarray, reach_seq: int | None = None,
+                   advance: bool = False) -> None:
+        """Fly straight to `target` [map units]."""
+        self.tasks.append(Task(kind=TaskKind.GOTO, target=np.asarray(target, float),
+                               reach_seq=reach_seq, advance=advance))
+
+    def queue_hold(self, duration: float, reach_seq: int | None = None,
+                   advance: bool = False) -> None:
+        """Stay where we are for `duration` [s] (inf: for ever)."""
+        self.tasks.append(Task(kind=TaskKind.HOLD, duration=duration, reach_seq=reach_seq,
+                               advance=advance))
+
+    def queue_takeoff(self, z: float, **kw) -> None:
         if z <= self.pos[2] + EPS:  # at or below the current altitude: done at once
             self.landed_state = LandedState.IN_AIR
             self.event("takeoff")
@@ -350,14 +327,14 @@ class Vehicle:
         self.landed_state = LandedState.TAKEOFF
         self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.pos[:2], z]), **kw))
 
-    def _queue_land(self, xy, reach_seq: int | None = None) -> None:
+    def queue_land(self, xy, reach_seq: int | None = None) -> None:
         if np.hypot(*(np.asarray(xy) - self.pos[:2])) > EPS:
             self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*xy, self.pos[2]])))
         ground = self.ground_below(xy)
         self.tasks.append(Task(kind=TaskKind.DESCEND, target=np.array([*xy, ground]),
                                reach_seq=reach_seq, landed=True))
 
-    def _queue_rtl(self, reach_seq: int | None = None) -> None:
+    def queue_rtl(self, reach_seq: int | None = None) -> None:
         self.tasks.append(Task(kind=TaskKind.GOTO, target=self.home.copy(), reach_seq=reach_seq,
                                landed=True))
 
@@ -440,10 +417,10 @@ class Vehicle:
         if mode == CopterMode.AUTO and (in_air or auto_takeoff) and self.armed:
             self._start_or_resume(0)
         elif mode == CopterMode.RTL and in_air and self.armed:
-            self._queue_rtl()
+            self.queue_rtl()
         elif mode == CopterMode.LAND and self.armed:
             if in_air:
-                self._queue_land(self.pos[:2].copy())
+                self.queue_land(self.pos[:2].copy())
             else:
                 self._disarm("LAND on the ground")
         self.telemetry.heartbeat()
@@ -466,7 +443,7 @@ class Vehicle:
             self.mode = CopterMode.GUIDED
             self.event("mode GUIDED")
         self.tasks.clear()
-        self._queue_takeoff(z)
+        self.queue_takeoff(z)
         return Result.ACCEPTED
 
     def goto(self, point: np.ndarray) -> Result:

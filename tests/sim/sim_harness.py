@@ -150,6 +150,8 @@ def reached_until_complete(conn, timeout=10.0) -> list[int]:
         m = wait_msg(conn, ["MISSION_ITEM_REACHED", "STATUSTEXT"], timeout)
         assert m is not None, f"no item reached nor mission complete within {timeout} s"
         if m.get_type() == "STATUSTEXT":
+            if m.severity == mavlink.MAV_SEVERITY_DEBUG:
+                continue  # the vehicle logging a DO item
             assert m.text == "Mission complete"
             return seen
         seen.append(m.seq)

@@ -258,5 +258,5 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     assert t0 < stamps[0] / 1000 < t1  # the attack began while the vehicle flew
     assert t1 - t0 == pytest.approx(40.0, abs=2e-3), "the attack disturbed the flight"
     assert [r["event"] for r in events(recs, 1)] == [  # the attack caused no event at all
-        "mission_replaced 4", "armed", "mode AUTO", "mission_start", "takeoff", "item_reached 1",
-        "item_reached 3", "mission_complete"]
+        "mission_replaced 4", "armed", "mode AUTO", "mission_start", "do 2 DO_CHANGE_SPEED 0 2 0 0",
+        "takeoff", "item_reached 1", "item_reached 3", "mission_complete"]

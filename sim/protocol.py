@@ -71,7 +71,6 @@ class Capability(IntFlag):
     MISSION_RALLY = 32768
 
 
-PARAM_TYPE_REAL32 = 9
 FORCE_ARM_MAGIC = 21196  # ARM_DISARM param2 that forces (dis)arming
 
 # message ids the vehicle can emit on request (REQUEST_MESSAGE / SET_MESSAGE_INTERVAL)

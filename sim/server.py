@@ -84,7 +84,8 @@ class Server:
                         streams=self.signing.streams.get(i + 1) if self.signing else None)
             self.links.append(link)
             v = Vehicle(vid=i + 1, world=world, send=link.send, event=self._on_event,
-                        rate=config.rate, personality=personality(config.autopilot))
+                        rate=config.rate, personality=personality(config.autopilot),
+                        speedup=config.speedup)
             v.telemetry.link = link.stats
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)

@@ -65,7 +65,7 @@ class Vehicle:
 
     def __init__(self, *, vid: int, world: World, send: Callable[..., None],
                  event: Callable[[Vehicle, str], None], rate: float,
-                 personality: ArduPilot | PX4 | None = None):
+                 personality: ArduPilot | PX4 | None = None, speedup: float = 1.0):
         self.id = vid
         self.world = world
         self.send = send
@@ -84,7 +84,8 @@ class Vehicle:
         self.heading = 0.0  # [deg]
         self.time = 0.0  # [s sim] at the start of the current step
         self.substep = 0.0  # [s] into the step being flown (for event times)
-        self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send)
+        self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send,
+                                 speedup=speedup)
         self.tasks: deque[Task] = deque()
         self.current = 0  # mission item being executed (MISSION_CURRENT.seq)
         self.mission_state = MissionState.NO_MISSION
@@ -335,8 +336,15 @@ class Vehicle:
                                reach_seq=reach_seq, landed=True))
 
     def queue_rtl(self, reach_seq: int | None = None) -> None:
-        self.tasks.append(Task(kind=TaskKind.GOTO, target=self.home.copy(), reach_seq=reach_seq,
-                               landed=True))
+        """ArduCopter's RTL: climb straight up to RTL_ALT above home (or stay higher), fly
+        home at that height, descend onto the home pad at LAND_SPEED, land and disarm."""
+        z = max(float(self.pos[2]),
+                float(self.home[2]) + self.params["RTL_ALT"] / 100.0 / self.scale)
+        if z > self.pos[2] + EPS:
+            self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.pos[:2], z])))
+        self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.home[:2], z])))
+        self.tasks.append(Task(kind=TaskKind.DESCEND, target=self.home.copy(),
+                               reach_seq=reach_seq, landed=True))
 
     # --- crashes -----------------------------------------------------------------------
     def crash(self, where: np.ndarray, text: str, event: str) -> None:

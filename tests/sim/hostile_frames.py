@@ -24,7 +24,7 @@ INT_LIMITS = {"int8_t": (-128, 127), "int16_t": (-32768, 32767),
               "uint8_t": (255,), "uint16_t": (65535,), "uint32_t": (2**32 - 1,),
               "uint64_t": (2**64 - 1,), "uint8_t_mavlink_version": (255,)}
 COMMANDS = [400, 176, 22, 300, 224, 178, 179, 192, 512, 511, 520, 410, 31000]
-PARAM_NAMES = [b"CRUISE_SPEED", b"WPNAV_SPEED", b"LAND_SPEED", b"WP_RADIUS", b"RTL_ALT",
+PARAM_NAMES = [b"CRUISE_SPEED", b"WPNAV_SPEED", b"LAND_SPEED", b"WPNAV_RADIUS", b"RTL_ALT",
                b"SYSID_THISMAV", b"SIM_SPEEDUP", b"NO_SUCH_PARAM"]
 # message types the vehicle handles (sim.inbox), each sent with hostile numbers
 HANDLED = ["COMMAND_LONG", "COMMAND_INT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_COUNT",

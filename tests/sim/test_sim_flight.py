@@ -155,6 +155,19 @@ def test_rtl_and_guided_takeoff(sim_factory, arena):
     recs = read_log(sim)
     last = recs[-1]
     assert last["xyz"] == pytest.approx([1, 5, 2], abs=1e-3) and not last["armed"]
+    # ArduCopter's RTL: straight up to RTL_ALT (1500 cm = 1.5 units) above home, across at
+    # that height, then down onto the pad at LAND_SPEED (15 m at 0.5 m/s = 30 s)
+    t_rtl = events(recs, 1, "item_reached 3")[0]["t"]
+    path = [r for r in recs if r["id"] == 1 and r["t"] > t_rtl and "event" not in r]
+    assert max(r["xyz"][2] for r in path) == pytest.approx(3.5, abs=1e-6)
+    for r in path:
+        x, y, z = r["xyz"]
+        on_climb = (x, y) == pytest.approx((3, 7), abs=1e-3)
+        on_descent = (x, y) == pytest.approx((1, 5), abs=1e-6)
+        assert on_climb or on_descent or z == pytest.approx(3.5, abs=1e-6), r
+    landed = events(recs, 1, "landed")[0]["t"]
+    at_top = max(r["t"] for r in path if r["xyz"][2] == pytest.approx(3.5, abs=1e-6))
+    assert landed - at_top == pytest.approx(30.0, abs=0.11)
 
 
 def test_synchronised_start_and_vehicle_collision(sim_factory, arena):

@@ -74,14 +74,33 @@ def test_params(sim_factory):
     conn.mav.param_request_list_send(1, 1)
     names = set()
     deadline = time.monotonic() + 3
-    while time.monotonic() < deadline and len(names) < 6:
+    types = {}
+    count = None
+    while time.monotonic() < deadline and (count is None or len(types) < count):
         m = wait_msg(conn, "PARAM_VALUE", 0.5)
         if m:
+            types[m.param_id], count = m.param_type, m.param_count
             names.add(m.param_id)
-    assert {"CRUISE_SPEED", "SYSID_THISMAV", "WP_RADIUS"} <= names
+    t = mavlink  # ArduCopter's names and types
+    assert {"SYSID_THISMAV": t.MAV_PARAM_TYPE_INT8, "WPNAV_SPEED": t.MAV_PARAM_TYPE_REAL32,
+            "RTL_ALT": t.MAV_PARAM_TYPE_INT32, "ARMING_CHECK": t.MAV_PARAM_TYPE_INT32,
+            "FENCE_ENABLE": t.MAV_PARAM_TYPE_INT8, "FENCE_ACTION": t.MAV_PARAM_TYPE_INT8,
+            "LAND_SPEED": t.MAV_PARAM_TYPE_INT16, "SIM_SPEEDUP": t.MAV_PARAM_TYPE_REAL32}.items() \
+        <= types.items()
+    # PARAM_SET keeps the parameter's type whatever the request says; fractions of an
+    # integer parameter are refused (the unchanged value comes back)
+    conn.mav.param_set_send(1, 1, b"RTL_ALT", 2500, mavlink.MAV_PARAM_TYPE_REAL32)
+    m = wait_msg(conn, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "RTL_ALT")
+    assert (m.param_value, m.param_type) == (2500, mavlink.MAV_PARAM_TYPE_INT32)
+    conn.mav.param_set_send(1, 1, b"RTL_ALT", 2500.5, mavlink.MAV_PARAM_TYPE_INT32)
+    m = wait_msg(conn, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "RTL_ALT")
+    assert m.param_value == 2500
     conn.mav.param_set_send(1, 1, b"CRUISE_SPEED", 7.5, mavlink.MAV_PARAM_TYPE_REAL32)
     m = wait_msg(conn, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "CRUISE_SPEED")
     assert m.param_value == 7.5
+    conn.mav.param_request_read_send(1, 1, b"WPNAV_SPEED", -1)
+    assert wait_msg(conn, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "WPNAV_SPEED") \
+        .param_value == 750.0  # the same speed in ArduCopter's cm/s
     conn.mav.param_set_send(1, 1, b"SYSID_THISMAV", 9, mavlink.MAV_PARAM_TYPE_REAL32)
     m = wait_msg(conn, "PARAM_VALUE", 3, cond=lambda m: m.param_id == "SYSID_THISMAV")
     assert m.param_value == 1  # read-only: the answer is the unchanged value

@@ -22,7 +22,11 @@ from .protocol import (
 if TYPE_CHECKING:
     from .vehicle import Vehicle
 
-REQUESTS = (Cmd.REQUEST_MESSAGE, Cmd.REQUEST_AUTOPILOT_CAPABILITIES, Cmd.GET_HOME_POSITION)
+REQUESTS = (Cmd.REQUEST_MESSAGE, Cmd.REQUEST_AUTOPILOT_CAPABILITIES, Cmd.GET_HOME_POSITION,
+            Cmd.GET_MESSAGE_INTERVAL)
+FTP_NAK, FTP_ACK = 129, 128  # MAVFTP response opcodes
+FTP_ERR_FILE_NOT_FOUND = 10
+FTP_SESSION_OPS = {1, 2}  # TerminateSession, ResetSessions: ACKed (nothing to close)
 MAV_CMD_SET_MODE_MSG = 11  # COMMAND_ACK.command ArduPilot uses to answer a SET_MODE message
 
 
@@ -58,6 +62,30 @@ def handle(v: Vehicle, msg: Any, now: float) -> None:
         v.send("command_ack", command=MAV_CMD_SET_MODE_MSG, result=int(ok))
     elif kind.startswith("PARAM_"):
         v.params.handle(msg)
+    elif kind == "REQUEST_DATA_STREAM":
+        v.telemetry.data_stream(int(msg.req_stream_id), int(msg.req_message_rate),
+                                bool(msg.start_stop) and msg.req_message_rate > 0)
+    elif kind == "FILE_TRANSFER_PROTOCOL":
+        _ftp(v, msg)
+
+
+def _ftp(v: Vehicle, msg: Any) -> None:
+    """MAVFTP: no file system here. Every request gets a NAK (FileNotFound) at once, so
+    clients such as MAVProxy fall back to PARAM_REQUEST_LIST without waiting for a timeout."""
+    if getattr(msg, "target_network", 0) != 0:
+        return
+    data = bytes(msg.payload)
+    seq, session, opcode = int.from_bytes(data[0:2], "little"), data[2], data[3]
+    reply = bytearray(251)
+    reply[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+    reply[2] = session
+    reply[5] = opcode  # req_opcode
+    if opcode in FTP_SESSION_OPS:
+        reply[3] = FTP_ACK
+    else:
+        reply[3], reply[4], reply[12] = FTP_NAK, 1, FTP_ERR_FILE_NOT_FOUND
+    v.send("file_transfer_protocol", target_network=0, target_system=msg.get_srcSystem(),
+           target_component=msg.get_srcComponent(), payload=list(reply))
 
 
 def _command_message(v: Vehicle, msg: Any) -> None:
@@ -135,7 +163,7 @@ def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
         return v.set_mode(CopterMode.RTL)
     if cmd == Cmd.NAV_LAND:
         return v.set_mode(CopterMode.LAND)
-    if cmd in (Cmd.REQUEST_MESSAGE, Cmd.SET_MESSAGE_INTERVAL,
+    if cmd in (Cmd.REQUEST_MESSAGE, Cmd.SET_MESSAGE_INTERVAL, Cmd.GET_MESSAGE_INTERVAL,
                Cmd.REQUEST_AUTOPILOT_CAPABILITIES, Cmd.GET_HOME_POSITION):
         return v.telemetry.check_request(cmd, p)
     return Result.UNSUPPORTED

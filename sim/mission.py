@@ -119,10 +119,12 @@ class _Upload:
     last_rx: float
     last_request: float
     started: float  # [s wall] when its MISSION_COUNT came
+    start: int = 0  # MISSION_WRITE_PARTIAL_LIST: the items replace seq start..count-1
+    partial: bool = False
 
     @property
     def expected(self) -> int:
-        return len(self.items)
+        return self.start + len(self.items)
 
 
 class MissionProtocol:
@@ -161,6 +163,8 @@ class MissionProtocol:
             return
         if kind == "MISSION_COUNT":
             self._on_count(peer, msg.count, mtype, now)
+        elif kind == "MISSION_WRITE_PARTIAL_LIST":
+            self._on_partial(peer, msg.start_index, msg.end_index, mtype, now)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._on_item(peer, msg, mtype, now)
         elif kind == "MISSION_REQUEST_LIST":
@@ -210,6 +214,23 @@ class MissionProtocol:
         self._done = None
         self._request(self.upload, now)
 
+    def _on_partial(self, peer, start: int, end: int, mtype: int, now: float) -> None:
+        """MISSION_WRITE_PARTIAL_LIST: replace items start..end (end -1: to the last) of the
+        stored list; ERROR for a range outside it (ArduPilot)."""
+        n = len(self.lists[mtype])
+        end = n - 1 if end == -1 else end
+        if self.upload is not None and self.upload.peer != peer:
+            self._ack(peer, MissionResult.DENIED, mtype)
+            return
+        if not 0 <= start <= end < n:
+            self._ack(peer, MissionResult.ERROR, mtype)
+            return
+        self.upload = _Upload(peer=peer, mission_type=mtype, items=[], count=end + 1,
+                              last_rx=now, last_request=now, started=now, start=start,
+                              partial=True)
+        self._done = None
+        self._request(self.upload, now)
+
     def _on_item(self, peer, msg, mtype: int, now: float) -> None:
         up = self.upload
         if up is None:
@@ -244,7 +265,12 @@ class MissionProtocol:
             self._request(up, now)
             return
         self.upload = None
-        self.lists[mtype] = up.items
+        if up.partial:
+            merged = list(self.lists[mtype])
+            merged[up.start:up.count] = up.items
+            self.lists[mtype] = merged
+        else:
+            self.lists[mtype] = up.items
         self._done = (peer, mtype, up.count - 1)
         self._ack(peer, MissionResult.ACCEPTED, mtype)
         self.on_replaced(mtype)

@@ -87,6 +87,7 @@ class Server:
                         rate=config.rate, personality=personality(config.autopilot),
                         speedup=config.speedup)
             v.telemetry.link = link.stats
+            v.dt = self.dt
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)
         self._log_due = 0.0

@@ -6,10 +6,14 @@ with --speedup): at speedup S a 10 Hz stream arrives at 10*S messages per wall s
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from . import limits
 from .protocol import (
+    DATA_STREAMS,
     MSG_IDS,
     Capability,
     Cmd,
@@ -28,6 +32,9 @@ if TYPE_CHECKING:
 SENSORS = (Sensor.GYRO | Sensor.ACCEL | Sensor.MAG | Sensor.PRESSURE | Sensor.GPS
            | Sensor.MOTOR_OUTPUTS | Sensor.AHRS | Sensor.PREARM_CHECK)
 HOME_INTERVAL = 5.0  # [s sim]
+BATTERY_MV = 16800  # [mV] constant: a full 4S LiPo
+ARMED_CURRENT_CA = 1500  # [cA] 15 A while armed
+BATTERY_ENDURANCE = 1200.0  # [s sim armed] from 100 % to 0 %
 NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
@@ -40,7 +47,8 @@ class Telemetry:
             "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
             "MISSION_CURRENT": 1.0, "HOME_POSITION": HOME_INTERVAL,
             "GLOBAL_POSITION_INT": 1.0 / rate, "LOCAL_POSITION_NED": 1.0 / rate,
-            "ATTITUDE": 1.0 / rate,
+            "ATTITUDE": 1.0 / rate, "GPS_RAW_INT": 0.5, "VFR_HUD": 0.5, "BATTERY_STATUS": 1.0,
+            "SYSTEM_TIME": 1.0,
         }
         self.intervals = dict(self.defaults)
         self.due = dict.fromkeys(self.intervals, 0.0)
@@ -65,8 +73,11 @@ class Telemetry:
         bad numbers raise limits.Refused."""
         if cmd in (Cmd.GET_HOME_POSITION, Cmd.REQUEST_AUTOPILOT_CAPABILITIES):
             return Result.ACCEPTED
-        msg_id = limits.whole(p[0], "param1 (message id)", 0, 2**24 - 1)
+        top = 0xFFFF if cmd == Cmd.GET_MESSAGE_INTERVAL else 2**24 - 1  # MESSAGE_INTERVAL: u16
+        msg_id = limits.whole(p[0], "param1 (message id)", 0, top)
         name = NAMES.get(msg_id)
+        if cmd == Cmd.GET_MESSAGE_INTERVAL:
+            return Result.ACCEPTED  # answered with MESSAGE_INTERVAL (0: not available)
         if name is None:
             return Result.UNSUPPORTED
         if cmd == Cmd.SET_MESSAGE_INTERVAL:
@@ -90,8 +101,25 @@ class Telemetry:
             self.home_position()
         elif cmd == Cmd.REQUEST_AUTOPILOT_CAPABILITIES:
             self.autopilot_version()
+        elif cmd == Cmd.GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0])
+            name = NAMES.get(msg_id)
+            interval = self.intervals.get(name) if name else None
+            us = 0 if interval is None else -1 if interval == 0 else round(interval * 1e6)
+            self.v.send("message_interval", message_id=msg_id, interval_us=us)
         else:
             getattr(self, NAMES[int(p[0])].lower())()
+
+    def data_stream(self, stream: int, rate: int, on: bool) -> None:
+        """REQUEST_DATA_STREAM: the group's messages at `rate` [Hz sim], or off (ArduPilot's
+        groups; rates above the physics rate are capped at it; no answer is sent)."""
+        streams = DATA_STREAMS if stream == 0 else {stream: DATA_STREAMS.get(stream, ())}
+        hz = min(rate, 1.0 / self.v.dt) if on else 0
+        for names in streams.values():
+            for name in names:
+                self.intervals[name] = 1.0 / hz if hz > 0 else 0.0
+                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
+        self._next = self.v.time
 
     # --- messages ----------------------------------------------------------------------
     @property
@@ -118,8 +146,9 @@ class Telemetry:
         v.send("sys_status", onboard_control_sensors_present=int(SENSORS | Sensor.GEOFENCE),
                onboard_control_sensors_enabled=int(SENSORS),
                onboard_control_sensors_health=int(health | Sensor.GEOFENCE),
-               load=min(int(self.load), 1000), voltage_battery=0xFFFF, current_battery=-1,
-               battery_remaining=-1, drop_rate_comm=0,
+               load=min(int(self.load), 1000), voltage_battery=BATTERY_MV,
+               current_battery=self._current_ca, battery_remaining=self._remaining,
+               drop_rate_comm=0,
                errors_comm=_u16(st.bad_data if st else 0),
                errors_count1=_u16(st.unsigned_rejected if st else 0),
                errors_count2=_u16(st.bad_signature if st else 0),
@@ -170,6 +199,44 @@ class Telemetry:
         state = v.mission_state if v.has_mission else MissionState.NO_MISSION
         v.send("mission_current", seq=int(v.current), total=total, mission_state=int(state),
                mission_mode=1 if v.mode == CopterMode.AUTO else 2)
+
+    # battery model: constant 16.8 V (a full 4S LiPo), 15 A while armed, the charge falling
+    # linearly with armed time to 0 % after BATTERY_ENDURANCE (nothing happens at 0 %)
+    @property
+    def _remaining(self) -> int:
+        return max(0, round(100 * (1 - self.v.armed_time / BATTERY_ENDURANCE)))
+
+    @property
+    def _current_ca(self) -> int:
+        return ARMED_CURRENT_CA if self.v.armed else 0
+
+    def battery_status(self) -> None:
+        v = self.v
+        used_mah = round(ARMED_CURRENT_CA * 10 * v.armed_time / 3600)  # [mAh]
+        v.send("battery_status", id=0, battery_function=0, type=1, temperature=32767,
+               voltages=[BATTERY_MV // 4] * 4 + [0xFFFF] * 6, current_battery=self._current_ca,
+               current_consumed=used_mah, energy_consumed=-1,
+               battery_remaining=self._remaining)
+
+    def gps_raw_int(self) -> None:
+        v = self.v
+        lat, lon, alt = v.geodetic()
+        ilat, ilon = _ints(lat, lon)
+        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        v.send("gps_raw_int", time_usec=int(v.time * 1e6), fix_type=3, lat=ilat, lon=ilon,
+               alt=_i32(alt * 1000), eph=100, epv=100, vel=min(round(ground * 100), 65534),
+               cog=round(v.heading * 100) % 36000, satellites_visible=10)
+
+    def vfr_hud(self) -> None:
+        v = self.v
+        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        flying = v.armed and v.landed_state != LandedState.ON_GROUND
+        v.send("vfr_hud", airspeed=ground, groundspeed=ground, heading=round(v.heading) % 360,
+               throttle=50 if flying else 0, alt=float(v.geodetic()[2]),
+               climb=float(v.vel[2] * v.scale))
+
+    def system_time(self) -> None:
+        self.v.send("system_time", time_unix_usec=int(time.time() * 1e6), time_boot_ms=self._ms)
 
     def autopilot_version(self) -> None:
         caps = (Capability.MISSION_FLOAT | Capability.PARAM_FLOAT | Capability.MISSION_INT

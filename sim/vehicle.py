@@ -83,6 +83,8 @@ class Vehicle:
         self.landed_state = LandedState.ON_GROUND
         self.heading = 0.0  # [deg]
         self.time = 0.0  # [s sim] at the start of the current step
+        self.dt = 0.02  # [s sim] physics step (set by the server)
+        self.armed_time = 0.0  # [s sim] spent armed (the battery model)
         self.substep = 0.0  # [s] into the step being flown (for event times)
         self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send,
                                  speedup=speedup)
@@ -214,6 +216,8 @@ class Vehicle:
     def step(self, dt: float) -> None:
         """Advance `dt` sim seconds: execute tasks (mission, RTL, land, takeoff)."""
         self.prev = self.pos.copy()
+        if self.armed:
+            self.armed_time += dt
         if self.armed and not self.crashed:
             self._fly(dt)
             self.substep = dt

@@ -23,7 +23,7 @@ INT_LIMITS = {"int8_t": (-128, 127), "int16_t": (-32768, 32767),
               "int32_t": (-2**31, 2**31 - 1), "int64_t": (-2**63, 2**63 - 1),
               "uint8_t": (255,), "uint16_t": (65535,), "uint32_t": (2**32 - 1,),
               "uint64_t": (2**64 - 1,), "uint8_t_mavlink_version": (255,)}
-COMMANDS = [400, 176, 22, 300, 224, 178, 179, 192, 512, 511, 520, 410, 31000]
+COMMANDS = [400, 176, 22, 300, 224, 178, 179, 192, 512, 511, 510, 520, 410, 31000]
 PARAM_NAMES = [b"CRUISE_SPEED", b"WPNAV_SPEED", b"LAND_SPEED", b"WPNAV_RADIUS", b"RTL_ALT",
                b"SYSID_THISMAV", b"SIM_SPEEDUP", b"NO_SUCH_PARAM"]
 # message types the vehicle handles (sim.inbox), each sent with hostile numbers
@@ -33,7 +33,7 @@ HANDLED = ["COMMAND_LONG", "COMMAND_INT", "MISSION_ITEM_INT", "MISSION_ITEM", "M
            "SET_POSITION_TARGET_GLOBAL_INT", "SET_MODE", "PARAM_SET", "PARAM_REQUEST_READ",
            "PARAM_REQUEST_LIST", "REQUEST_DATA_STREAM", "FILE_TRANSFER_PROTOCOL", "SYSTEM_TIME",
            "HEARTBEAT"]
-FIXED = {"target_component": 1, "confirmation": 0}
+FIXED = {"target_component": 1, "confirmation": 0, "target_network": 0}
 
 
 def _value(ftype: str, n: int, name: str, rng: np.random.Generator):

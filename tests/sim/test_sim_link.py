@@ -130,3 +130,55 @@ def test_default_port_scheme_base_plus_step(sim_factory):
     for i, conn in enumerate(conns):
         hb = hello(conn, sysid=i + 1)
         assert hb.get_srcSystem() == i + 1
+
+
+def test_arducopter_heartbeat_telemetry_and_services(sim_factory):
+    """What ArduCopter sends and answers beyond the basics: base_mode 81/217 and STANDBY on
+    the ground, GPS_RAW_INT, BATTERY_STATUS, VFR_HUD, SYSTEM_TIME, GET_MESSAGE_INTERVAL,
+    REQUEST_DATA_STREAM, a MAVFTP NAK, MISSION_WRITE_PARTIAL_LIST."""
+    from sim_harness import command, download, item, upload
+
+    sim = sim_factory("--speedup", "20", vehicles=1)
+    conn = sim.conns[0]
+    hb = hello(conn)
+    assert (hb.base_mode, hb.system_status) == (81, mavlink.MAV_STATE_STANDBY)
+    assert command(conn, 176, 1, 4) == mavlink.MAV_RESULT_ACCEPTED  # GUIDED
+    assert command(conn, 400, 1) == mavlink.MAV_RESULT_ACCEPTED
+    hb = wait_msg(conn, "HEARTBEAT", 3, cond=lambda m: m.base_mode == 217)
+    assert hb.system_status == mavlink.MAV_STATE_STANDBY  # armed, still on the ground
+    assert command(conn, 22, 0, 0, 0, 0, 0, 0, 5) == mavlink.MAV_RESULT_ACCEPTED
+    assert wait_msg(conn, "HEARTBEAT", 5, cond=lambda m: m.system_status == 4)  # ACTIVE
+    gps = wait_msg(conn, "GPS_RAW_INT", 3)
+    assert (gps.fix_type, gps.satellites_visible) == (3, 10)
+    bat = wait_msg(conn, "BATTERY_STATUS", 3)
+    assert bat.voltages[:4] == [4200] * 4 and 0 < bat.battery_remaining <= 100
+    assert wait_msg(conn, "SYS_STATUS", 3).voltage_battery == 16800
+    hud = wait_msg(conn, "VFR_HUD", 3)
+    assert hud.throttle == 50 and hud.alt > 0
+    assert wait_msg(conn, "SYSTEM_TIME", 3).time_unix_usec > 1_600_000_000 * 10**6
+    # message intervals: read back, and changed by REQUEST_DATA_STREAM(POSITION, 2 Hz)
+    conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 33, 0, 0, 0, 0,
+                               0, 0)
+    assert wait_msg(conn, "MESSAGE_INTERVAL", 3).interval_us == 100_000
+    conn.mav.request_data_stream_send(1, 1, mavlink.MAV_DATA_STREAM_POSITION, 2, 1)
+    conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 33, 0, 0, 0, 0,
+                               0, 0)
+    assert wait_msg(conn, "MESSAGE_INTERVAL", 3).interval_us == 500_000
+    # MAVFTP: OpenFileRO gets a NAK FileNotFound for the same sequence + 1, at once
+    req = bytearray(251)
+    req[0:2], req[3] = (7).to_bytes(2, "little"), 4
+    conn.mav.file_transfer_protocol_send(0, 1, 1, list(req))
+    ftp = wait_msg(conn, "FILE_TRANSFER_PROTOCOL", 3)
+    assert ftp.payload[0] == 8 and ftp.payload[3:6] == [129, 1, 4] and ftp.payload[12] == 10
+    # MISSION_WRITE_PARTIAL_LIST replaces items 2..3 only
+    items = [item(k, 16, -35.3632, 149.1652 + 1e-5 * k, 10.0) for k in range(6)]
+    assert upload(conn, items) == mavlink.MAV_MISSION_ACCEPTED
+    conn.mav.mission_write_partial_list_send(1, 1, 2, 3, 0)
+    for k in (2, 3):
+        req = wait_msg(conn, "MISSION_REQUEST_INT", 3)
+        assert req.seq == k
+        conn.mav.mission_item_int_send(1, 1, **{**items[k], "z": 20.0})
+    assert wait_msg(conn, "MISSION_ACK", 3).type == mavlink.MAV_MISSION_ACCEPTED
+    assert [m.z for m in download(conn)[1:]] == [10.0, 20.0, 20.0, 10.0, 10.0]
+    conn.mav.mission_write_partial_list_send(1, 1, 4, 9, 0)  # past the end
+    assert wait_msg(conn, "MISSION_ACK", 3).type == mavlink.MAV_MISSION_ERROR

@@ -82,6 +82,17 @@ def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_gro
                       explicit_ports=False, conns=[])
     system = m.first_autopilot(10.0)
     assert system is not None
+    from mavsdk.plugins.param import Param
+    from mavsdk.plugins.telemetry import FixType, Telemetry
+
+    assert Param(system).get_param_int("RTL_ALT") == 1500  # ArduCopter's type: INT32
+    assert Param(system).get_param_float("WPNAV_SPEED") == 500.0
+    telemetry = Telemetry(system)
+    deadline = time.monotonic() + 5  # MAVSDK shows NO_GPS until a GPS_RAW_INT arrives
+    while telemetry.gps_info().fix_type != FixType.FIX_3D and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert telemetry.gps_info().fix_type == FixType.FIX_3D
+    assert telemetry.battery().voltage_v == pytest.approx(16.8)
     raw = MissionRaw(system)
     imported = raw.import_qgroundcontrol_mission(str(PLAN))
     items = imported.mission_items

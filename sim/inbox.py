@@ -67,6 +67,12 @@ def handle(v: Vehicle, msg: Any, now: float) -> None:
                                 bool(msg.start_stop) and msg.req_message_rate > 0)
     elif kind == "FILE_TRANSFER_PROTOCOL":
         _ftp(v, msg)
+    elif kind == "RC_CHANNELS_OVERRIDE":
+        if THROTTLE_UP <= msg.chan3_raw <= THROTTLE_MAX:
+            v.throttle_up()  # ArduCopter: AUTO armed on the ground starts on throttle
+
+
+THROTTLE_UP, THROTTLE_MAX = 1100, 2200  # [us PWM] RC 3 raised above idle, and a sane top
 
 
 def _ftp(v: Vehicle, msg: Any) -> None:

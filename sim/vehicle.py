@@ -438,6 +438,15 @@ class Vehicle:
         self.telemetry.heartbeat()
         return Result.ACCEPTED
 
+    def throttle_up(self) -> None:
+        """RC throttle raised (RC_CHANNELS_OVERRIDE): in AUTO, armed on the ground, with the
+        mission not yet flying, ArduCopter starts the mission."""
+        if self.mode == CopterMode.AUTO and self.armed and not self.crashed \
+                and self.landed_state == LandedState.ON_GROUND \
+                and self.mission_state != MissionState.ACTIVE and self.has_mission:
+            self._start_or_resume(0)
+            self.event("mission_start")
+
     def _starts_with_takeoff(self) -> bool:
         m = self.protocol.mission
         return len(m) > self.first and m[self.first].command == Cmd.NAV_TAKEOFF

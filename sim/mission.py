@@ -3,8 +3,9 @@ and rally lists (mavlink.io "Mission Protocol", with ArduPilot's choices where t
 room).
 
 Upload: MISSION_COUNT -> we send MISSION_REQUEST_INT(0..n-1) -> MISSION_ITEM_INT (or the float
-MISSION_ITEM) -> MISSION_ACK. Stale and duplicate items are ignored and a lost request is
-repeated on a timer only, so a duplicating link does not multiply the traffic. The new list
+MISSION_ITEM) -> MISSION_ACK. A lost request is repeated on a timer; a stale or duplicate
+item is answered with a request only if none was sent in the last STALE_ANSWER_GAP, so a
+duplicating link does not multiply the traffic. The new list
 replaces the old one only when the last item arrived and every item was valid, so a failed
 or abandoned upload leaves the previous mission intact. Mission item 0 is home (ArduPilot):
 it is stored as uploaded but a download returns the vehicle's current home in its place; an
@@ -28,8 +29,10 @@ from .protocol import POSITION_FRAMES, Cmd, Frame, MissionResult, MissionType
 log = logging.getLogger(__name__)
 
 CAPACITY = 10_000  # [items] per mission type, including item 0 (home)
-REREQUEST_INTERVAL = 0.5  # [s wall] re-send MISSION_REQUEST_INT after this long without the
-# awaited item (the only re-request: duplicates and stale items are never answered)
+REREQUEST_INTERVAL = 0.25  # [s wall] re-send MISSION_REQUEST_INT after this long without the
+# awaited item (the spec's per-item timeout, 250 ms)
+STALE_ANSWER_GAP = 0.2  # [s wall] a stale item is answered with a request only this long
+# after the last request: duplicates (which come at once) never are, so they cannot multiply
 IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
 
 # navigation items with a position (checked against home); RTL and NAV_DELAY have none
@@ -197,9 +200,13 @@ class MissionProtocol:
         if up is not None and up.peer != peer:
             self._ack(peer, MissionResult.DENIED, mtype)  # one uploader at a time
             return
-        if up is not None and (up.mission_type, up.count) == (mtype, count) \
-                and now - up.started < REREQUEST_INTERVAL:
-            return  # the same MISSION_COUNT again at once: a duplicate, not a restart
+        if up is not None and (up.mission_type, up.count) == (mtype, count) and not up.partial:
+            if not up.items:  # our first request was lost or is late: ask again (bounded)
+                if now - up.last_request >= STALE_ANSWER_GAP:
+                    self._request(up, now)
+                return
+            if now - up.started < REREQUEST_INTERVAL:
+                return  # the same MISSION_COUNT again at once: a duplicate, not a restart
         self.upload = None
         if count == 0:
             self.lists[mtype] = []
@@ -243,8 +250,10 @@ class MissionProtocol:
         if mtype != up.mission_type:
             return
         up.last_rx = now
-        if msg.seq < up.expected:  # a duplicate or late repeat: ignored (tick() re-requests
-            return  # on a timeout; answering each would multiply a duplicating link's load)
+        if msg.seq < up.expected:  # a duplicate or a repeat: answered at a bounded rate only
+            if now - up.last_request >= STALE_ANSWER_GAP:  # (a ground station re-sending
+                self._request(up, now)  # after its timeout: our request was lost)
+            return
         if msg.seq > up.expected:  # not aborting (ArduPilot); tick() re-requests
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
             return

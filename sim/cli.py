@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import logging
 import signal
 import sys
 from enum import IntEnum
-from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
 from missions import MapError, load_map
+from missions.mavlink import read_signing_key
 
 from .faults import FaultConfig
 
@@ -48,6 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reorder", type=float, default=0.0, help="reorder probability")
     s.add_argument("--latency", type=float, default=0.0, help="one-way delay [ms]")
     s.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file")
+    s.add_argument("--signing-state", default=None,
+                   help="file keeping signing timestamps across restarts (default: KEY.state.json"
+                        " next to the key file)")
+    s.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
+                   help="which autopilot the vehicles behave as (HEARTBEAT, modes, missions)")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
     s.add_argument("--quiet", action="store_true", help="no per-vehicle lines, warnings only")
     c = sub.add_parser("check", help="conformance check of one vehicle with plain pymavlink")
@@ -60,23 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def read_key(path: str) -> bytes:
-    """A signing key file: 32 raw bytes, 64 hex digits, or a passphrase (SHA-256 of it, as
-    MAVProxy's `signing setup` does)."""
+    """The --signing-key file, read by the shared core (missions.mavlink.read_signing_key)."""
     try:
-        raw = Path(path).read_bytes()
-    except OSError as e:
-        raise UsageError(f"--signing-key {path}: cannot read ({e.strerror or e})") from None
-    if len(raw) == 32:
-        return raw
-    text = raw.decode("utf-8", "replace").strip()
-    if not text:
-        raise UsageError(f"--signing-key {path}: empty key file")
-    try:
-        if len(text) == 64:
-            return bytes.fromhex(text)
-    except ValueError:
-        pass
-    return hashlib.sha256(text.encode()).digest()
+        return read_signing_key(path)
+    except ValueError as e:
+        raise UsageError(f"--signing-key {e}") from None
 
 
 def _port(text: str, what: str) -> int:
@@ -119,9 +111,11 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
     except ValueError as e:
         raise UsageError(str(e)) from None
     key = read_key(args.signing_key) if args.signing_key else None
+    state = args.signing_state or (f"{args.signing_key}.state.json" if key else None)
     return ServeConfig(world=world, vehicles=n, out_addrs=[(args.host, p) for p in ports[:n]],
                        host=args.host, speedup=args.speedup, rate=args.rate, log_path=args.log,
-                       seed=args.seed, faults=faults, signing_key=key)
+                       seed=args.seed, faults=faults, signing_key=key, signing_state=state,
+                       autopilot=args.autopilot)
 
 
 def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
@@ -152,8 +146,9 @@ def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
     for i, link in enumerate(server.links):
         st = link.stats
         log.info("vehicle %d: %d datagrams in, %d out, %d undecodable, %d unsigned rejected, "
-                 "%d bad signatures, %d replays", i + 1, st.datagrams_in, st.datagrams_out,
-                 st.bad_data, st.unsigned_rejected, st.bad_signature, st.replayed)
+                 "%d bad signatures, %d replays, %d handler errors, %d encode errors",
+                 i + 1, st.datagrams_in, st.datagrams_out, st.bad_data, st.unsigned_rejected,
+                 st.bad_signature, st.replayed, st.handler_errors, st.encode_errors)
     log.info("stopped at sim time %.2f s, flight log closed", server.time)
     return ExitStatus.OK
 

@@ -12,9 +12,13 @@ import hashlib
 import logging
 import os
 import socket
+import struct
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
+
+from missions.mavlink import signing_timestamp
 
 from .faults import FaultyChannel
 
@@ -23,7 +27,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 log = logging.getLogger(__name__)
 
-SIGNING_EPOCH = 1420070400  # [s] MAVLink signing timestamps count 10 us since 2015-01-01
 MAX_DATAGRAM = 65535
 MAX_BATCH = 512  # datagrams taken from one socket per poll
 
@@ -38,6 +41,8 @@ class LinkStats:
     bad_signature: int = 0  # signing on: signature does not match the key
     replayed: int = 0  # signing on: correct signature, timestamp not newer (replay, too old)
     send_errors: int = 0
+    encode_errors: int = 0  # a message we could not pack (a field out of its type's range)
+    handler_errors: int = 0  # exceptions while handling a message or a step (sim.server)
 
 
 class _SigningMAVLink(mavlink.MAVLink):
@@ -81,7 +86,9 @@ class Link:
     """UDP socket + pymavlink encoder/decoder for one vehicle (system id `sysid`, comp 1)."""
 
     def __init__(self, *, sysid: int, host: str, out_addr: tuple[str, int],
-                 tx: FaultyChannel, rx: FaultyChannel, signing_key: bytes | None = None):
+                 tx: FaultyChannel, rx: FaultyChannel, signing_key: bytes | None = None,
+                 signing_timestamp_min: int = 0,
+                 streams: dict[tuple[int, int, int], int] | None = None):
         self.sysid = sysid
         self.out_addr = out_addr
         self.peer: tuple[str, int] | None = None
@@ -101,8 +108,15 @@ class Link:
             s.sign_outgoing = True
             s.link_id = 0
             s.allow_unsigned_callback = None
-            s.timestamp = _signing_now()
+            # the larger of the clock and the stored timestamp (sim.signing_state)
+            s.timestamp = max(signing_timestamp(), signing_timestamp_min + 1)
+            s.stream_timestamps.update(streams or {})
         self._now = time.monotonic()
+
+    def signing_snapshot(self) -> tuple[int, dict[tuple[int, int, int], int]]:
+        """(local signing timestamp, last timestamp of each stream) to store."""
+        s = self.mav.signing
+        return s.timestamp, dict(s.stream_timestamps)
 
     @property
     def address(self) -> tuple[str, int]:
@@ -115,10 +129,11 @@ class Link:
         self.sock.close()
 
     # --- receive -----------------------------------------------------------------------
-    def receive(self, now: float) -> list[Any]:
-        """Drain the socket; return the decoded, accepted messages that are due now."""
+    def receive(self, now: float) -> Iterator[list[Any]]:
+        """Drain the socket: for each datagram that is due now, the decoded, accepted
+        messages in it. Read lazily, so a caller that stops (its time budget is spent)
+        leaves the rest in the socket buffer, as a busy autopilot leaves its UART."""
         self._now = now
-        ready = []
         for _ in range(MAX_BATCH):  # bounded: a flood must not starve the physics
             try:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
@@ -128,12 +143,10 @@ class Link:
                 log.debug("sysid %d recv error %s", self.sysid, e)
                 break
             self.stats.datagrams_in += 1
-            ready.extend(self.rx.push((data, addr), now))
-        ready.extend(self.rx.pop_ready(now))
-        msgs = []
-        for data, addr in ready:
-            msgs.extend(self._decode(data, addr))
-        return msgs
+            for d, a in self.rx.push((data, addr), now):
+                yield self._decode(d, a)
+        for d, a in self.rx.pop_ready(now):
+            yield self._decode(d, a)
 
     def _decode(self, data: bytes, addr: tuple[str, int]) -> list[Any]:
         mav = self.mav
@@ -171,8 +184,14 @@ class Link:
         """Send message `name` (e.g. "heartbeat") with pymavlink's field names."""
         if self.signed:  # keep signing time with the wall clock (pymavlink only counts up),
             s = self.mav.signing  # or a ground station joining later rejects us as stale
-            s.timestamp = max(s.timestamp, _signing_now())
-        getattr(self.mav, name + "_send")(**fields)
+            s.timestamp = max(s.timestamp, signing_timestamp())
+        try:
+            getattr(self.mav, name + "_send")(**fields)
+        except (struct.error, OverflowError, ValueError, TypeError) as e:
+            self.stats.encode_errors += 1  # never let one bad field stop the vehicle
+            if self.stats.encode_errors <= 10 or self.stats.encode_errors % 1000 == 0:
+                log.warning("sysid %d: cannot encode %s (%s; %d so far)", self.sysid, name, e,
+                            self.stats.encode_errors)
 
     def _queue_out(self, buf: bytes) -> None:
         for d in self.tx.push(buf, self._now):
@@ -195,9 +214,3 @@ class Link:
             except OSError as e:
                 self.stats.send_errors += 1
                 log.debug("sysid %d send to %s failed: %s", self.sysid, t, e)
-
-
-
-def _signing_now() -> int:
-    """MAVLink signing timestamp of the wall clock [10 us since 2015-01-01]."""
-    return int((max(time.time(), SIGNING_EPOCH) - SIGNING_EPOCH) * 100_000)

@@ -3,10 +3,13 @@ and rally lists (mavlink.io "Mission Protocol", with ArduPilot's choices where t
 room).
 
 Upload: MISSION_COUNT -> we send MISSION_REQUEST_INT(0..n-1) -> MISSION_ITEM_INT (or the float
-MISSION_ITEM) -> MISSION_ACK. The new list replaces the old one only when the last item
-arrived and every item was valid, so a failed or abandoned upload leaves the previous
-mission intact. Mission item 0 is home (ArduPilot): it is stored as uploaded but a download
-returns the vehicle's current home in its place; an empty mission downloads as count 1.
+MISSION_ITEM) -> MISSION_ACK. A lost request is repeated on a timer; a stale or duplicate
+item is answered with a request only if none was sent in the last STALE_ANSWER_GAP, so a
+duplicating link does not multiply the traffic. The new list
+replaces the old one only when the last item arrived and every item was valid, so a failed
+or abandoned upload leaves the previous mission intact. Mission item 0 is home (ArduPilot):
+it is stored as uploaded but a download returns the vehicle's current home in its place; an
+empty mission downloads as count 1.
 """
 
 from __future__ import annotations
@@ -17,76 +20,96 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from missions.mavlink import MissionItem
+from missions.mavlink import BadItem, MissionItem
 
-from .protocol import GLOBAL_FRAMES, Cmd, Frame, MissionResult, MissionType
+from . import limits
+from .executor import MISSION_COMMANDS
+from .protocol import POSITION_FRAMES, Cmd, Frame, MissionResult, MissionType
 
 log = logging.getLogger(__name__)
 
 CAPACITY = 10_000  # [items] per mission type, including item 0 (home)
-REREQUEST_INTERVAL = 0.5  # [s wall] re-send MISSION_REQUEST_INT while waiting for an item
+REREQUEST_INTERVAL = 0.25  # [s wall] re-send MISSION_REQUEST_INT after this long without the
+# awaited item (the spec's per-item timeout, 250 ms)
+STALE_ANSWER_GAP = 0.2  # [s wall] a stale item is answered with a request only this long
+# after the last request: duplicates (which come at once) never are, so they cannot multiply
 IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
 
-NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME,
-                Cmd.NAV_RETURN_TO_LAUNCH, Cmd.NAV_LAND, Cmd.NAV_TAKEOFF}
-MISSION_COMMANDS = NAV_COMMANDS | {Cmd.NAV_DELAY, Cmd.DO_CHANGE_SPEED, Cmd.DO_JUMP}
+# navigation items with a position (checked against home); RTL and NAV_DELAY have none
+NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME, Cmd.NAV_LAND,
+                Cmd.NAV_TAKEOFF, Cmd.NAV_SPLINE_WAYPOINT, Cmd.NAV_LOITER_TURNS}
+POSITIONED_DO = {Cmd.DO_SET_ROI_LOCATION, Cmd.DO_SET_ROI, Cmd.DO_SET_HOME, Cmd.DO_LAND_START}
 FENCE_COMMANDS = {5000, 5001, 5002, 5003, 5004}
 RALLY_COMMANDS = {5100}
-NAV_FRAMES = GLOBAL_FRAMES
-DO_FRAMES = {Frame.MISSION, *GLOBAL_FRAMES}  # DO_/DELAY items ignore position; accept common
+NAV_FRAMES = POSITION_FRAMES
+DO_FRAMES = {Frame.MISSION, *POSITION_FRAMES}  # position-less items: any common frame
 
 
 def item_from_message(msg: Any) -> MissionItem | MissionResult:
-    """MISSION_ITEM_INT or MISSION_ITEM -> MissionItem, or the result code that rejects it."""
-    x, y = msg.x, msg.y
-    if msg.get_type() == "MISSION_ITEM":
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return MissionResult.INVALID_PARAM5_X if not math.isfinite(x) else \
-                MissionResult.INVALID_PARAM6_Y
-        k = 1e7 if msg.frame in GLOBAL_FRAMES else 1e4
-        x, y = round(x * k), round(y * k)
-        if not (-2**31 <= x < 2**31):
-            return MissionResult.INVALID_PARAM5_X
-        if not (-2**31 <= y < 2**31):
-            return MissionResult.INVALID_PARAM6_Y
-    return MissionItem(
-        seq=msg.seq, frame=msg.frame, command=msg.command, current=msg.current,
-        autocontinue=msg.autocontinue, param1=msg.param1, param2=msg.param2,
-        param3=msg.param3, param4=msg.param4, x=int(x), y=int(y), z=msg.z,
-        mission_type=getattr(msg, "mission_type", 0),
-    )
+    """MISSION_ITEM_INT or MISSION_ITEM -> MissionItem (the core's conversion), or the result
+    code that rejects it."""
+    try:
+        return MissionItem.from_message(msg)
+    except BadItem as e:
+        return e.result
 
 
-def validate(item: MissionItem, mission_type: int) -> MissionResult:
-    """ACCEPTED, or the MAV_MISSION_RESULT that says what is wrong with this item."""
+_P1, _P2, _P3 = MissionResult.INVALID_PARAM1, MissionResult.INVALID_PARAM2, \
+    MissionResult.INVALID_PARAM3
+_hold = (lambda it: limits.hold_time(it.param1, "param1"), _P1)
+PARAM_CHECKS = {  # per command: (check raising limits.Refused, the result that says so)
+    Cmd.NAV_WAYPOINT: [_hold], Cmd.NAV_SPLINE_WAYPOINT: [_hold], Cmd.NAV_LOITER_TIME: [_hold],
+    Cmd.NAV_DELAY: [_hold], Cmd.CONDITION_DELAY: [_hold],
+    Cmd.NAV_LOITER_TURNS: [(lambda it: limits.whole(it.param1, "turns", 0, 255), _P1),
+                           (lambda it: limits.in_range(it.param3, "radius", -255, 255), _P3)],
+    Cmd.CONDITION_DISTANCE: [(lambda it: limits.in_range(it.param1, "distance", 0,
+                                                         limits.MAX_RANGE), _P1)],
+    Cmd.CONDITION_YAW: [(lambda it: limits.in_range(it.param1, "angle", -360, 360), _P1)],
+    Cmd.DO_CHANGE_SPEED: [(lambda it: it.param2 == -1 or limits.speed(it.param2), _P2)],
+    Cmd.DO_JUMP: [(lambda it: limits.whole(it.param1, "param1", 1, CAPACITY - 1), _P1),
+                  (lambda it: limits.whole(it.param2, "param2", -1, 65535), _P2)],
+    Cmd.DO_SET_HOME: [(lambda it: limits.whole(it.param1, "param1", 0, 1), _P1)],
+    Cmd.DO_SET_SERVO: [(lambda it: limits.whole(it.param1, "servo", 1, 32), _P1),
+                       (lambda it: limits.in_range(it.param2, "PWM", 0, 65535), _P2)],
+    Cmd.DO_SET_RELAY: [(lambda it: limits.whole(it.param1, "relay", 0, 255), _P1),
+                       (lambda it: limits.whole(it.param2, "state", 0, 2), _P2)],
+}
+
+
+def validate(item: MissionItem, mission_type: int, first: int = 1) -> MissionResult:
+    """ACCEPTED, or the MAV_MISSION_RESULT that says what is wrong with this item (its
+    parameters; positions against home are checked by the vehicle's `check_position`).
+    `first`: seq of the first real item (1: seq 0 is home, ArduPilot; 0: PX4)."""
     if mission_type == MissionType.FENCE:
         return MissionResult.ACCEPTED if item.command in FENCE_COMMANDS else \
             MissionResult.UNSUPPORTED
     if mission_type == MissionType.RALLY:
         return MissionResult.ACCEPTED if item.command in RALLY_COMMANDS else \
             MissionResult.UNSUPPORTED
-    if item.seq == 0:
+    if item.seq < first:
         return MissionResult.ACCEPTED  # home: replaced by the vehicle's own
     if item.command not in MISSION_COMMANDS:
         return MissionResult.UNSUPPORTED
     if item.command in NAV_COMMANDS:
         if item.frame not in NAV_FRAMES:
             return MissionResult.UNSUPPORTED_FRAME
+    elif item.frame not in DO_FRAMES:
+        return MissionResult.UNSUPPORTED_FRAME
+    if item.command == Cmd.DO_SET_HOME and item.param1 == 0 and item.frame not in POSITION_FRAMES:
+        return MissionResult.UNSUPPORTED_FRAME  # a new home needs a global position
+    if item.command in NAV_COMMANDS or (item.command in POSITIONED_DO
+                                        and item.frame in POSITION_FRAMES):
         if not -90e7 <= item.x <= 90e7:
             return MissionResult.INVALID_PARAM5_X
         if not -180e7 <= item.y <= 180e7:
             return MissionResult.INVALID_PARAM6_Y
         if not math.isfinite(item.z):
             return MissionResult.INVALID_PARAM7
-    elif item.frame not in DO_FRAMES:
-        return MissionResult.UNSUPPORTED_FRAME
-    if item.command in (Cmd.NAV_DELAY, Cmd.NAV_LOITER_TIME) and not math.isfinite(item.param1):
-        return MissionResult.INVALID_PARAM1
-    if item.command == Cmd.DO_CHANGE_SPEED and not math.isfinite(item.param2):
-        return MissionResult.INVALID
-    if item.command == Cmd.DO_JUMP and not (math.isfinite(item.param1) and item.param1 >= 1
-                                            and math.isfinite(item.param2)):
-        return MissionResult.INVALID_PARAM1
+    for check, result in PARAM_CHECKS.get(item.command, ()):
+        try:
+            check(item)
+        except limits.Refused:
+            return result
     return MissionResult.ACCEPTED
 
 
@@ -98,20 +121,27 @@ class _Upload:
     count: int
     last_rx: float
     last_request: float
+    started: float  # [s wall] when its MISSION_COUNT came
+    start: int = 0  # MISSION_WRITE_PARTIAL_LIST: the items replace seq start..count-1
+    partial: bool = False
 
     @property
     def expected(self) -> int:
-        return len(self.items)
+        return self.start + len(self.items)
 
 
 class MissionProtocol:
     """Mission transfer state of one vehicle. `send(name, **fields)` emits a message;
-    `home_item()` gives item 0 for downloads; `on_replaced(mission_type)` is called after a
-    list was replaced or cleared."""
+    `home_item()` gives item 0 for downloads (None: there is no home item, PX4);
+    `on_replaced(mission_type)` is called after a list was replaced or cleared."""
 
-    def __init__(self, *, send: Callable[..., None], home_item: Callable[[], MissionItem],
-                 on_replaced: Callable[[int], None], capacity: int = CAPACITY):
+    def __init__(self, *, send: Callable[..., None],
+                 home_item: Callable[[], MissionItem] | None,
+                 on_replaced: Callable[[int], None], capacity: int = CAPACITY,
+                 check_position: Callable[[MissionItem], MissionResult] | None = None):
         self.send, self.home_item, self.on_replaced = send, home_item, on_replaced
+        self.first = 1 if home_item is not None else 0  # no home item: PX4's numbering
+        self.check_position = check_position
         self.capacity = capacity
         self.lists: dict[int, list[MissionItem]] = {t: [] for t in MissionType}
         self.upload: _Upload | None = None
@@ -123,7 +153,7 @@ class MissionProtocol:
 
     def count(self, mission_type: int) -> int:
         n = len(self.lists[mission_type])
-        return max(n, 1) if mission_type == MissionType.MISSION else n
+        return max(n, self.first) if mission_type == MissionType.MISSION else n
 
     # --- dispatch ----------------------------------------------------------------------
     def handle(self, msg: Any, now: float) -> None:
@@ -136,6 +166,8 @@ class MissionProtocol:
             return
         if kind == "MISSION_COUNT":
             self._on_count(peer, msg.count, mtype, now)
+        elif kind == "MISSION_WRITE_PARTIAL_LIST":
+            self._on_partial(peer, msg.start_index, msg.end_index, mtype, now)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._on_item(peer, msg, mtype, now)
         elif kind == "MISSION_REQUEST_LIST":
@@ -164,9 +196,17 @@ class MissionProtocol:
 
     # --- upload ------------------------------------------------------------------------
     def _on_count(self, peer, count: int, mtype: int, now: float) -> None:
-        if self.upload is not None and self.upload.peer != peer:
+        up = self.upload
+        if up is not None and up.peer != peer:
             self._ack(peer, MissionResult.DENIED, mtype)  # one uploader at a time
             return
+        if up is not None and (up.mission_type, up.count) == (mtype, count) and not up.partial:
+            if not up.items:  # our first request was lost or is late: ask again (bounded)
+                if now - up.last_request >= STALE_ANSWER_GAP:
+                    self._request(up, now)
+                return
+            if now - up.started < REREQUEST_INTERVAL:
+                return  # the same MISSION_COUNT again at once: a duplicate, not a restart
         self.upload = None
         if count == 0:
             self.lists[mtype] = []
@@ -177,7 +217,24 @@ class MissionProtocol:
             self._ack(peer, MissionResult.NO_SPACE, mtype)
             return
         self.upload = _Upload(peer=peer, mission_type=mtype, items=[], count=count,
-                              last_rx=now, last_request=now)
+                              last_rx=now, last_request=now, started=now)
+        self._done = None
+        self._request(self.upload, now)
+
+    def _on_partial(self, peer, start: int, end: int, mtype: int, now: float) -> None:
+        """MISSION_WRITE_PARTIAL_LIST: replace items start..end (end -1: to the last) of the
+        stored list; ERROR for a range outside it (ArduPilot)."""
+        n = len(self.lists[mtype])
+        end = n - 1 if end == -1 else end
+        if self.upload is not None and self.upload.peer != peer:
+            self._ack(peer, MissionResult.DENIED, mtype)
+            return
+        if not 0 <= start <= end < n:
+            self._ack(peer, MissionResult.ERROR, mtype)
+            return
+        self.upload = _Upload(peer=peer, mission_type=mtype, items=[], count=end + 1,
+                              last_rx=now, last_request=now, started=now, start=start,
+                              partial=True)
         self._done = None
         self._request(self.upload, now)
 
@@ -193,15 +250,20 @@ class MissionProtocol:
         if mtype != up.mission_type:
             return
         up.last_rx = now
-        if msg.seq < up.expected:  # a duplicate or late repeat: ask again for the next one
-            self._request(up, now)
+        if msg.seq < up.expected:  # a duplicate or a repeat: answered at a bounded rate only
+            if now - up.last_request >= STALE_ANSWER_GAP:  # (a ground station re-sending
+                self._request(up, now)  # after its timeout: our request was lost)
             return
-        if msg.seq > up.expected:  # not aborting (ArduPilot), re-request the expected one
+        if msg.seq > up.expected:  # not aborting (ArduPilot); tick() re-requests
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
-            self._request(up, now)
             return
         item = item_from_message(msg)
-        result = item if isinstance(item, MissionResult) else validate(item, mtype)
+        result = item if isinstance(item, MissionResult) else validate(item, mtype, self.first)
+        if result == MissionResult.ACCEPTED and self.check_position is not None \
+                and mtype == MissionType.MISSION and item.seq >= self.first \
+                and (item.command in NAV_COMMANDS or item.command in POSITIONED_DO
+                     and item.frame in POSITION_FRAMES and (item.x or item.y)):
+            result = self.check_position(item)
         if result != MissionResult.ACCEPTED:
             log.info("upload from %s rejected at item %d: %s", peer, msg.seq, result.name)
             self.upload = None
@@ -212,7 +274,12 @@ class MissionProtocol:
             self._request(up, now)
             return
         self.upload = None
-        self.lists[mtype] = up.items
+        if up.partial:
+            merged = list(self.lists[mtype])
+            merged[up.start:up.count] = up.items
+            self.lists[mtype] = merged
+        else:
+            self.lists[mtype] = up.items
         self._done = (peer, mtype, up.count - 1)
         self._ack(peer, MissionResult.ACCEPTED, mtype)
         self.on_replaced(mtype)
@@ -228,21 +295,16 @@ class MissionProtocol:
         if not 0 <= seq < self.count(mtype):
             self._ack(peer, MissionResult.INVALID_SEQUENCE, mtype)
             return
-        if mtype == MissionType.MISSION and seq == 0:
+        if mtype == MissionType.MISSION and seq == 0 and self.home_item is not None:
             item = self.home_item()
         else:
             item = items[seq]
         item = replace(item, seq=seq, mission_type=mtype)
-        fields = {
-            "target_system": peer[0], "target_component": peer[1], "seq": seq, "frame": item.frame,
-            "command": item.command, "current": item.current, "autocontinue": item.autocontinue,
-            "param1": item.param1, "param2": item.param2, "param3": item.param3, "param4": item.param4,
-            "x": item.x, "y": item.y, "z": item.z, "mission_type": mtype,
-        }
+        fields = {"target_system": peer[0], "target_component": peer[1], **item.fields()}
         if as_int:
             self.send("mission_item_int", **fields)
         else:
-            k = 1e7 if item.frame in GLOBAL_FRAMES else 1e4
+            k = 1e7 if item.frame in POSITION_FRAMES else 1e4
             fields["x"], fields["y"] = item.x / k, item.y / k
             self.send("mission_item", **fields)
 

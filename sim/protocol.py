@@ -1,6 +1,6 @@
-"""MAVLink constants the simulator uses, as Enums (values from the MAVLink common and
-ardupilotmega dialects; tests/sim/test_sim_commands.py checks them against pymavlink). The
-mission-protocol ones are shared with the ground station through missions.mavlink."""
+"""MAVLink constants the simulator uses, as Enums: the shared core (missions.mavlink,
+re-exported) plus a few only a vehicle needs (tests/sim/test_sim_commands.py checks them
+against pymavlink)."""
 
 from __future__ import annotations
 
@@ -9,26 +9,26 @@ from enum import IntEnum, IntFlag
 from missions.mavlink import (  # noqa: F401 - re-exported for the simulator's modules
     GLOBAL_FRAMES,
     RELATIVE_FRAMES,
+    Autopilot,
     Cmd,
     CopterMode,
     Frame,
+    MavType,
     MissionResult,
     MissionState,
     MissionType,
+    ModeFlag,
+    Px4AutoMode,
+    Px4MainMode,
+    Result,
+    Severity,
+    px4_custom_mode,
+    px4_mode_of,
 )
 
-
-class Result(IntEnum):
-    """MAV_RESULT for COMMAND_ACK."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-
-
+TERRAIN_FRAMES = frozenset({Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT})
+POSITION_FRAMES = GLOBAL_FRAMES | TERRAIN_FRAMES  # lat/lon frames the vehicle flies
+ABOVE_HOME_FRAMES = RELATIVE_FRAMES | TERRAIN_FRAMES  # terrain is flat at home's altitude
 
 
 class LandedState(IntEnum):
@@ -43,24 +43,6 @@ class MavState(IntEnum):
     STANDBY = 3
     ACTIVE = 4
     EMERGENCY = 6
-
-
-class Severity(IntEnum):
-    EMERGENCY = 0
-    ALERT = 1
-    CRITICAL = 2
-    ERROR = 3
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
-class ModeFlag(IntFlag):
-    CUSTOM_MODE_ENABLED = 1
-    AUTO_ENABLED = 4
-    GUIDED_ENABLED = 8
-    STABILIZE_ENABLED = 16
-    SAFETY_ARMED = 128
 
 
 class Sensor(IntFlag):
@@ -89,15 +71,20 @@ class Capability(IntFlag):
     MISSION_RALLY = 32768
 
 
-MAV_TYPE_QUADROTOR = 2
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_TYPE_GCS = 6
-PARAM_TYPE_REAL32 = 9
 FORCE_ARM_MAGIC = 21196  # ARM_DISARM param2 that forces (dis)arming
 
 # message ids the vehicle can emit on request (REQUEST_MESSAGE / SET_MESSAGE_INTERVAL)
 MSG_IDS = {
-    "HEARTBEAT": 0, "SYS_STATUS": 1, "ATTITUDE": 30, "LOCAL_POSITION_NED": 32,
-    "GLOBAL_POSITION_INT": 33, "MISSION_CURRENT": 42, "AUTOPILOT_VERSION": 148,
-    "HOME_POSITION": 242, "EXTENDED_SYS_STATE": 245,
+    "HEARTBEAT": 0, "SYS_STATUS": 1, "SYSTEM_TIME": 2, "GPS_RAW_INT": 24, "ATTITUDE": 30,
+    "LOCAL_POSITION_NED": 32, "GLOBAL_POSITION_INT": 33, "MISSION_CURRENT": 42, "VFR_HUD": 74,
+    "BATTERY_STATUS": 147, "AUTOPILOT_VERSION": 148, "HOME_POSITION": 242,
+    "EXTENDED_SYS_STATE": 245,
+}
+# REQUEST_DATA_STREAM's MAV_DATA_STREAM groups, as ArduPilot fills them (ALL = 0: every one)
+DATA_STREAMS = {
+    2: ("SYS_STATUS", "GPS_RAW_INT", "MISSION_CURRENT"),  # EXTENDED_STATUS
+    6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
+    10: ("ATTITUDE",),  # EXTRA1
+    11: ("VFR_HUD",),  # EXTRA2
+    12: ("BATTERY_STATUS", "SYSTEM_TIME", "EXTENDED_SYS_STATE"),  # EXTRA3
 }

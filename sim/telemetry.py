@@ -6,19 +6,22 @@ with --speedup): at speedup S a 10 Hz stream arrives at 10*S messages per wall s
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from . import limits
 from .protocol import (
-    MAV_AUTOPILOT_ARDUPILOTMEGA,
-    MAV_TYPE_QUADROTOR,
+    DATA_STREAMS,
     MSG_IDS,
     Capability,
     Cmd,
     CopterMode,
     LandedState,
     MavState,
+    MavType,
     MissionState,
-    ModeFlag,
     Result,
     Sensor,
 )
@@ -28,10 +31,10 @@ if TYPE_CHECKING:
 
 SENSORS = (Sensor.GYRO | Sensor.ACCEL | Sensor.MAG | Sensor.PRESSURE | Sensor.GPS
            | Sensor.MOTOR_OUTPUTS | Sensor.AHRS | Sensor.PREARM_CHECK)
-GUIDED_MODES = {CopterMode.GUIDED, CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND}
-AUTO_MODES = {CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND}
 HOME_INTERVAL = 5.0  # [s sim]
-FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (0 << 8) | 255  # "4.5.0 official" encoding
+BATTERY_MV = 16800  # [mV] constant: a full 4S LiPo
+ARMED_CURRENT_CA = 1500  # [cA] 15 A while armed
+BATTERY_ENDURANCE = 1200.0  # [s sim armed] from 100 % to 0 %
 NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
@@ -44,7 +47,8 @@ class Telemetry:
             "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,
             "MISSION_CURRENT": 1.0, "HOME_POSITION": HOME_INTERVAL,
             "GLOBAL_POSITION_INT": 1.0 / rate, "LOCAL_POSITION_NED": 1.0 / rate,
-            "ATTITUDE": 1.0 / rate,
+            "ATTITUDE": 1.0 / rate, "GPS_RAW_INT": 0.5, "VFR_HUD": 0.5, "BATTERY_STATUS": 1.0,
+            "SYSTEM_TIME": 1.0,
         }
         self.intervals = dict(self.defaults)
         self.due = dict.fromkeys(self.intervals, 0.0)
@@ -65,25 +69,30 @@ class Telemetry:
 
     # --- requests ----------------------------------------------------------------------
     def check_request(self, cmd: int, p: list[float]) -> Result:
+        """Check REQUEST_MESSAGE / SET_MESSAGE_INTERVAL (applied here) and the other requests;
+        bad numbers raise limits.Refused."""
         if cmd in (Cmd.GET_HOME_POSITION, Cmd.REQUEST_AUTOPILOT_CAPABILITIES):
             return Result.ACCEPTED
-        msg_id = int(p[0])
+        top = 0xFFFF if cmd == Cmd.GET_MESSAGE_INTERVAL else 2**24 - 1  # MESSAGE_INTERVAL: u16
+        msg_id = limits.whole(p[0], "param1 (message id)", 0, top)
         name = NAMES.get(msg_id)
+        if cmd == Cmd.GET_MESSAGE_INTERVAL:
+            return Result.ACCEPTED  # answered with MESSAGE_INTERVAL (0: not available)
         if name is None:
             return Result.UNSUPPORTED
         if cmd == Cmd.SET_MESSAGE_INTERVAL:
-            us = p[1]
             if name not in self.intervals:
                 return Result.UNSUPPORTED
+            us = limits.finite(p[1], "param2 (interval)")
             if us == -1:
                 self.intervals[name] = 0.0
             elif us == 0:
                 self.intervals[name] = self.defaults[name]
-            elif us > 0:
-                self.intervals[name] = max(us / 1e6, 0.001)
-                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
             else:
-                return Result.DENIED
+                limits.in_range(us, "interval", limits.MIN_INTERVAL_US, limits.MAX_INTERVAL_US,
+                                " us")
+                self.intervals[name] = us / 1e6
+                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
             self._next = self.v.time  # re-plan at the next tick
         return Result.ACCEPTED
 
@@ -92,8 +101,25 @@ class Telemetry:
             self.home_position()
         elif cmd == Cmd.REQUEST_AUTOPILOT_CAPABILITIES:
             self.autopilot_version()
+        elif cmd == Cmd.GET_MESSAGE_INTERVAL:
+            msg_id = int(p[0])
+            name = NAMES.get(msg_id)
+            interval = self.intervals.get(name) if name else None
+            us = 0 if interval is None else -1 if interval == 0 else round(interval * 1e6)
+            self.v.send("message_interval", message_id=msg_id, interval_us=us)
         else:
             getattr(self, NAMES[int(p[0])].lower())()
+
+    def data_stream(self, stream: int, rate: int, on: bool) -> None:
+        """REQUEST_DATA_STREAM: the group's messages at `rate` [Hz sim], or off (ArduPilot's
+        groups; rates above the physics rate are capped at it; no answer is sent)."""
+        streams = DATA_STREAMS if stream == 0 else {stream: DATA_STREAMS.get(stream, ())}
+        hz = min(rate, 1.0 / self.v.dt) if on else 0
+        for names in streams.values():
+            for name in names:
+                self.intervals[name] = 1.0 / hz if hz > 0 else 0.0
+                self.due[name] = min(self.due[name], self.v.time + self.intervals[name])
+        self._next = self.v.time
 
     # --- messages ----------------------------------------------------------------------
     @property
@@ -101,19 +127,15 @@ class Telemetry:
         return round(self.v.time * 1000) & 0xFFFFFFFF
 
     def heartbeat(self) -> None:
+        """HEARTBEAT as the personality's autopilot sends it; system_status as ArduCopter's:
+        STANDBY on the ground, ACTIVE in the air, EMERGENCY after a crash."""
         v = self.v
-        base = ModeFlag.CUSTOM_MODE_ENABLED | ModeFlag.STABILIZE_ENABLED
-        if v.mode in GUIDED_MODES:
-            base |= ModeFlag.GUIDED_ENABLED
-        if v.mode in AUTO_MODES:
-            base |= ModeFlag.AUTO_ENABLED
-        if v.armed:
-            base |= ModeFlag.SAFETY_ARMED
+        pers = v.personality
         state = MavState.EMERGENCY if v.crashed else \
-            MavState.ACTIVE if v.armed else MavState.STANDBY
-        v.send("heartbeat", type=MAV_TYPE_QUADROTOR, autopilot=MAV_AUTOPILOT_ARDUPILOTMEGA,
-               base_mode=int(base), custom_mode=int(v.mode), system_status=int(state),
-               mavlink_version=3)
+            MavState.STANDBY if v.landed_state == LandedState.ON_GROUND else MavState.ACTIVE
+        v.send("heartbeat", type=int(MavType.QUADROTOR), autopilot=int(pers.autopilot),
+               base_mode=pers.base_mode(v), custom_mode=pers.custom_mode(v),
+               system_status=int(state), mavlink_version=3)
 
     def sys_status(self) -> None:
         v = self.v
@@ -124,12 +146,14 @@ class Telemetry:
         v.send("sys_status", onboard_control_sensors_present=int(SENSORS | Sensor.GEOFENCE),
                onboard_control_sensors_enabled=int(SENSORS),
                onboard_control_sensors_health=int(health | Sensor.GEOFENCE),
-               load=min(int(self.load), 1000), voltage_battery=0xFFFF, current_battery=-1,
-               battery_remaining=-1, drop_rate_comm=0,
+               load=min(int(self.load), 1000), voltage_battery=BATTERY_MV,
+               current_battery=self._current_ca, battery_remaining=self._remaining,
+               drop_rate_comm=0,
                errors_comm=_u16(st.bad_data if st else 0),
                errors_count1=_u16(st.unsigned_rejected if st else 0),
                errors_count2=_u16(st.bad_signature if st else 0),
-               errors_count3=_u16(st.replayed if st else 0), errors_count4=0)
+               errors_count3=_u16(st.replayed if st else 0),
+               errors_count4=_u16(st.handler_errors + st.encode_errors if st else 0))
 
     def global_position_int(self) -> None:
         v = self.v
@@ -137,7 +161,7 @@ class Telemetry:
         ilat, ilon = _ints(lat, lon)
         vel = v.vel * v.scale * 100.0  # [cm/s] map frame (east, north, up)
         v.send("global_position_int", time_boot_ms=self._ms, lat=ilat, lon=ilon,
-               alt=round(alt * 1000), relative_alt=round((alt - v.home_alt) * 1000),
+               alt=_i32(alt * 1000), relative_alt=_i32((alt - v.home_alt) * 1000),
                vx=_i16(vel[1]), vy=_i16(vel[0]), vz=_i16(-vel[2]),
                hdg=round(v.heading * 100) % 36000)
 
@@ -160,7 +184,7 @@ class Telemetry:
         lat, lon, alt = v.geodetic(v.home)
         ilat, ilon = _ints(lat, lon)
         d = (v.home - v.origin) * v.scale
-        v.send("home_position", latitude=ilat, longitude=ilon, altitude=round(alt * 1000),
+        v.send("home_position", latitude=ilat, longitude=ilon, altitude=_i32(alt * 1000),
                x=float(d[1]), y=float(d[0]), z=float(-d[2]), q=[1.0, 0.0, 0.0, 0.0],
                approach_x=0.0, approach_y=0.0, approach_z=0.0,
                time_usec=int(v.time * 1e6))
@@ -171,24 +195,67 @@ class Telemetry:
     def mission_current(self) -> None:
         v = self.v
         n = len(v.protocol.mission)
-        total = n - 1 if n >= 2 else 0xFFFF  # home excluded; UINT16_MAX = no mission
-        state = v.mission_state if n >= 2 else MissionState.NO_MISSION
+        total = n - v.first if v.has_mission else 0xFFFF  # home excluded; UINT16_MAX: none
+        state = v.mission_state if v.has_mission else MissionState.NO_MISSION
         v.send("mission_current", seq=int(v.current), total=total, mission_state=int(state),
                mission_mode=1 if v.mode == CopterMode.AUTO else 2)
+
+    # battery model: constant 16.8 V (a full 4S LiPo), 15 A while armed, the charge falling
+    # linearly with armed time to 0 % after BATTERY_ENDURANCE (nothing happens at 0 %)
+    @property
+    def _remaining(self) -> int:
+        return max(0, round(100 * (1 - self.v.armed_time / BATTERY_ENDURANCE)))
+
+    @property
+    def _current_ca(self) -> int:
+        return ARMED_CURRENT_CA if self.v.armed else 0
+
+    def battery_status(self) -> None:
+        v = self.v
+        used_mah = round(ARMED_CURRENT_CA * 10 * v.armed_time / 3600)  # [mAh]
+        v.send("battery_status", id=0, battery_function=0, type=1, temperature=32767,
+               voltages=[BATTERY_MV // 4] * 4 + [0xFFFF] * 6, current_battery=self._current_ca,
+               current_consumed=used_mah, energy_consumed=-1,
+               battery_remaining=self._remaining)
+
+    def gps_raw_int(self) -> None:
+        v = self.v
+        lat, lon, alt = v.geodetic()
+        ilat, ilon = _ints(lat, lon)
+        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        v.send("gps_raw_int", time_usec=int(v.time * 1e6), fix_type=3, lat=ilat, lon=ilon,
+               alt=_i32(alt * 1000), eph=100, epv=100, vel=min(round(ground * 100), 65534),
+               cog=round(v.heading * 100) % 36000, satellites_visible=10)
+
+    def vfr_hud(self) -> None:
+        v = self.v
+        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        flying = v.armed and v.landed_state != LandedState.ON_GROUND
+        v.send("vfr_hud", airspeed=ground, groundspeed=ground, heading=round(v.heading) % 360,
+               throttle=50 if flying else 0, alt=float(v.geodetic()[2]),
+               climb=float(v.vel[2] * v.scale))
+
+    def system_time(self) -> None:
+        self.v.send("system_time", time_unix_usec=int(time.time() * 1e6), time_boot_ms=self._ms)
 
     def autopilot_version(self) -> None:
         caps = (Capability.MISSION_FLOAT | Capability.PARAM_FLOAT | Capability.MISSION_INT
                 | Capability.COMMAND_INT | Capability.MAVLINK2 | Capability.MISSION_FENCE
                 | Capability.MISSION_RALLY)
         self.v.send("autopilot_version", capabilities=int(caps),
-                    flight_sw_version=FLIGHT_SW_VERSION, middleware_sw_version=0,
+                    flight_sw_version=self.v.personality.flight_sw_version, middleware_sw_version=0,
                     os_sw_version=0, board_version=0, flight_custom_version=[0] * 8,
                     middleware_custom_version=[0] * 8, os_custom_version=[0] * 8,
                     vendor_id=0, product_id=0, uid=self.v.id)
 
 
 def _ints(lat: float, lon: float) -> tuple[int, int]:
-    return round(lat * 1e7), round(lon * 1e7)
+    return _i32(lat * 1e7), _i32(lon * 1e7)
+
+
+def _i32(x: float) -> int:
+    """Rounded and clamped to int32 (NaN -> 0): a message field never overflows."""
+    return max(-2**31, min(2**31 - 1, round(x))) if math.isfinite(x) else 0
 
 
 def _u16(n: int) -> int:
@@ -196,7 +263,7 @@ def _u16(n: int) -> int:
 
 
 def _i16(x: float) -> int:
-    return max(-32768, min(32767, round(x)))
+    return max(-32768, min(32767, round(x))) if math.isfinite(x) else 0
 
 
 __all__ = ["LandedState", "Telemetry"]

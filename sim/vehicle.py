@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,16 +18,18 @@ import numpy as np
 
 from missions import World, from_geodetic, to_geodetic, to_int
 
-from . import inbox
+from . import executor, inbox, limits
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
-from .params import MAX_SPEED, Parameters
+from .params import Parameters
+from .personality import PX4, PX4_MIS_TAKEOFF_ALT, ArduPilot, ModeRequest
 from .physics import EPS, heading_deg, move_toward
 from .protocol import (
-    RELATIVE_FRAMES,
+    ABOVE_HOME_FRAMES,
     Cmd,
     CopterMode,
     Frame,
     LandedState,
+    MissionResult,
     MissionState,
     MissionType,
     Result,
@@ -36,6 +39,8 @@ from .telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 
+REFUSAL_WINDOW = 1.0  # [s wall]
+REFUSAL_BURST = 10  # [STATUSTEXTs] at most this many refusal texts per window
 LAND_CLEARANCE = 1e-4  # [map units] gap kept between a landed sphere and the surface
 
 
@@ -59,7 +64,8 @@ class Vehicle:
     """State and behaviour of vehicle `vid` (1-based = system id) of `world` (3D)."""
 
     def __init__(self, *, vid: int, world: World, send: Callable[..., None],
-                 event: Callable[[Vehicle, str], None], rate: float):
+                 event: Callable[[Vehicle, str], None], rate: float,
+                 personality: ArduPilot | PX4 | None = None, speedup: float = 1.0):
         self.id = vid
         self.world = world
         self.send = send
@@ -77,16 +83,28 @@ class Vehicle:
         self.landed_state = LandedState.ON_GROUND
         self.heading = 0.0  # [deg]
         self.time = 0.0  # [s sim] at the start of the current step
+        self.dt = 0.02  # [s sim] physics step (set by the server)
+        self.armed_time = 0.0  # [s sim] spent armed (the battery model)
         self.substep = 0.0  # [s] into the step being flown (for event times)
-        self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send)
+        self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send,
+                                 speedup=speedup)
         self.tasks: deque[Task] = deque()
         self.current = 0  # mission item being executed (MISSION_CURRENT.seq)
         self.mission_state = MissionState.NO_MISSION
         self.last_seq: int | None = None  # MISSION_START's last item
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
-        self.protocol = MissionProtocol(send=send, home_item=self.home_item,
-                                        on_replaced=self._mission_replaced)
+        self.do_cursor: int | None = None  # next DO/CONDITION item to run (sim.executor)
+        self.condition: tuple[int, float] | None = None  # (seq, sim start time) pending
+        self.nav_target: np.ndarray | None = None  # the navigation item's position
+        self.personality = personality or ArduPilot()
+        self.first = self.personality.first_item  # seq of the first flown item (0 or 1)
+        self.protocol = MissionProtocol(send=send,
+                                        home_item=self.home_item if self.first else None,
+                                        on_replaced=self._mission_replaced,
+                                        check_position=self._check_item)
         self.telemetry = Telemetry(self, rate=rate)
+        self.refusals = 0  # commands and messages refused by sim.limits
+        self._refusal_window, self._refusal_sent = 0.0, 0
 
     # --- geometry ----------------------------------------------------------------------
     @property
@@ -101,6 +119,11 @@ class Vehicle:
     def home_alt(self) -> float:
         return self.geodetic(self.home)[2]  # [m AMSL]
 
+    @property
+    def has_mission(self) -> bool:
+        """Is there an item to fly (beyond ArduPilot's home item)?"""
+        return len(self.protocol.mission) > self.first
+
     def home_item(self) -> MissionItem:
         lat, lon, alt = self.geodetic(self.home)
         x, y = to_int(lat, lon)
@@ -108,11 +131,44 @@ class Vehicle:
 
     def point(self, lat: float, lon: float, alt: float, frame: int) -> np.ndarray:
         """A global position (alt AMSL or relative to home per frame) in map coordinates."""
-        if frame in RELATIVE_FRAMES:
+        if frame in ABOVE_HOME_FRAMES:  # terrain frames: flat terrain at home's altitude
             alt += self.home_alt
         return from_geodetic(self.world.geo, lat, lon, alt)
 
-    def _item_point(self, item: MissionItem) -> np.ndarray:
+    def target(self, lat: float, lon: float, alt: float, frame: int) -> np.ndarray:
+        """point() of a commanded target, checked (sim.limits): valid lat/lon [deg] within
+        MAX_RANGE of home, altitude [m] in the band around home; else limits.Refused."""
+        lat, lon = limits.lat_lon(lat, lon)
+        alt = limits.finite(alt, "altitude")
+        rel = alt if frame in ABOVE_HOME_FRAMES else alt - self.home_alt
+        limits.need(-limits.ALT_BELOW_HOME <= rel <= limits.ALT_ABOVE_HOME,
+                    f"altitude {rel:.4g} m from home out of -{limits.ALT_BELOW_HOME:g}.."
+                    f"{limits.ALT_ABOVE_HOME:g} m")
+        p = self.point(lat, lon, alt, frame)
+        far = float(np.hypot(*(p[:2] - self.home[:2]))) * self.scale
+        limits.need(far <= limits.MAX_RANGE,
+                    f"target {far / 1000:.4g} km from home, over {limits.MAX_RANGE / 1000:g} km")
+        return p
+
+    def _check_item(self, item: MissionItem) -> MissionResult:
+        """A navigation item's position against home (as target()); lat = lon = 0 is here."""
+        frame, z = item.frame, item.z
+        if item.command not in executor.NAV:  # ROI, home, land start: the position only
+            frame, z = Frame.GLOBAL_RELATIVE_ALT, 0.0
+        try:
+            if item.x == 0 and item.y == 0:
+                lat, lon, _ = self.geodetic(self.home)
+                self.target(lat, lon, z, frame)
+            else:
+                self.target(item.lat, item.lon, z, frame)
+        except limits.Refused as e:
+            self.refused(f"mission item {item.seq}: {e.text}")
+            return MissionResult.INVALID_PARAM7 if "altitude" in e.text else \
+                MissionResult.INVALID_PARAM6_Y if "longitude" in e.text else \
+                MissionResult.INVALID_PARAM5_X
+        return MissionResult.ACCEPTED
+
+    def item_point(self, item: MissionItem) -> np.ndarray:
         """An item's position; lat = lon = 0 means here (ArduPilot), alt 0 in a relative
         frame on a takeoff/land keeps the current altitude's reference as given."""
         p = self.point(item.lat, item.lon, item.z, item.frame)
@@ -144,12 +200,30 @@ class Vehicle:
     def statustext(self, text: str, severity: Severity = Severity.INFO) -> None:
         self.send("statustext", severity=int(severity), text=text.encode()[:50])
 
+    def refused(self, text: str) -> None:
+        """Say why a command or message was refused (STATUSTEXT WARNING), at most
+        REFUSAL_BURST per REFUSAL_WINDOW: a flood of bad input is not echoed as a flood."""
+        self.refusals += 1
+        now = time.monotonic()
+        if now - self._refusal_window > REFUSAL_WINDOW:
+            self._refusal_window, self._refusal_sent = now, 0
+        if self._refusal_sent < REFUSAL_BURST:
+            self._refusal_sent += 1
+            self.statustext(text, Severity.WARNING)
+        log.debug("vehicle %d refused: %s", self.id, text)
+
     # --- the physics step --------------------------------------------------------------
     def step(self, dt: float) -> None:
         """Advance `dt` sim seconds: execute tasks (mission, RTL, land, takeoff)."""
         self.prev = self.pos.copy()
+        if self.armed:
+            self.armed_time += dt
         if self.armed and not self.crashed:
             self._fly(dt)
+            self.substep = dt
+            if self.condition is not None and self.mode == CopterMode.AUTO \
+                    and self.mission_state == MissionState.ACTIVE:
+                executor.run_do(self)  # a CONDITION may be met now
             self.substep = 0.0
         self.time += dt
         self.settle(dt)
@@ -212,13 +286,12 @@ class Vehicle:
             self._complete()
 
     def _advance(self) -> None:
-        last = len(self.protocol.mission) - 1
-        if self.last_seq is not None:
-            last = min(last, self.last_seq)
-        if self.current >= last or not self.armed:
+        """The current navigation item is done: on to the next (sim.executor), or complete."""
+        nav = executor.find_nav(self, self.current + 1) if self.armed else None
+        if nav is None:
             self._complete()
             return
-        self.current += 1
+        self.current = nav
         self.telemetry.mission_current()
 
     def _complete(self) -> None:
@@ -230,54 +303,26 @@ class Vehicle:
 
     def _refill(self) -> bool:
         """Queue the tasks of the current mission item (AUTO only); False if nothing to do."""
-        mission = self.protocol.mission
         if self.mode != CopterMode.AUTO or self.mission_state != MissionState.ACTIVE:
             return False
-        if not 1 <= self.current < len(mission):
+        if not executor.start(self):
             self._complete()
             return False
-        item = mission[self.current]
-        seq, cmd = self.current, item.command
-        if cmd == Cmd.DO_CHANGE_SPEED:
-            if item.param2 > 0:
-                self.params["CRUISE_SPEED"] = min(float(item.param2), MAX_SPEED)
-            self._advance()
-        elif cmd == Cmd.DO_JUMP:  # param1 target item, param2 repeats (-1: for ever)
-            left = self.jumps.get(seq, int(item.param2))
-            target = int(item.param1)
-            if left != 0 and 1 <= target < len(mission) and target != seq:
-                self.jumps[seq] = left - 1 if left > 0 else left
-                self.current = target
-                self.telemetry.mission_current()
-            else:
-                self._advance()
-        elif cmd == Cmd.NAV_TAKEOFF:
-            self._queue_takeoff(self._item_point(item)[2], reach_seq=seq, advance=True)
-        elif cmd == Cmd.NAV_WAYPOINT:
-            hold = max(item.param1, 0.0)
-            self.tasks.append(Task(kind=TaskKind.GOTO, target=self._item_point(item),
-                                   reach_seq=seq, advance=hold <= 0))
-            if hold > 0:
-                self.tasks.append(Task(kind=TaskKind.HOLD, duration=hold, advance=True))
-        elif cmd in (Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME):
-            self.tasks.append(Task(kind=TaskKind.GOTO, target=self._item_point(item),
-                                   reach_seq=seq))
-            forever = cmd == Cmd.NAV_LOITER_UNLIM
-            self.tasks.append(Task(kind=TaskKind.HOLD, advance=not forever,
-                                   duration=math.inf if forever else max(item.param1, 0.0)))
-        elif cmd == Cmd.NAV_DELAY:
-            self.tasks.append(Task(kind=TaskKind.HOLD, duration=max(item.param1, 0.0),
-                                   reach_seq=seq, advance=True))
-        elif cmd == Cmd.NAV_LAND:
-            xy = self._item_point(item)[:2] if (item.x or item.y) else self.pos[:2]
-            self._queue_land(xy, reach_seq=seq)
-        elif cmd == Cmd.NAV_RETURN_TO_LAUNCH:
-            self._queue_rtl(reach_seq=seq)
-        else:
-            self._advance()  # unreachable: uploads reject other commands
         return True
 
-    def _queue_takeoff(self, z: float, **kw) -> None:
+    def queue_goto(self, target: np.ndarray, reach_seq: int | None = None,
+                   advance: bool = False) -> None:
+        """Fly straight to `target` [map units]."""
+        self.tasks.append(Task(kind=TaskKind.GOTO, target=np.asarray(target, float),
+                               reach_seq=reach_seq, advance=advance))
+
+    def queue_hold(self, duration: float, reach_seq: int | None = None,
+                   advance: bool = False) -> None:
+        """Stay where we are for `duration` [s] (inf: for ever)."""
+        self.tasks.append(Task(kind=TaskKind.HOLD, duration=duration, reach_seq=reach_seq,
+                               advance=advance))
+
+    def queue_takeoff(self, z: float, **kw) -> None:
         if z <= self.pos[2] + EPS:  # at or below the current altitude: done at once
             self.landed_state = LandedState.IN_AIR
             self.event("takeoff")
@@ -287,16 +332,23 @@ class Vehicle:
         self.landed_state = LandedState.TAKEOFF
         self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.pos[:2], z]), **kw))
 
-    def _queue_land(self, xy, reach_seq: int | None = None) -> None:
+    def queue_land(self, xy, reach_seq: int | None = None) -> None:
         if np.hypot(*(np.asarray(xy) - self.pos[:2])) > EPS:
             self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*xy, self.pos[2]])))
         ground = self.ground_below(xy)
         self.tasks.append(Task(kind=TaskKind.DESCEND, target=np.array([*xy, ground]),
                                reach_seq=reach_seq, landed=True))
 
-    def _queue_rtl(self, reach_seq: int | None = None) -> None:
-        self.tasks.append(Task(kind=TaskKind.GOTO, target=self.home.copy(), reach_seq=reach_seq,
-                               landed=True))
+    def queue_rtl(self, reach_seq: int | None = None) -> None:
+        """ArduCopter's RTL: climb straight up to RTL_ALT above home (or stay higher), fly
+        home at that height, descend onto the home pad at LAND_SPEED, land and disarm."""
+        z = max(float(self.pos[2]),
+                float(self.home[2]) + self.params["RTL_ALT"] / 100.0 / self.scale)
+        if z > self.pos[2] + EPS:
+            self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.pos[:2], z])))
+        self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.home[:2], z])))
+        self.tasks.append(Task(kind=TaskKind.DESCEND, target=self.home.copy(),
+                               reach_seq=reach_seq, landed=True))
 
     # --- crashes -----------------------------------------------------------------------
     def crash(self, where: np.ndarray, text: str, event: str) -> None:
@@ -325,6 +377,9 @@ class Vehicle:
             if not self.armed:
                 self.armed = True
                 self.event("armed")
+                if self.personality.auto_takeoff and self.mode == CopterMode.AUTO \
+                        and self.has_mission:
+                    self._start_or_resume(0)  # PX4: armed in AUTO.MISSION flies it
             return Result.ACCEPTED
         if not self.armed:
             return Result.ACCEPTED
@@ -342,13 +397,26 @@ class Vehicle:
         self.event("disarmed")
         log.info("vehicle %d disarmed (%s)", self.id, why)
 
+    def request_mode(self, req: ModeRequest | None) -> Result:
+        """A mode request read by the personality (None: no such mode -> FAILED)."""
+        if req is None:
+            return Result.FAILED
+        if req.takeoff:  # PX4's AUTO.TAKEOFF
+            return self.takeoff(PX4_MIS_TAKEOFF_ALT, Frame.GLOBAL_RELATIVE_ALT)
+        return self.set_mode(req.mode)
+
     def set_mode(self, custom: int) -> Result:
         try:
             mode = CopterMode(custom)
         except ValueError:
             return Result.FAILED
         in_air = self.landed_state != LandedState.ON_GROUND and not self.crashed
-        if mode == CopterMode.AUTO and self.armed and not in_air and not self._starts_with_takeoff():
+        auto_takeoff = self.personality.auto_takeoff
+        if mode == CopterMode.AUTO and auto_takeoff and not self.has_mission:
+            self.statustext("Auto: no mission available", Severity.WARNING)
+            return Result.FAILED
+        if mode == CopterMode.AUTO and self.armed and not in_air and not auto_takeoff \
+                and not self._starts_with_takeoff():
             self.statustext("Auto: Missing Takeoff Cmd", Severity.WARNING)
             return Result.FAILED
         if mode == self.mode:
@@ -358,34 +426,45 @@ class Vehicle:
             self.mission_state = MissionState.PAUSED
         self.mode = mode
         self.event(f"mode {mode.name}")
-        if mode == CopterMode.AUTO and in_air and self.armed:
+        if mode == CopterMode.AUTO and (in_air or auto_takeoff) and self.armed:
             self._start_or_resume(0)
         elif mode == CopterMode.RTL and in_air and self.armed:
-            self._queue_rtl()
+            self.queue_rtl()
         elif mode == CopterMode.LAND and self.armed:
             if in_air:
-                self._queue_land(self.pos[:2].copy())
+                self.queue_land(self.pos[:2].copy())
             else:
                 self._disarm("LAND on the ground")
         self.telemetry.heartbeat()
         return Result.ACCEPTED
 
+    def throttle_up(self) -> None:
+        """RC throttle raised (RC_CHANNELS_OVERRIDE): in AUTO, armed on the ground, with the
+        mission not yet flying, ArduCopter starts the mission."""
+        if self.mode == CopterMode.AUTO and self.armed and not self.crashed \
+                and self.landed_state == LandedState.ON_GROUND \
+                and self.mission_state != MissionState.ACTIVE and self.has_mission:
+            self._start_or_resume(0)
+            self.event("mission_start")
+
     def _starts_with_takeoff(self) -> bool:
         m = self.protocol.mission
-        return len(m) > 1 and m[1].command == Cmd.NAV_TAKEOFF
+        return len(m) > self.first and m[self.first].command == Cmd.NAV_TAKEOFF
 
     def takeoff(self, alt: float, frame: int) -> Result:
+        """GUIDED takeoff to `alt` [m] (AMSL in GLOBAL frames, else above home), checked."""
+        alt = limits.finite(alt, "takeoff altitude")
+        amsl = alt if frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else self.home_alt + alt
+        limits.in_range(amsl - self.home_alt, "takeoff altitude", 0.0, limits.ALT_ABOVE_HOME,
+                        " m above home")
         if not self.armed or self.crashed or self.mode == CopterMode.AUTO:
             return Result.FAILED
-        if not math.isfinite(alt):
-            return Result.DENIED
-        amsl = alt if frame in (Frame.GLOBAL, Frame.GLOBAL_INT) else self.home_alt + alt
         z = (amsl - self.world.geo.alt) / self.scale
         if self.mode != CopterMode.GUIDED:
             self.mode = CopterMode.GUIDED
             self.event("mode GUIDED")
         self.tasks.clear()
-        self._queue_takeoff(z)
+        self.queue_takeoff(z)
         return Result.ACCEPTED
 
     def goto(self, point: np.ndarray) -> Result:
@@ -398,7 +477,7 @@ class Vehicle:
         return Result.ACCEPTED
 
     def mission_start(self, first: int, last: int) -> Result:
-        if not self.armed or self.crashed or len(self.protocol.mission) < 2:
+        if not self.armed or self.crashed or not self.has_mission:
             return Result.FAILED
         if first >= len(self.protocol.mission):
             return Result.DENIED
@@ -413,17 +492,17 @@ class Vehicle:
 
     def _start_or_resume(self, first: int) -> None:
         self.tasks.clear()
-        restart = first >= 1 or self.current < 1 or self.mission_state in (
+        restart = first >= 1 or self.current < self.first or self.mission_state in (
             MissionState.COMPLETE, MissionState.NO_MISSION, MissionState.NOT_STARTED)
         if restart:
             if first >= 1:
                 self.current = first
             elif self.mission_state == MissionState.NOT_STARTED:
-                self.current = max(self.current, 1)  # from DO_SET_MISSION_CURRENT, if set
+                self.current = max(self.current, self.first)  # DO_SET_MISSION_CURRENT's
             else:
-                self.current = 1
+                self.current = self.first
             self.jumps.clear()
-        if len(self.protocol.mission) < 2:
+        if not self.has_mission:
             self.mission_state = MissionState.NO_MISSION
             return
         self.mission_state = MissionState.ACTIVE
@@ -440,14 +519,12 @@ class Vehicle:
         return True
 
     def set_home(self, p: list[float], frame: int) -> Result:
-        if p[0] == 1:
+        """DO_SET_HOME: param1 1 = here, 0 = the given position (checked, limits.Refused)."""
+        use_current = limits.whole(p[0], "DO_SET_HOME param1", 0, 1)
+        if use_current:
             self.home = self.pos.copy()
         else:
-            lat, lon, alt = p[4], p[5], p[6]
-            if not (math.isfinite(lat) and math.isfinite(lon) and math.isfinite(alt)) \
-                    or abs(lat) > 90 or abs(lon) > 180:
-                return Result.DENIED
-            self.home = self.point(lat, lon, alt, Frame.GLOBAL)
+            self.home = self.target(p[4], p[5], p[6], Frame.GLOBAL)
         self.telemetry.home_position()
         return Result.ACCEPTED
 
@@ -461,8 +538,9 @@ class Vehicle:
             return
         self.tasks.clear()
         self.jumps.clear()
-        self.current = 0 if n < 2 else min(max(self.current, 0), n - 1)
-        self.mission_state = MissionState.NOT_STARTED if n >= 2 else MissionState.NO_MISSION
+        self.current = 0 if not self.has_mission else min(max(self.current, 0), n - 1)
+        self.mission_state = MissionState.NOT_STARTED if self.has_mission \
+            else MissionState.NO_MISSION
         self.telemetry.mission_current()
 
 

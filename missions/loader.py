@@ -6,13 +6,17 @@ command line can print it on one line and exit with status 2.
 
 from __future__ import annotations
 
-import math
+import itertools
+import re
 import tomllib
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from .geo import to_geodetic
+from .schema import SchemaError, check_keys, number, safe_name
 from .world import (
     DEFAULT_ALTITUDE,
     DEFAULT_RADIUS,
@@ -57,6 +61,35 @@ def resolve(name_or_path: str) -> Path:
     return Path(str(builtin))
 
 
+# Limits (README "Map file format"): beyond them planning runs away or the geodetic
+# conversion stops meaning anything, so such maps are refused up front.
+MAX_COORD = 1e6  # [map units] largest |coordinate|
+MIN_EXTENT, MAX_EXTENT = 0.1, 1000.0  # [map units] size of the bounds on each axis
+MAX_VEHICLES = 50  # planning is sequential; 100 vehicles in a 30-unit cube took 70 s
+MAX_OBSTACLES = 1000
+MAX_VERTICES = 1000  # per convex obstacle
+MIN_SEPARATION = 0.01  # [map units] (the planner's time grid step shrinks with it)
+MIN_LEG = 0.01  # [map units] least distance from a vehicle's start to its goal
+MIN_SCALE, MAX_SCALE = 1e-3, 1e3  # [m per map unit]
+MAX_HOME_LAT = 89.0  # [deg] the local tangent plane breaks down at the poles
+MIN_ALT, MAX_ALT = -1000.0, 100_000.0  # [m AMSL] of the home and of every corner of the map
+MAX_TEXT = 10_000  # characters of a description or an obstacle name
+
+TOP_KEYS = ("name", "description", "altitude", "bounds", "geo", "vehicles", "obstacles")
+TABLE_KEYS = {
+    "bounds": ("min", "max"),
+    "geo": ("home", "scale"),
+    "vehicles": ("radius", "separation", "starts", "goals"),
+}
+OBSTACLE_KEYS = {
+    "box": ("type", "name", "min", "max"),
+    "circle": ("type", "name", "center", "radius"),
+    "sphere": ("type", "name", "center", "radius"),
+    "ball": ("type", "name", "center", "radius"),
+    "convex": ("type", "name", "vertices"),
+}
+
+
 def load_map(name_or_path: str) -> World:
     """Load and validate a map by shipped name or by path."""
     path = resolve(name_or_path)
@@ -65,9 +98,15 @@ def load_map(name_or_path: str) -> World:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise MapError(label, "", "not a text file") from None
+    except OSError as e:
+        raise MapError(label, "", f"cannot read ({e.strerror or e})") from None
     except tomllib.TOMLDecodeError as e:
         raise MapError(label, "", f"malformed TOML ({e})") from None
+    except RecursionError:
+        raise MapError(label, "", "malformed TOML (nested too deeply)") from None
     world = parse_map(raw, label, default_name=path.stem)
+    if label != name_or_path:  # a path, not a shipped name: stored absolute
+        world = replace(world, source=str(path.resolve()))
     validate(world, label)
     return world
 
@@ -79,23 +118,37 @@ class _Reader:
     def fail(self, field: str, reason: str):
         raise MapError(self.file, field, reason)
 
-    def number(self, v, field: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            self.fail(field, f"expected a number, got {v!r}")
-        if not math.isfinite(v):
-            self.fail(field, f"non-finite number {v!r}")
-        return float(v)
+    def keys(self, doc: dict, known, prefix: str = "") -> None:
+        try:
+            check_keys(doc, known, prefix)
+        except SchemaError as e:
+            self.fail(e.field, e.reason)
+
+    def number(self, v, field: str, lo: float | None = -MAX_COORD, hi: float | None = MAX_COORD,
+               lo_open: bool = False, unit: str = "") -> float:
+        if v is None:
+            self.fail(field, "missing")
+        try:
+            return number(v, field, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
+        except SchemaError as e:
+            self.fail(e.field, e.reason)
 
     def point(self, v, field: str, dim: int | None) -> tuple[float, ...]:
+        if v is None:
+            self.fail(field, "missing")
         if not isinstance(v, list):
             self.fail(field, f"expected a list of coordinates, got {v!r}")
         if dim is not None and len(v) != dim:
             self.fail(field, f"expected {dim} coordinates, got {len(v)}")
         return tuple(self.number(c, f"{field}[{i}]") for i, c in enumerate(v))
 
-    def points(self, v, field: str, dim: int) -> list[tuple[float, ...]]:
+    def points(self, v, field: str, dim: int, limit: int, what: str) -> list[tuple[float, ...]]:
+        if v is None:
+            self.fail(field, "missing")
         if not isinstance(v, list):
             self.fail(field, f"expected a list of points, got {v!r}")
+        if len(v) > limit:
+            self.fail(field, f"{len(v)} {what}: at most {limit} are supported")
         return [self.point(p, f"{field}[{i}]", dim) for i, p in enumerate(v)]
 
     def table(self, raw: dict, key: str, required: bool = True) -> dict:
@@ -106,12 +159,22 @@ class _Reader:
             return {}
         if not isinstance(v, dict):
             self.fail(key, f"expected a table, got {type(v).__name__}")
+        self.keys(v, TABLE_KEYS[key], f"{key}.")
+        return v
+
+    def text(self, v, field: str) -> str:
+        if not isinstance(v, str):
+            self.fail(field, f"expected a string, got {v!r}")
+        if len(v) > MAX_TEXT:
+            self.fail(field, f"{len(v)} characters: at most {MAX_TEXT}")
         return v
 
 
 def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
-    """Turn a parsed TOML document into a World (types and shapes checked, not geometry)."""
+    """Turn a parsed TOML document into a World (schema, types, ranges and sizes checked;
+    the geometry is `validate`'s)."""
     r = _Reader(file)
+    r.keys(raw, TOP_KEYS)
     bounds = r.table(raw, "bounds")
     lo = r.point(bounds.get("min"), "bounds.min", None)
     if len(lo) not in (2, 3):
@@ -121,18 +184,23 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
     for i in range(dim):
         if lo[i] >= hi[i]:
             r.fail("bounds", f"min {lo[i]:g} >= max {hi[i]:g} on axis {'xyz'[i]}")
+        ext = hi[i] - lo[i]
+        if not MIN_EXTENT <= ext <= MAX_EXTENT:
+            r.fail("bounds", f"extent {ext:g} on axis {'xyz'[i]} is outside the supported"
+                             f" {MIN_EXTENT:g}..{MAX_EXTENT:g} map units")
 
     veh = r.table(raw, "vehicles")
-    starts = r.points(veh.get("starts"), "vehicles.starts", dim)
-    goals = r.points(veh.get("goals"), "vehicles.goals", dim)
+    starts = r.points(veh.get("starts"), "vehicles.starts", dim, MAX_VEHICLES, "vehicles")
+    goals = r.points(veh.get("goals"), "vehicles.goals", dim, MAX_VEHICLES, "vehicles")
     if not starts:
         r.fail("vehicles.starts", "no vehicles")
     if len(starts) != len(goals):
         r.fail("vehicles", f"{len(starts)} starts but {len(goals)} goals")
-    radius = r.number(veh.get("radius", DEFAULT_RADIUS), "vehicles.radius")
-    if radius < 0:
-        r.fail("vehicles.radius", f"must be >= 0, got {radius:g}")
-    separation = r.number(veh.get("separation", DEFAULT_SEPARATION), "vehicles.separation")
+    smallest = min(h - lo_ for lo_, h in zip(lo, hi))
+    radius = r.number(veh.get("radius", DEFAULT_RADIUS), "vehicles.radius", 0.0, smallest / 2,
+                      unit="(half the smallest extent of the bounds)")
+    separation = r.number(veh.get("separation", DEFAULT_SEPARATION), "vehicles.separation",
+                          MIN_SEPARATION, MAX_EXTENT)
     if separation < 2 * radius:
         r.fail("vehicles.separation", f"{separation:g} is less than twice the radius {radius:g}")
 
@@ -140,12 +208,17 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
     raw_obs = raw.get("obstacles", [])
     if not isinstance(raw_obs, list):
         r.fail("obstacles", "expected an array of tables ([[obstacles]])")
+    if len(raw_obs) > MAX_OBSTACLES:
+        r.fail("obstacles", f"{len(raw_obs)} obstacles: at most {MAX_OBSTACLES} are supported")
     for i, o in enumerate(raw_obs):
         f = f"obstacles[{i}]"
         if not isinstance(o, dict):
             r.fail(f, "expected a table")
-        name = str(o.get("name", f"obstacle {i + 1}"))
+        name = r.text(o.get("name", f"obstacle {i + 1}"), f"{f}.name")
         kind = o.get("type", "box")
+        if kind not in OBSTACLE_KEYS:
+            r.fail(f"{f}.type", f"unknown obstacle type {kind!r} (box, circle, sphere, convex)")
+        r.keys(o, OBSTACLE_KEYS[kind], f"{f}.")
         if kind == "box":
             blo = r.point(o.get("min"), f"{f}.min", dim)
             bhi = r.point(o.get("max"), f"{f}.max", dim)
@@ -155,12 +228,10 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
             obstacles.append(Box(lo=blo, hi=bhi, name=name))
         elif kind in ("circle", "sphere", "ball"):
             c = r.point(o.get("center"), f"{f}.center", dim)
-            rad = r.number(o.get("radius"), f"{f}.radius")
-            if rad <= 0:
-                r.fail(f"{f}.radius", f"must be > 0, got {rad:g}")
+            rad = r.number(o.get("radius"), f"{f}.radius", 0.0, MAX_EXTENT, lo_open=True)
             obstacles.append(Ball(center=c, radius=rad, name=name))
-        elif kind == "convex":
-            verts = r.points(o.get("vertices"), f"{f}.vertices", dim)
+        else:
+            verts = r.points(o.get("vertices"), f"{f}.vertices", dim, MAX_VERTICES, "vertices")
             if len(verts) < dim + 1:
                 r.fail(f"{f}.vertices", f"need at least {dim + 1} vertices, got {len(verts)}")
             cv = Convex(vertices=verts, name=name)
@@ -169,30 +240,33 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
             except Exception:
                 r.fail(f"{f}.vertices", "vertices are degenerate (flat or repeated): no volume")
             obstacles.append(cv)
-        else:
-            r.fail(f"{f}.type", f"unknown obstacle type {kind!r} (box, circle, sphere, convex)")
 
     geo_raw = r.table(raw, "geo", required=False)
     home = geo_raw.get("home", None)
     geo = GeoHome()
     if home is not None:
         lat, lon, alt = r.point(home, "geo.home", 3)
-        if not -90 <= lat <= 90 or not -180 <= lon <= 180:
-            r.fail("geo.home", f"latitude/longitude out of range: ({lat:g}, {lon:g})")
+        if not -MAX_HOME_LAT <= lat <= MAX_HOME_LAT or not -180 <= lon <= 180:
+            r.fail("geo.home", f"latitude/longitude out of range: ({lat:g}, {lon:g});"
+                               f" latitude within +-{MAX_HOME_LAT:g}, longitude within +-180")
+        if not MIN_ALT <= alt <= MAX_ALT:
+            r.fail("geo.home", f"altitude {alt:g} m is outside {MIN_ALT:g}..{MAX_ALT:g} m")
         geo = GeoHome(lat=lat, lon=lon, alt=alt)
     if "scale" in geo_raw:
-        scale = r.number(geo_raw["scale"], "geo.scale")
-        if scale <= 0:
-            r.fail("geo.scale", f"must be > 0, got {scale:g}")
+        scale = r.number(geo_raw["scale"], "geo.scale", MIN_SCALE, MAX_SCALE, unit="m per map unit")
         geo = GeoHome(lat=geo.lat, lon=geo.lon, alt=geo.alt, scale=scale)
 
-    altitude = r.number(raw.get("altitude", DEFAULT_ALTITUDE), "altitude")
-    if dim == 2 and altitude <= 0:
-        r.fail("altitude", f"must be > 0, got {altitude:g}")
-    name = raw.get("name", default_name)
-    if not isinstance(name, str) or not name:
-        r.fail("name", "expected a non-empty string")
-    return World(
+    altitude = r.number(raw.get("altitude", DEFAULT_ALTITUDE), "altitude", 0.0, MAX_EXTENT,
+                        lo_open=True)
+    if "name" in raw:
+        name = raw["name"]
+    else:  # from the file name, made usable in output file names
+        name = re.sub(r"[^A-Za-z0-9._-]", "_", default_name).lstrip("._-")[:64] or "map"
+    try:
+        safe_name(name, "name")
+    except SchemaError as e:
+        r.fail(e.field, e.reason)
+    world = World(
         name=name,
         lo=lo,
         hi=hi,
@@ -204,9 +278,27 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
         separation=separation,
         altitude=altitude,
         geo=geo,
-        description=str(raw.get("description", "")),
+        description=r.text(raw.get("description", ""), "description"),
         source=file,
     )
+    _check_geodetic(world, r)
+    return world
+
+
+def _check_geodetic(world: World, r: _Reader) -> None:
+    """Every corner of the (embedded) map converts to a latitude, longitude and altitude a
+    vehicle can fly to."""
+    lo, hi = [*world.lo], [*world.hi]
+    if world.dim == 2:
+        lo, hi = [*lo, 0.0], [*hi, 2.0 * world.altitude]
+    for corner in itertools.product(*zip(lo, hi)):
+        lat, lon, alt = to_geodetic(world.geo, corner)
+        if not -90 <= lat <= 90 or not -180 <= lon <= 180:
+            r.fail("geo", f"map corner {_fmt(corner)} is at latitude {lat:.4g}, longitude"
+                          f" {lon:.4g}: beyond +-90/+-180 (move geo.home or shrink geo.scale)")
+        if not MIN_ALT <= alt <= MAX_ALT:
+            r.fail("geo", f"map corner {_fmt(corner)} is at altitude {alt:.4g} m AMSL, outside"
+                          f" {MIN_ALT:g}..{MAX_ALT:g} m")
 
 
 def _fmt(p) -> str:
@@ -220,10 +312,18 @@ def _obstacle_label(o) -> str:
 
 
 def validate(world: World, file: str | None = None) -> None:
-    """Geometric checks: starts/goals inside bounds, clear of obstacles by the vehicle
-    radius, no two vehicles starting (or ending) at the same point."""
+    """Geometric checks: each goal away from its start, starts/goals inside bounds, clear of
+    obstacles by the vehicle radius, no two vehicles starting (or ending) at the same point."""
     file = file or world.source or world.name
     lo, hi = world.lo, world.hi
+    for v in world.vehicles:
+        leg = float(np.linalg.norm(np.subtract(v.goal, v.start)))
+        if leg < MIN_LEG:  # refused, not planned as a zero-length route: nothing to fly
+            raise MapError(
+                file, f"vehicles.goals[{v.id - 1}]",
+                f"vehicle {v.id} goal {_fmt(v.goal)} is {leg:.3g} from its start: nothing to"
+                f" plan (start and goal must be at least {MIN_LEG:g} apart)",
+            )
     for kind in ("start", "goal"):
         pts = [np.asarray(getattr(v, kind)) for v in world.vehicles]
         for v, p in zip(world.vehicles, pts):

@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import importlib
 import logging
+import re
 import sys
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -53,6 +54,8 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
+        # "argument --speed: must be > 0, got nan" -> "--speed must be > 0, got nan"
+        message = re.sub(r"^argument (-[\w-]+)(?:/[\w-]+)*: (?=must be)", r"\1 ", message)
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 

@@ -1,11 +1,72 @@
-"""Command-line options shared by the subcommands that talk to vehicles."""
+"""Command-line options shared by the subcommands, and `number`, the one validator of every
+command-line number (same rules as the map file: finite, in range, integers where counted)."""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
 
 from gcs.link import read_signing_key
 from gcs.mission_protocol import Timeouts
+
+
+def number(*, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+           integer: bool = False, unit: str = "") -> Callable[[str], float | int]:
+    """An argparse `type=`: parses a finite number in [lo, hi] ((lo, hi] with lo_open), an
+    int with `integer`; anything else is a one-line argparse error naming the value."""
+    u = f" {unit}" if unit else ""
+
+    def parse(text: str) -> float | int:
+        try:
+            v: float | int = int(text, 10) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"must be {'an integer' if integer else 'a number'}, got {text!r}") from None
+        if not integer and not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if lo_open else 'at least'} {lo:g}{u}, got {text}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi:g}{u}, got {text}")
+        return v
+
+    parse.__name__ = "integer" if integer else "number"  # argparse names it in its messages
+    return parse
+
+
+SYSID = number(lo=1, hi=255, integer=True)  # a MAVLink system id
+SECONDS = number(lo=0, hi=86_400, lo_open=True, unit="s")
+PORT_STEP = number(lo=-1000, hi=1000, integer=True)
+
+
+def output_file(text: str) -> str:
+    """An argparse `type=` for a file to write: its directory must exist and be writable,
+    and it must not be a directory itself (checked before any work is done)."""
+    p = Path(text)
+    if not text or p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a directory, not a file name")
+    parent = p.parent
+    if not parent.is_dir():
+        why = "is not a directory" if parent.exists() else "does not exist"
+        raise argparse.ArgumentTypeError(f"cannot write {text}: its directory {parent} {why}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"cannot write {text}: directory {parent} is not writable")
+    return text
+
+
+def port_address(text: str, what: str) -> tuple[str, str, int]:
+    """SCHEME:HOST:PORT with a port 1..65535 (ValueError otherwise)."""
+    scheme, _, rest = text.partition(":")
+    host, _, port = rest.rpartition(":")
+    if not scheme or not host or not port.isdigit():
+        raise ValueError(f"{what} {text!r}: expected SCHEME:HOST:PORT, e.g. udpin:127.0.0.1:14550")
+    if not 1 <= int(port) <= 65535:
+        raise ValueError(f"{what} {text!r}: port {int(port)} is outside 1..65535")
+    return scheme, host, int(port)
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
@@ -13,23 +74,24 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign everything"
                         " sent and accept only signed packets")
-    g.add_argument("--timeout", type=float, default=10.0, metavar="S",
+    g.add_argument("--timeout", type=SECONDS, default=10.0, metavar="S",
                    help="seconds to wait for each vehicle's first HEARTBEAT (default 10)")
-    g.add_argument("--reply-timeout", type=float, default=Timeouts.timeout, metavar="S",
+    g.add_argument("--reply-timeout", type=SECONDS, default=Timeouts.timeout, metavar="S",
                    help="mission protocol: wait for a reply to a count/list/clear"
                         f" (default {Timeouts.timeout:g}, the spec's)")
-    g.add_argument("--item-timeout", type=float, default=Timeouts.item_timeout, metavar="S",
+    g.add_argument("--item-timeout", type=SECONDS, default=Timeouts.item_timeout, metavar="S",
                    help=f"mission protocol: wait between items (default {Timeouts.item_timeout:g})")
-    g.add_argument("--retries", type=int, default=Timeouts.retries, metavar="N",
+    g.add_argument("--retries", type=number(lo=0, hi=100, integer=True), default=Timeouts.retries,
+                   metavar="N",
                    help=f"mission protocol: re-sends without progress (default {Timeouts.retries})")
 
 
 def timeouts_from(args: argparse.Namespace) -> Timeouts:
-    for name in ("timeout", "reply_timeout", "item_timeout"):
-        if getattr(args, name) <= 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0")
-    if args.retries < 0:
-        raise ValueError("--retries must be >= 0")
+    for name in ("timeout", "reply_timeout", "item_timeout"):  # also when not from argparse
+        if not 0 < getattr(args, name) <= 86_400:
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 and <= 86400 s")
+    if not 0 <= args.retries <= 100:
+        raise ValueError("--retries must be in 0..100")
     return Timeouts(timeout=args.reply_timeout, item_timeout=args.item_timeout,
                     retries=args.retries)
 

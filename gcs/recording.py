@@ -9,6 +9,7 @@ fails. The default blueprint opens on the 3D view with the curves beside it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import uuid
 from collections.abc import Iterator
@@ -56,7 +57,11 @@ def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence",
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
-    rec.save(str(tmp), default_blueprint=_blueprint(list(series)))
+    try:
+        rec.save(str(tmp), default_blueprint=_blueprint(list(series)))
+    except RuntimeError as e:  # rerun's own error for a file it cannot create
+        raise OSError(errno.EIO, f"cannot create the recording ({e})".split(", path:")[0],
+                      str(path)) from None
     try:
         yield rec
     finally:

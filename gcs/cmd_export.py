@@ -4,23 +4,27 @@ QGC WPL 110 .waypoints file, built and checked exactly as `plan-and-upload` woul
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 from pathlib import Path
 
 from gcs.cli import Env, ExitStatus
-from gcs.export import to_qgc_plan, to_waypoints
+from gcs.export import check_items, to_qgc_plan, to_waypoints
 from gcs.mission_build import DEFAULT_TOLERANCE, MissionSet, build_missions
+from gcs.options import number
 from missions import MapError, World, load_map
-from planner.plan import Plan, load_plan, write_atomic
+from planner.plan import Plan, PlanError, check_against_world, load_plan, write_atomic
+
+TOLERANCE = number(lo=0, hi=10, lo_open=True, unit="map units")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("plan", metavar="PLAN.json", help="a plan file written by `gcs plan`")
     parser.add_argument("--out", default=".", metavar="DIR",
-                        help="directory for the files (default: current)")
+                        help="directory for the files, created if missing (default: current)")
     parser.add_argument("--map", metavar="NAME|PATH",
                         help="the plan's map, if it cannot be found from the plan file")
-    parser.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="UNITS",
+    parser.add_argument("--tolerance", type=TOLERANCE, default=DEFAULT_TOLERANCE, metavar="UNITS",
                         help="largest distance of the mission from the trajectory [map units]"
                              f" (default {DEFAULT_TOLERANCE:g})")
     parser.add_argument("--force", action="store_true",
@@ -51,30 +55,76 @@ def warn_unsafe(ms: MissionSet, env: Env, force: bool) -> bool:
     return not ms.problems or force
 
 
+def output_dir(text: str) -> Path:
+    """The --out directory, created when missing (OSError naming `text` if it cannot be)."""
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise OSError(errno.ENOTDIR, "not a directory", text)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, text) from None
+    return out
+
+
+def inside(out: Path, name: str) -> Path:
+    """out/name, refusing a name that would leave `out` (names come from files)."""
+    p = out / name
+    if p.resolve().parent != out.resolve():
+        raise ValueError(f"{name!r} would be written outside {out}")
+    return p
+
+
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     try:
         plan = load_plan(args.plan)
         world = world_for(plan, args.map)
+        check_against_world(plan, world)
+    except PlanError as e:
+        env.error(f"{args.plan}: {e}")
+        return ExitStatus.BAD_INPUT
     except (ValueError, MapError) as e:
         env.error(str(e))
-        return ExitStatus.BAD_INPUT
-    if args.tolerance <= 0:
-        env.error("--tolerance must be > 0")
-        return ExitStatus.BAD_INPUT
-    out = Path(args.out)
-    if not out.is_dir():
-        env.error(f"{out}: no such directory")
         return ExitStatus.BAD_INPUT
     ms = build_missions(world, plan, tolerance=args.tolerance)
     if not warn_unsafe(ms, env, args.force):
         env.error("refusing to export unsafe missions (use --force to override)")
         return ExitStatus.ERROR
+    try:
+        for m in ms.missions:
+            check_items(m.items, f"vehicle {m.id}'s mission")
+    except ValueError as e:
+        env.error(f"{e} (not exported)")
+        return ExitStatus.ERROR
+    try:
+        out = output_dir(args.out)
+        files = []
+        for m in ms.missions:
+            stem = f"{plan.map}-uav{m.id}"
+            speed = m.cruise_speed * world.geo.scale
+            files.append((inside(out, f"{stem}.plan"),
+                          json.dumps(to_qgc_plan(m.items, cruise_speed=speed), indent=2) + "\n"))
+            files.append((inside(out, f"{stem}.waypoints"), to_waypoints(m.items)))
+    except ValueError as e:
+        env.error(str(e))
+        return ExitStatus.BAD_INPUT
+    except OSError as e:
+        env.error(f"--out {e.filename}: {e.strerror}")
+        return ExitStatus.BAD_INPUT
+    written = []
+    try:
+        for path, text in files:
+            new = not path.exists()
+            write_atomic(path, text)
+            if new:
+                written.append(path)
+    except OSError as e:
+        for p in written:  # no partial export (files it replaced are not restored)
+            p.unlink(missing_ok=True)
+        env.error(f"cannot write {path}: {e.strerror}")
+        return ExitStatus.BAD_INPUT
     for m in ms.missions:
         stem = out / f"{plan.map}-uav{m.id}"
-        speed = m.cruise_speed * world.geo.scale
-        write_atomic(stem.with_suffix(".plan"),
-                     json.dumps(to_qgc_plan(m.items, cruise_speed=speed), indent=2) + "\n")
-        write_atomic(stem.with_suffix(".waypoints"), to_waypoints(m.items))
         print(f"vehicle {m.id}: {len(m.items)} items -> {stem}.plan, {stem}.waypoints",
               file=env.stdout)
     return ExitStatus.OK

@@ -10,11 +10,13 @@ from __future__ import annotations
 import argparse
 import logging
 import shlex
+import signal
+import threading
 import time
 
 from gcs.cli import Env, ExitStatus
-from gcs.cmd_export import warn_unsafe
-from gcs.cmd_plan import add_planning_arguments, make_plan
+from gcs.cmd_export import TOLERANCE, warn_unsafe
+from gcs.cmd_plan import add_planning_arguments, failures, make_plan
 from gcs.embedded_sim import EmbeddedSim, SimError
 from gcs.flight_report import FlightReport, analyse
 from gcs.flight_report import format_table as flight_table
@@ -22,7 +24,15 @@ from gcs.fly import Flight, FlightError, fly
 from gcs.link import LinkError, VehicleLink
 from gcs.mission_build import DEFAULT_TOLERANCE, POINT_RADIUS, MissionSet, build_missions
 from gcs.mission_protocol import MissionClient, UploadOutcome, upload_all
-from gcs.options import add_link_arguments, signing_key_from, timeouts_from
+from gcs.options import (
+    PORT_STEP,
+    add_link_arguments,
+    number,
+    output_file,
+    port_address,
+    signing_key_from,
+    timeouts_from,
+)
 from missions import load_map
 from planner import Plan, save_plan
 
@@ -42,24 +52,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         " udpin:127.0.0.1:14550); default: start the embedded simulator")
     g.add_argument("--connect-base", metavar="URL",
                    help="vehicle i at this address's port + STEP*i (udpin:127.0.0.1:14550)")
-    g.add_argument("--port-step", type=int, default=10, metavar="STEP",
+    g.add_argument("--port-step", type=PORT_STEP, default=10, metavar="STEP",
                    help="port step for --connect-base (default 10, as ArduPilot SITL)")
-    g.add_argument("--speedup", type=float, default=DEFAULT_SPEEDUP, metavar="S",
+    g.add_argument("--speedup", type=number(lo=0, hi=100_000, lo_open=True),
+                   default=DEFAULT_SPEEDUP, metavar="S",
                    help=f"embedded simulator: sim seconds per wall second (default"
                         f" {DEFAULT_SPEEDUP:g})")
     g.add_argument("--sim-args", default="", metavar="'ARGS'",
                    help="extra arguments for the embedded simulator, e.g. '--loss 0.2'")
-    g.add_argument("--sim-log", metavar="FILE",
+    g.add_argument("--sim-log", type=output_file, metavar="FILE",
                    help="embedded simulator: write its flight log (JSON lines) here")
     add_link_arguments(p)
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
                    help="arm, AUTO, start all missions at once and follow them to the end")
-    o.add_argument("--out", metavar="PLAN.json", help="also write the plan file here")
-    o.add_argument("--rrd", metavar="PATH",
+    o.add_argument("--out", type=output_file, metavar="PLAN.json",
+                   help="also write the plan file here (default: none)")
+    o.add_argument("--rrd", type=output_file, metavar="PATH",
                    help="Rerun recording (default MAP-missions.rrd, with --fly MAP-flight.rrd)")
     o.add_argument("--no-rrd", action="store_true", help="write no recording")
-    o.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE, metavar="UNITS",
+    o.add_argument("--tolerance", type=TOLERANCE, default=DEFAULT_TOLERANCE, metavar="UNITS",
                    help="largest distance of a mission from its trajectory [map units]"
                         f" (default {DEFAULT_TOLERANCE:g})")
     o.add_argument("--force", action="store_true",
@@ -76,12 +88,12 @@ def _urls(args, n: int) -> list[str] | None:
                              " addresses were given (one per vehicle, in map order)")
         return list(args.connect)
     if args.connect_base:
-        scheme, _, rest = args.connect_base.partition(":")
-        host, _, port = rest.rpartition(":")
-        if not scheme or not host or not port.isdigit():
-            raise ValueError(f"--connect-base {args.connect_base!r}: expected"
-                             " SCHEME:HOST:PORT, e.g. udpin:127.0.0.1:14550")
-        return [f"{scheme}:{host}:{int(port) + args.port_step * i}" for i in range(n)]
+        scheme, host, port = port_address(args.connect_base, "--connect-base")
+        last = port + args.port_step * (n - 1)
+        if not 1 <= last <= 65535:
+            raise ValueError(f"--connect-base {args.connect_base} with --port-step"
+                             f" {args.port_step}: vehicle {n}'s port {last} is outside 1..65535")
+        return [f"{scheme}:{host}:{port + args.port_step * i}" for i in range(n)]
     return None
 
 
@@ -139,7 +151,45 @@ def _record(path: str, world, plan: Plan, ms: MissionSet, outcomes, flight: Flig
             recording.log_flight(rec, world, flight, report)
 
 
+class _Signals:
+    """SIGTERM takes the Ctrl-C path (KeyboardInterrupt: vehicles told to hold, links
+    closed, recording written); once stopping, further SIGINT/SIGTERM are noted and ignored,
+    so a second Ctrl-C cannot cut the recording short."""
+
+    def __init__(self):
+        self.saved: dict = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self.saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._interrupt)
+        return self
+
+    def _interrupt(self, signum, frame):
+        raise KeyboardInterrupt
+
+    def stopping(self) -> None:
+        """From here on a signal does not interrupt the clean-up."""
+        if threading.current_thread() is threading.main_thread():
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self.saved.setdefault(s, signal.getsignal(s))
+                signal.signal(s, lambda signum, frame: log.warning("stopping already"))
+
+    def __exit__(self, *exc):
+        for s, h in self.saved.items():
+            signal.signal(s, h)
+        return False
+
+
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
+    with _Signals() as signals:
+        try:
+            return _run(args, env, signals)
+        except KeyboardInterrupt:  # before anything needed cleaning up
+            env.error("interrupted")
+            return ExitStatus.INTERRUPTED
+
+
+def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
     try:
         timeouts = timeouts_from(args)
         key = signing_key_from(args)
@@ -165,10 +215,16 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     out = env.stdout
     quiet = args.quiet
     if args.out:
-        save_plan(plan, args.out)
+        try:
+            save_plan(plan, args.out)
+        except OSError as e:
+            env.error(f"cannot write {args.out}: {e.strerror}")
+            return ExitStatus.BAD_INPUT
         if not quiet:
             print(f"plan file {args.out}", file=out)
     if not plan.ok:
+        for line in failures(plan):
+            print(f"gcs: WARNING: {line}", file=env.stderr)
         print("gcs: WARNING: the planner reports an unsafe plan (collision or separation)",
               file=env.stderr)
     ms = build_missions(world, plan, tolerance=args.tolerance)
@@ -221,7 +277,8 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
                 status = ExitStatus.ERROR
             if flight is not None:
                 report = analyse(flight, ms, plan, world)
-                print(flight_table(report), file=out)
+                if not quiet:
+                    print(flight_table(report), file=out)
                 if flight.aborted:
                     status = ExitStatus.INTERRUPTED
                 elif not report.ok:
@@ -237,9 +294,11 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
         env.error(str(e))
         status = ExitStatus.ERROR
     except KeyboardInterrupt:
+        signals.stopping()
         env.error("interrupted")
         status = ExitStatus.INTERRUPTED
     finally:
+        signals.stopping()
         for lk in links:
             if lk is not None:
                 lk.close()

@@ -9,8 +9,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from gcs.link import read_signing_key
 from gcs.mission_protocol import Timeouts
+from missions.mavlink import read_signing_key
 
 
 def number(*, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
@@ -81,19 +81,18 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
                         f" (default {Timeouts.timeout:g}, the spec's)")
     g.add_argument("--item-timeout", type=SECONDS, default=Timeouts.item_timeout, metavar="S",
                    help=f"mission protocol: wait between items (default {Timeouts.item_timeout:g})")
-    g.add_argument("--retries", type=number(lo=0, hi=100, integer=True), default=Timeouts.retries,
-                   metavar="N",
-                   help=f"mission protocol: re-sends without progress (default {Timeouts.retries})")
+    g.add_argument("--transfer-timeout", type=SECONDS, default=Timeouts.no_progress, metavar="S",
+                   help="mission protocol: give a transfer up after this long without progress"
+                        f" (default {Timeouts.no_progress:g}; raise it on a very lossy link)")
 
 
 def timeouts_from(args: argparse.Namespace) -> Timeouts:
-    for name in ("timeout", "reply_timeout", "item_timeout"):  # also when not from argparse
-        if not 0 < getattr(args, name) <= 86_400:
-            raise ValueError(f"--{name.replace('_', '-')} must be > 0 and <= 86400 s")
-    if not 0 <= args.retries <= 100:
-        raise ValueError("--retries must be in 0..100")
+    for name in ("timeout", "reply_timeout", "item_timeout", "transfer_timeout"):
+        v = getattr(args, name)
+        if not (0 < v < 1e6):  # also refuses NaN (argparse's SECONDS already did)
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0 seconds, not {v:g}")
     return Timeouts(timeout=args.reply_timeout, item_timeout=args.item_timeout,
-                    retries=args.retries)
+                    no_progress=args.transfer_timeout)
 
 
 def signing_key_from(args: argparse.Namespace) -> bytes | None:

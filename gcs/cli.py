@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import importlib.metadata
 import logging
 import re
 import sys
@@ -59,8 +60,22 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
+DESCRIPTION = ("gcs: the operator's ground station. Plan collision-free routes for a map's"
+               " vehicles, turn them into MAVLink missions, export, upload and fly them, and"
+               " compare the optimizers. Exit status: 0 ok, 1 the job failed, 2 bad input,"
+               " 130 interrupted.")
+
+
+def version() -> str:
+    try:
+        return importlib.metadata.version("salpgcs")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
-    parser = _Parser(prog="gcs", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="gcs", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     modules = {}

@@ -29,15 +29,27 @@ class UsageError(Exception):
     """Bad command-line input: reported on one line, exit status 2."""
 
 
+class _WithDefaults(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows each option's default, where it has one."""
+
+    def _get_help_string(self, action):
+        if action.default is None or isinstance(action.default, bool):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sim", description=__doc__)
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("serve", help="simulate a map's vehicles, one MAVLink endpoint each")
+    defaults = _WithDefaults
+    s = sub.add_parser("serve", help="simulate a map's vehicles, one MAVLink endpoint each",
+                       formatter_class=defaults)
     s.add_argument("--map", required=True, help="shipped map name (map1..map4, map2d, ...) or path")
     s.add_argument("--vehicles", type=int, default=None, help="how many (default: all the map's)")
     s.add_argument("--host", default="127.0.0.1", help="address the vehicles bind and send to")
     s.add_argument("--base-port", type=int, default=14550, help="vehicle i sends to base+step*i")
-    s.add_argument("--port-step", type=int, default=10)
+    s.add_argument("--port-step", type=int, default=10, help="port step between vehicles")
     s.add_argument("--out-ports", default=None, help="P1,P2,...: vehicle i sends to the i-th")
     s.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
     s.add_argument("--rate", type=float, default=10.0, help="position telemetry [Hz sim time]")
@@ -50,13 +62,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
     s.add_argument("--quiet", action="store_true", help="no per-vehicle lines, warnings only")
-    c = sub.add_parser("check", help="conformance check of one vehicle with plain pymavlink")
+    c = sub.add_parser("check", help="conformance check of one vehicle with plain pymavlink",
+                       formatter_class=defaults)
     c.add_argument("--connect", required=True, help="e.g. udpin:127.0.0.1:14550")
     c.add_argument("--sysid", type=int, default=None, help="vehicle system id (default: first)")
     c.add_argument("--timeout", type=float, default=5.0, help="per step [s wall]")
     c.add_argument("--speed", type=float, default=10.0, help="mission speed [m/s]")
-    c.add_argument("--signing-key", default=None)
+    c.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file")
     return ap
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("salpgcs")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def read_key(path: str) -> bytes:

@@ -105,7 +105,7 @@ def load_map(name_or_path: str) -> World:
     except RecursionError:
         raise MapError(label, "", "malformed TOML (nested too deeply)") from None
     world = parse_map(raw, label, default_name=path.stem)
-    if label != name_or_path:  # a path, not a shipped name: stored absolute
+    if path.name != f"{name_or_path}.toml":  # a path, not a shipped name: stored absolute
         world = replace(world, source=str(path.resolve()))
     validate(world, label)
     return world
@@ -218,6 +218,10 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
         kind = o.get("type", "box")
         if kind not in OBSTACLE_KEYS:
             r.fail(f"{f}.type", f"unknown obstacle type {kind!r} (box, circle, sphere, convex)")
+        r.keys(o, {k for keys in OBSTACLE_KEYS.values() for k in keys}, f"{f}.")  # typos first
+        if "type" not in o and set(o) - set(OBSTACLE_KEYS["box"]):
+            r.fail(f"{f}.type", "missing (box is the default, but this obstacle has"
+                                f" {', '.join(sorted(set(o) - set(OBSTACLE_KEYS['box'])))})")
         r.keys(o, OBSTACLE_KEYS[kind], f"{f}.")
         if kind == "box":
             blo = r.point(o.get("min"), f"{f}.min", dim)

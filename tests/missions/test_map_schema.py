@@ -1,0 +1,95 @@
+"""The map file's strict schema: unknown tables and keys are refused with the nearest known
+name, every number is finite and in its documented range, and sizes that would make planning
+run away are refused up front with the figure and the limit."""
+
+from pathlib import Path
+
+import pytest
+
+from missions import MapError, load_map
+
+GOOD = """
+name = "t"
+[bounds]
+min = [0, 0, 0]
+max = [10, 10, 10]
+[vehicles]
+starts = [[1, 1, 1], [2, 2, 2]]
+goals = [[9, 9, 9], [8, 8, 8]]
+[[obstacles]]
+type = "sphere"
+center = [5, 5, 5]
+radius = 1
+"""
+
+
+def load(tmp_path, text: str):
+    p = tmp_path / "m.toml"
+    p.write_text(text)
+    return load_map(str(p))
+
+
+def refused(tmp_path, text: str) -> str:
+    with pytest.raises(MapError) as e:
+        load(tmp_path, text)
+    assert "\n" not in str(e.value) and str(e.value).startswith(str(tmp_path / "m.toml"))
+    return str(e.value)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("[[obstacles]]", "[[obstacle]]"), "obstacle: unknown table; did you mean obstacles?"),
+    (("[[obstacles]]", "[[ob0tacles]]"), "ob0tacles: unknown table; did you mean obstacles?"),
+    (("radius = 1", "radious = 1"), "obstacles[0].radious: unknown key; did you mean radius?"),
+    (("[vehicles]", "[vehicles]\naltiqude = 3"), "vehicles.altiqude: unknown key"),
+    (('name = "t"', 'name = "t"\naltiqude = 3'), "altiqude: unknown key; did you mean altitude?"),
+    (("[bounds]", "[bound]"), "bound: unknown table; did you mean bounds?"),
+    (('type = "sphere"', 'tpe = "sphere"'), "obstacles[0].tpe: unknown key; did you mean type?"),
+    (('type = "sphere"', 'type = "box"'), "obstacles[0].center: unknown key"),
+])
+def test_unknown_tables_and_keys_are_refused_with_a_suggestion(tmp_path, edit, message):
+    text = GOOD.replace(*edit)
+    assert text != GOOD
+    assert message in refused(tmp_path, text)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("max = [10, 10, 10]", "max = [1e308, 10, 10]"), "bounds.max[0]: must be <= 1e+06"),
+    (("max = [10, 10, 10]", "max = [1e5, 10, 10]"), "extent 100000 on axis x is outside the supported"),
+    (("max = [10, 10, 10]", "max = [1e-9, 10, 10]"), "extent 1e-09 on axis x is outside"),
+    (("[1, 1, 1], [2", f"[{'9' * 300}, 1, 1], [2"), "an integer of 300 digits"),
+    (("[1, 1, 1], [2", "[-1e308, 1, 1], [2"), "vehicles.starts[0][0]: must be >= -1e+06"),
+    (("[9, 9, 9]", "[1, 1, 1]"), "vehicle 1 goal (1, 1, 1) is 0 from its start: nothing to plan"),
+    (('name = "t"', 'name = "../escaped"'), "name: '../escaped' is not a usable name"),
+    (("[vehicles]", "[vehicles]\nradius = 6"), "vehicles.radius: must be <= 5"),
+    (("[vehicles]", "[vehicles]\nseparation = 0"), "vehicles.separation: must be >= 0.01"),
+    (("radius = 1", "radius = nan"), "obstacles[0].radius: non-finite number nan"),
+    (("radius = 1", "radius = true"), "obstacles[0].radius: expected a number, got True"),
+    (("max = [10, 10, 10]\n", 'max = [10, 200, 10]\n[geo]\nhome = [89, 0, 0]\nscale = 1000\n'),
+     "map corner (0, 200, 0) is at latitude 90.8"),
+    (("[bounds]", '[geo]\nhome = [95, 0, 0]\n[bounds]'), "geo.home: latitude/longitude out of range"),
+    (("[bounds]", '[geo]\nscale = 0\n[bounds]'), "geo.scale: must be >= 0.001"),
+])
+def test_numbers_are_finite_and_in_range(tmp_path, edit, message):
+    text = GOOD.replace(*edit)
+    assert text != GOOD
+    assert message in refused(tmp_path, text)
+
+
+def test_a_thousand_vehicles_are_refused_up_front(tmp_path):
+    pts = ", ".join(f"[{1 + i % 30 * 0.3:.1f}, {1 + i // 30 * 0.2:.1f}, 1]" for i in range(1000))
+    text = GOOD.replace("starts = [[1, 1, 1], [2, 2, 2]]", f"starts = [{pts}]")
+    assert refused(tmp_path, text).endswith("vehicles.starts: 1000 vehicles: at most 50 are supported")
+
+
+def test_map_source_is_absolute_and_a_directory_is_no_map(tmp_path, monkeypatch):
+    (tmp_path / "m.toml").write_text(GOOD)
+    monkeypatch.chdir(tmp_path)
+    world = load_map("m.toml")
+    assert world.source == str(tmp_path / "m.toml") and Path(world.source).is_absolute()
+    assert load_map("map2").source == "map2"  # shipped maps by name
+    (tmp_path / "d.toml").mkdir()
+    with pytest.raises(MapError, match="no such map file"):
+        load_map("d.toml")
+    (tmp_path / "b.toml").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(MapError, match="not a text file"):
+        load_map("b.toml")

@@ -153,18 +153,20 @@ def _record(path: str, world, plan: Plan, ms: MissionSet, outcomes, flight: Flig
 
 class _Signals:
     """SIGTERM takes the Ctrl-C path (KeyboardInterrupt: vehicles told to hold, links
-    closed, recording written); once stopping, further SIGINT/SIGTERM are noted and ignored,
-    so a second Ctrl-C cannot cut the recording short."""
+    closed, recording written); from the first signal on, further SIGINT/SIGTERM are noted
+    and ignored, so a second Ctrl-C cannot cut the hold or the recording short."""
 
     def __init__(self):
         self.saved: dict = {}
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self.saved[signal.SIGTERM] = signal.signal(signal.SIGTERM, self._interrupt)
+            for s in (signal.SIGINT, signal.SIGTERM):
+                self.saved[s] = signal.signal(s, self._interrupt)
         return self
 
     def _interrupt(self, signum, frame):
+        self.stopping()
         raise KeyboardInterrupt
 
     def stopping(self) -> None:
@@ -172,7 +174,8 @@ class _Signals:
         if threading.current_thread() is threading.main_thread():
             for s in (signal.SIGINT, signal.SIGTERM):
                 self.saved.setdefault(s, signal.getsignal(s))
-                signal.signal(s, lambda signum, frame: log.warning("stopping already"))
+                signal.signal(s, lambda signum, frame: log.warning(
+                    "stopping already: the vehicles are told to hold, the recording is written"))
 
     def __exit__(self, *exc):
         for s, h in self.saved.items():

@@ -313,7 +313,7 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
                 if not quiet:
                     print(f"recording {rrd} (open with: rerun {rrd})", file=out)
             except OSError as e:
-                env.error(f"cannot write the recording {rrd}: {e}")
+                env.error(f"cannot write the recording {rrd}: {e.strerror or e}")
     for vid, why in sorted(failed.items()):
         env.error(why if why.startswith("vehicle") else f"vehicle {vid}: {why}")
     if failed:

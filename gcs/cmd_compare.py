@@ -33,7 +33,7 @@ def _names(text: str) -> list[str]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("compare-out"),
-                   help="output directory (runs.jsonl, report.md, CSV, PNG, RRD)")
+                   help="output directory (runs.jsonl, report.md, CSV, PNG, RRD; default compare-out)")
     p.add_argument("--seeds", type=int, default=None,
                    help=f"seeds per algorithm, map and setting (default {QUICK_SEEDS})")
     p.add_argument("--full", action="store_true",

@@ -59,7 +59,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"embedded simulator: sim seconds per wall second (default"
                         f" {DEFAULT_SPEEDUP:g})")
     g.add_argument("--sim-args", default="", metavar="'ARGS'",
-                   help="extra arguments for the embedded simulator, e.g. '--loss 0.2'")
+                   help="extra arguments for the embedded simulator, e.g. '--loss 0.2' (default: none)")
     g.add_argument("--sim-log", type=output_file, metavar="FILE",
                    help="embedded simulator: write its flight log (JSON lines) here")
     add_link_arguments(p)

@@ -214,3 +214,20 @@ def test_version(capsys):
     assert code == 0 and out == f"gcs {version('salpgcs')}\n" and err == ""
     assert sim_main(["--version"]) == 0
     assert capsys.readouterr().out == f"sim {version('salpgcs')}\n"
+
+
+def test_every_option_with_a_default_says_it_in_its_help(capsys):
+    import argparse
+
+    from gcs.cli import build_parser
+    from sim.cli import build_parser as sim_parser
+
+    parser, _ = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [(name, a.option_strings) for name, p in sub.choices.items() for a in p._actions
+               if a.default not in (None, False, argparse.SUPPRESS) and "default" not in (a.help or "")]
+    assert missing == []
+    assert parser.description.endswith(".")
+    with pytest.raises(SystemExit):
+        sim_parser().parse_args(["serve", "--help"])
+    assert "(default: 14550)" in capsys.readouterr().out

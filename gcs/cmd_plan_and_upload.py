@@ -8,6 +8,7 @@ With no --connect the embedded simulator (`python -m sim serve`) is started and 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import shlex
 import signal
@@ -183,6 +184,27 @@ class _Signals:
         return False
 
 
+def _interruptible(fn, *args):
+    """fn(*args) in a helper thread, so that Ctrl-C or SIGTERM in the main thread abandons it
+    at once instead of waiting for every transfer to time out (the caller then closes the
+    links, which ends the abandoned transfers)."""
+    box: dict = {}
+
+    def target():
+        try:
+            box["value"] = fn(*args)
+        except BaseException as e:  # handed to the main thread
+            box["error"] = e
+
+    t = threading.Thread(target=target, name=getattr(fn, "__name__", "work"), daemon=True)
+    t.start()
+    while t.is_alive():
+        t.join(0.05)
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     with _Signals() as signals:
         try:
@@ -245,6 +267,7 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
     sim = None
     flight = report = None
     outcomes: list[UploadOutcome] = []
+    clients: list[MissionClient] = []
     status = ExitStatus.OK
     try:
         if urls is None:
@@ -262,8 +285,9 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
                                    "no connection")
         live = [(lk, m) for lk, m in zip(links, ms.missions) if lk is not None]
         t0 = time.monotonic()
-        outcomes = upload_all([MissionClient(lk, timeouts) for lk, _ in live],
-                              [lk.dialect.mission(m.items) for lk, m in live])
+        clients = [MissionClient(lk, timeouts) for lk, _ in live]
+        outcomes = _interruptible(upload_all, clients,
+                                  [lk.dialect.mission(m.items) for lk, m in live])
         for (_, m), o in zip(live, outcomes):
             if not o.ok:
                 failed[m.id] = str(o.error)
@@ -298,6 +322,8 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         status = ExitStatus.ERROR
     except KeyboardInterrupt:
         signals.stopping()
+        for c in clients:  # cancel transfers in flight: they give up at their next check
+            c.timeouts = dataclasses.replace(c.timeouts, no_progress=0.0)
         env.error("interrupted")
         status = ExitStatus.INTERRUPTED
     finally:

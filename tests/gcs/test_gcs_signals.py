@@ -45,3 +45,30 @@ def test_sigterm_then_sigint_still_holds_and_closes_the_recording(tmp_path):
     paths = {ch.entity_path for ch in RrdReader(str(rrd)).stream()}
     assert {f"/world/uav{i}/flown" for i in range(1, 6)} <= paths
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_ctrl_c_during_a_slow_upload_cancels_it_instead_of_waiting(tmp_path):
+    """With a 60 s transfer timeout on a 70 % lossy link, Ctrl-C must not wait for the
+    transfers to give up: they are cancelled, and the recording is still written."""
+    rrd, flog = tmp_path / "u.rrd", tmp_path / "u.jsonl"
+    argv = [sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2", "--quiet",
+            "--sim-args", "--loss 0.7", "--transfer-timeout", "60", "--rrd", str(rrd),
+            "--sim-log", str(flog)]
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT))
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and p.poll() is None and not flog.exists():
+            time.sleep(0.05)
+        time.sleep(1.0)  # heartbeats heard, uploads under way
+        assert p.poll() is None, p.communicate()[1]
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)  # far below the 60 s a wait would take
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err
+    assert out == "" and "Traceback" not in err
+    assert {ch.entity_path for ch in RrdReader(str(rrd)).stream()} >= {"/world/bounds"}

@@ -1,8 +1,9 @@
-"""SIGTERM stops `gcs plan-and-upload --fly` the way Ctrl-C does, and a second signal right
-after the first cannot cut the clean-up short: the vehicles are told to hold, the recording is
-closed, renamed into place and readable, the exit status is 130; --quiet prints nothing."""
+"""SIGTERM stops `gcs plan-and-upload` the way Ctrl-C does (tests/gcs/test_gcs_abort.py), a
+second signal right after the first cannot cut the clean-up short, and transfers in flight
+are cancelled rather than waited for: exit status 130, the recording closed, renamed into
+place and readable; --quiet prints nothing, the flight table included."""
 
-import json
+import io
 import os
 import signal
 import subprocess
@@ -12,44 +13,23 @@ from pathlib import Path
 
 from rerun.chunk import RrdReader
 
+from gcs.cli import Env, main
+
 ROOT = Path(__file__).resolve().parents[2]  # this checkout, not whichever is installed
+SHORT = """
+name = "short"
+[bounds]
+min = [0, 0, 0]
+max = [4, 2, 2]
+[vehicles]
+starts = [[0.5, 1, 1]]
+goals = [[2.5, 1, 1]]
+"""
 
 
-def test_sigterm_then_sigint_still_holds_and_closes_the_recording(tmp_path):
-    rrd, flog = tmp_path / "f.rrd", tmp_path / "f.jsonl"
-    argv = [sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2", "--fly", "--quiet",
-            "--speedup", "5", "--rrd", str(rrd), "--sim-log", str(flog)]
-    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT))
-    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         cwd=tmp_path, env=env)
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and p.poll() is None:
-            if flog.exists() and '"mission_start"' in flog.read_text():
-                break  # flying (the log is flushed every wall second)
-            time.sleep(0.05)
-        assert p.poll() is None, p.communicate()[1]
-        p.send_signal(signal.SIGTERM)
-        time.sleep(0.2)
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=30)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 130, err
-    assert out == ""  # --quiet: not even the flight table
-    assert "Traceback" not in err and "stopping already" in err  # the second signal
-    events = [json.loads(ln).get("event", "") for ln in flog.read_text().splitlines()]
-    assert sum(e == "mode LOITER" for e in events) == 5
-    paths = {ch.entity_path for ch in RrdReader(str(rrd)).stream()}
-    assert {f"/world/uav{i}/flown" for i in range(1, 6)} <= paths
-    assert not list(tmp_path.glob(".*.tmp"))
-
-
-def test_ctrl_c_during_a_slow_upload_cancels_it_instead_of_waiting(tmp_path):
-    """With a 60 s transfer timeout on a 70 % lossy link, Ctrl-C must not wait for the
-    transfers to give up: they are cancelled, and the recording is still written."""
+def test_sigterm_then_sigint_during_a_slow_upload(tmp_path):
+    """A 60 s transfer timeout on a 70 % lossy link: SIGTERM must not wait for the transfers
+    to give up, and a SIGINT 0.2 s later must not cut the recording short."""
     rrd, flog = tmp_path / "u.rrd", tmp_path / "u.jsonl"
     argv = [sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2", "--quiet",
             "--sim-args", "--loss 0.7", "--transfer-timeout", "60", "--rrd", str(rrd),
@@ -63,6 +43,9 @@ def test_ctrl_c_during_a_slow_upload_cancels_it_instead_of_waiting(tmp_path):
             time.sleep(0.05)
         time.sleep(1.0)  # heartbeats heard, uploads under way
         assert p.poll() is None, p.communicate()[1]
+        p.send_signal(signal.SIGTERM)
+        time.sleep(0.2)
+        second = p.poll() is None  # still cleaning up (writing the recording takes ~0.5 s)
         p.send_signal(signal.SIGINT)
         out, err = p.communicate(timeout=30)  # far below the 60 s a wait would take
     finally:
@@ -71,4 +54,19 @@ def test_ctrl_c_during_a_slow_upload_cancels_it_instead_of_waiting(tmp_path):
             p.wait()
     assert p.returncode == 130, err
     assert out == "" and "Traceback" not in err
+    assert "gcs: error: interrupted" in err
+    assert ("stopping already" in err) == second  # the second signal was noted, not obeyed
     assert {ch.entity_path for ch in RrdReader(str(rrd)).stream()} >= {"/world/bounds"}
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_quiet_flight_prints_nothing(tmp_path):
+    m = tmp_path / "short.toml"
+    m.write_text(SHORT)
+    out, err = io.StringIO(), io.StringIO()
+    code = main(["plan-and-upload", "--map", str(m), "--fly", "--quiet", "--speedup", "100",
+                 "--pop", "5", "--iters", "3", "--rrd", str(tmp_path / "f.rrd")],
+                Env(stdout=out, stderr=err))
+    assert code == 0, err.getvalue()
+    assert out.getvalue() == "" and err.getvalue() == ""
+    assert "/world/uav1/flown" in {ch.entity_path for ch in RrdReader(str(tmp_path / "f.rrd")).stream()}

@@ -85,14 +85,21 @@ def check_against_map(world: World, args, radius: float) -> str | None:
     return None
 
 
-def failures(plan: Plan) -> list[str]:
-    """One line per problem of a plan: each vehicle that is not collision-free and why, each
-    pair of vehicles that comes closer than the separation."""
+def failures(plan: Plan, world: World | None = None) -> list[str]:
+    """One line per problem of a plan: each vehicle that is not collision-free and why (with
+    the world: whether any passage leads to its goal at all), each pair of vehicles that comes
+    closer than the separation."""
+    from planner.grid import shortest_path
+
     lines = []
     for v in plan.vehicles:
         if v.collision_free:
             continue
-        if v.cost.gap > 0:
+        if v.cost.gap > 0 and world is not None and shortest_path(
+                world, v.start, v.goal, plan.radius) is None:
+            lines.append(f"vehicle {v.id}: its goal is unreachable: no passage leads there"
+                         f" for a vehicle of radius {plan.radius:g} (grid search)")
+        elif v.cost.gap > 0:
             lines.append(f"vehicle {v.id}: no collision-free route to its goal found (the best"
                          f" route runs into an obstacle {v.cost.gap:.3g} from the goal)")
         else:
@@ -198,7 +205,7 @@ def run(args, env: Env) -> ExitStatus:
         print(f"plan file {out}\nrecording {rrd} ({time.perf_counter() - t0:.1f} s to write; "
               f"open with: rerun {rrd})", file=env.stdout)
     if not plan.ok:
-        for line in failures(plan):
+        for line in failures(plan, world):
             env.error(line)
         env.error("the plan is not safe (files written for inspection)")
         return ExitStatus.ERROR

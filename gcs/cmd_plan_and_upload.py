@@ -248,7 +248,7 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         if not quiet:
             print(f"plan file {args.out}", file=out)
     if not plan.ok:
-        for line in failures(plan):
+        for line in failures(plan, world):
             print(f"gcs: WARNING: {line}", file=env.stderr)
         print("gcs: WARNING: the planner reports an unsafe plan (collision or separation)",
               file=env.stderr)

@@ -129,7 +129,8 @@ def test_a_failed_plan_names_each_vehicle_and_pair_even_when_quiet(tmp_path):
                           "--iters", "3", "--out", str(tmp_path / "w.json"),
                           "--rrd", str(tmp_path / "w.rrd")])
     assert code == ExitStatus.ERROR and out == ""
-    assert err.splitlines()[0].startswith("gcs: error: vehicle 1: no collision-free route")
+    assert err.splitlines()[0] == ("gcs: error: vehicle 1: its goal is unreachable: no passage"
+                                   " leads there for a vehicle of radius 0.1 (grid search)")
     assert "separation" not in err
 
 

@@ -74,6 +74,7 @@ MIN_SCALE, MAX_SCALE = 1e-3, 1e3  # [m per map unit]
 MAX_HOME_LAT = 89.0  # [deg] the local tangent plane breaks down at the poles
 MIN_ALT, MAX_ALT = -1000.0, 100_000.0  # [m AMSL] of the home and of every corner of the map
 MAX_TEXT = 10_000  # characters of a description or an obstacle name
+MAX_FILE = 10_000_000  # [bytes] of a map file
 
 TOP_KEYS = ("name", "description", "altitude", "bounds", "geo", "vehicles", "obstacles")
 TABLE_KEYS = {
@@ -95,6 +96,9 @@ def load_map(name_or_path: str) -> World:
     path = resolve(name_or_path)
     label = name_or_path if path.name == f"{name_or_path}.toml" else str(path)
     try:
+        if path.stat().st_size > MAX_FILE:
+            raise MapError(label, "", f"{path.stat().st_size:,} bytes: a map file is at most"
+                                      f" {MAX_FILE:,}")
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
         raise MapError(label, "", "not a text file") from None

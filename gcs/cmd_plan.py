@@ -22,7 +22,7 @@ from .cli import Env, ExitStatus
 from .options import number, output_file
 
 MAX_EVALUATIONS = 1_000_000  # pop x iters per vehicle (the paper's largest: 150 x 500)
-MAX_TRAFFIC_SAMPLES = 2_000_000  # vehicles x time steps of the planner's separation grid
+MAX_TRAFFIC_SAMPLES = 1_000_000  # other vehicles x time steps of the separation grid (~40 s here)
 
 
 def add_planning_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,7 +81,7 @@ def check_against_map(world: World, args, radius: float) -> str | None:
                 f" separation grid of {samples:.3g} samples ({len(world.vehicles) - 1} other"
                 f" vehicles x"
                 f" {steps:.3g} time steps): at most {MAX_TRAFFIC_SAMPLES:.3g}"
-                " (raise --speed or --separation, or use a smaller map)")
+                " (raise --speed, or use a smaller map or fewer vehicles)")
     return None
 
 

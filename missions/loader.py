@@ -68,6 +68,10 @@ MIN_EXTENT, MAX_EXTENT = 0.1, 1000.0  # [map units] size of the bounds on each a
 MAX_VEHICLES = 50  # planning is sequential; 100 vehicles in a 30-unit cube took 70 s
 MAX_OBSTACLES = 1000
 MAX_VERTICES = 1000  # per convex obstacle
+# planning time grows with vehicles x obstacle tests: 5 vehicles among 1000 convex obstacles
+# (20 faces each) took 34 s here, among 1000 boxes 16 s
+OBSTACLE_COST = 10  # a box or a sphere, in convex faces
+MAX_WORK = 100_000  # vehicles x obstacle cost
 MIN_SEPARATION = 0.01  # [map units] (the planner's time grid step shrinks with it)
 MIN_LEG = 0.01  # [map units] least distance from a vehicle's start to its goal
 MIN_SCALE, MAX_SCALE = 1e-3, 1e3  # [m per map unit]
@@ -249,6 +253,13 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
                 r.fail(f"{f}.vertices", "vertices are degenerate (flat or repeated): no volume")
             obstacles.append(cv)
 
+    cost = sum(len(o.faces) if isinstance(o, Convex) else OBSTACLE_COST for o in obstacles)
+    if len(starts) * cost > MAX_WORK:
+        r.fail("obstacles", f"{len(starts)} vehicles x obstacle cost {cost:,} (a box or sphere"
+                            f" {OBSTACLE_COST}, a convex obstacle 1 per face) ="
+                            f" {len(starts) * cost:,}: at most {MAX_WORK:,} (planning would"
+                            " take minutes)")
+
     geo_raw = r.table(raw, "geo", required=False)
     home = geo_raw.get("home", None)
     geo = GeoHome()
@@ -324,6 +335,7 @@ def validate(world: World, file: str | None = None) -> None:
     obstacles by the vehicle radius, no two vehicles starting (or ending) at the same point."""
     file = file or world.source or world.name
     lo, hi = world.lo, world.hi
+    boxes = [o.aabb for o in world.obstacles]
     for v in world.vehicles:
         leg = float(np.linalg.norm(np.subtract(v.goal, v.start)))
         if leg < MIN_LEG:  # refused, not planned as a zero-length route: nothing to fly
@@ -341,7 +353,9 @@ def validate(world: World, file: str | None = None) -> None:
                     file, field,
                     f"vehicle {v.id} {kind} {_fmt(p)} is outside the bounds {_fmt(lo)}-{_fmt(hi)}",
                 )
-            for o in world.obstacles:
+            for o, (blo, bhi) in zip(world.obstacles, boxes):
+                if np.linalg.norm(np.maximum(np.maximum(blo - p, p - bhi), 0)) > world.radius:
+                    continue  # farther from its bounding box than the radius: clear (fast path)
                 d = o.distance(p)
                 if d < 0:
                     raise MapError(

@@ -93,3 +93,16 @@ def test_map_source_is_absolute_and_a_directory_is_no_map(tmp_path, monkeypatch)
     (tmp_path / "b.toml").write_bytes(b"\xff\xfe\x00")
     with pytest.raises(MapError, match="not a text file"):
         load_map("b.toml")
+
+
+def test_too_much_planning_work_is_refused_up_front(tmp_path):
+    starts = ", ".join(f"[{0.5 + i * 0.45:.2f}, 0.5, 1]" for i in range(20))
+    goals = ", ".join(f"[{0.5 + i * 0.45:.2f}, 9.5, 9]" for i in range(20))
+    boxes = "".join(f"[[obstacles]]\nmin = [{0.2 + i % 25 * 0.39:.2f}, {0.5 + i // 25 * 0.38:.2f}, 5]\n"
+                    f"max = [{0.3 + i % 25 * 0.39:.2f}, {0.6 + i // 25 * 0.38:.2f}, 5.1]\n"
+                    for i in range(600))
+    text = (GOOD.split("[vehicles]")[0] + f"[vehicles]\nstarts = [{starts}]\ngoals = [{goals}]\n"
+            + boxes)
+    assert refused(tmp_path, text).endswith(
+        "obstacles: 20 vehicles x obstacle cost 6,000 (a box or sphere 10, a convex obstacle 1 per"
+        " face) = 120,000: at most 100,000 (planning would take minutes)")

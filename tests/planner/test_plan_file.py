@@ -82,3 +82,14 @@ def test_a_plan_must_belong_to_its_map(tmp_path, doc):
         check_against_world(load_plan(p), load_map("map2"))
     with pytest.raises(PlanError, match="map map1 has no vehicle|start"):
         check_against_world(load_plan(p), load_map("map1"))
+
+
+def test_write_errors_name_the_file_asked_for_and_leave_nothing(tmp_path):
+    from planner.plan import write_atomic
+
+    (tmp_path / "d.json").mkdir()
+    for target in (tmp_path / "missing" / "p.json", tmp_path / "d.json"):
+        with pytest.raises(OSError) as e:
+            write_atomic(target, "{}")
+        assert e.value.filename == str(target)
+    assert [p.name for p in tmp_path.iterdir()] == ["d.json"] and not list((tmp_path / "d.json").iterdir())

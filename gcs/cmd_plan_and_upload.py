@@ -261,6 +261,10 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         return ExitStatus.ERROR
     rrd = None if args.no_rrd else (
         args.rrd or f"{world.name}-{'flight' if args.fly else 'missions'}.rrd")
+    if rrd:
+        from gcs import recording
+
+        recording.preload()  # a stop on a signal then only has to write it
     ids = [m.id for m in ms.missions]  # = map order: urls[i] is vehicle i+1
     failed: dict[int, str] = {}
     links: list = []

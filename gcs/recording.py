@@ -48,6 +48,13 @@ def _blueprint(series: list[str]):
     )
 
 
+def preload() -> None:
+    """Import rerun now (~0.4 s), so that writing the recording after Ctrl-C or SIGTERM is
+    not slowed by it."""
+    import rerun  # noqa: F401
+    import rerun.blueprint  # noqa: F401
+
+
 @contextlib.contextmanager
 def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence", "checks")) -> Iterator:
     """A RecordingStream saved to a temporary file beside `path`, closed and renamed into

@@ -159,6 +159,7 @@ class _Signals:
 
     def __init__(self):
         self.saved: dict = {}
+        self.signalled = False
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
@@ -167,6 +168,7 @@ class _Signals:
         return self
 
     def _interrupt(self, signum, frame):
+        self.signalled = True
         self.stopping()
         raise KeyboardInterrupt
 
@@ -179,15 +181,15 @@ class _Signals:
                     "stopping already: the vehicles are told to hold, the recording is written"))
 
     def __exit__(self, *exc):
-        for s, h in self.saved.items():
-            signal.signal(s, h)
+        if not self.signalled:  # after a signal, keep ignoring them until the process ends
+            for s, h in self.saved.items():
+                signal.signal(s, h)
         return False
 
 
-def _interruptible(fn, *args):
-    """fn(*args) in a helper thread, so that Ctrl-C or SIGTERM in the main thread abandons it
-    at once instead of waiting for every transfer to time out (the caller then closes the
-    links, which ends the abandoned transfers)."""
+def _interruptible(fn, *args, started: list[threading.Thread]):
+    """fn(*args) in a helper thread (appended to `started`), so that Ctrl-C or SIGTERM in the
+    main thread abandons it at once instead of waiting for every transfer to time out."""
     box: dict = {}
 
     def target():
@@ -198,6 +200,7 @@ def _interruptible(fn, *args):
 
     t = threading.Thread(target=target, name=getattr(fn, "__name__", "work"), daemon=True)
     t.start()
+    started.append(t)
     while t.is_alive():
         t.join(0.05)
     if "error" in box:
@@ -272,6 +275,7 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
     flight = report = None
     outcomes: list[UploadOutcome] = []
     clients: list[MissionClient] = []
+    helpers: list[threading.Thread] = []
     status = ExitStatus.OK
     try:
         if urls is None:
@@ -291,7 +295,8 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         t0 = time.monotonic()
         clients = [MissionClient(lk, timeouts) for lk, _ in live]
         outcomes = _interruptible(upload_all, clients,
-                                  [lk.dialect.mission(m.items) for lk, m in live])
+                                  [lk.dialect.mission(m.items) for lk, m in live],
+                                  started=helpers)
         for (_, m), o in zip(live, outcomes):
             if not o.ok:
                 failed[m.id] = str(o.error)
@@ -328,6 +333,8 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         signals.stopping()
         for c in clients:  # cancel transfers in flight: they give up at their next check
             c.timeouts = dataclasses.replace(c.timeouts, no_progress=0.0)
+        for t in helpers:
+            t.join(2.0)
         env.error("interrupted")
         status = ExitStatus.INTERRUPTED
     finally:

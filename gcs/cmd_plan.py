@@ -79,8 +79,7 @@ def check_against_map(world: World, args, radius: float) -> str | None:
     if samples > MAX_TRAFFIC_SAMPLES:
         return (f"map {world.name} at --speed {args.speed:g} and separation {sep:g} needs a"
                 f" separation grid of {samples:.3g} samples ({len(world.vehicles) - 1} other"
-                f" vehicles x"
-                f" {steps:.3g} time steps): at most {MAX_TRAFFIC_SAMPLES:.3g}"
+                f" vehicles x {steps:.3g} time steps): at most {MAX_TRAFFIC_SAMPLES:.3g}"
                 " (raise --speed, or use a smaller map or fewer vehicles)")
     return None
 

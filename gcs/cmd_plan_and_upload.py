@@ -87,6 +87,8 @@ def _urls(args, n: int) -> list[str] | None:
         if len(args.connect) != n:
             raise ValueError(f"the map has {n} vehicles but {len(args.connect)} --connect"
                              " addresses were given (one per vehicle, in map order)")
+        for url in args.connect:  # before planning, not after
+            port_address(url, "--connect", lowest=0)
         return list(args.connect)
     if args.connect_base:
         scheme, host, port = port_address(args.connect_base, "--connect-base")

@@ -58,14 +58,14 @@ def output_file(text: str) -> str:
     return text
 
 
-def port_address(text: str, what: str) -> tuple[str, str, int]:
-    """SCHEME:HOST:PORT with a port 1..65535 (ValueError otherwise)."""
+def port_address(text: str, what: str, lowest: int = 1) -> tuple[str, str, int]:
+    """SCHEME:HOST:PORT with a port lowest..65535 (ValueError otherwise)."""
     scheme, _, rest = text.partition(":")
     host, _, port = rest.rpartition(":")
     if not scheme or not host or not port.isdigit():
         raise ValueError(f"{what} {text!r}: expected SCHEME:HOST:PORT, e.g. udpin:127.0.0.1:14550")
-    if not 1 <= int(port) <= 65535:
-        raise ValueError(f"{what} {text!r}: port {int(port)} is outside 1..65535")
+    if not lowest <= int(port) <= 65535:
+        raise ValueError(f"{what} {text!r}: port {int(port)} is outside {lowest}..65535")
     return scheme, host, int(port)
 
 

@@ -85,6 +85,8 @@ def test_plan_numbers(tmp_path, args, message):
     (["--connect-base", "udpin:127.0.0.1:99999"], "port 99999 is outside 1..65535"),
     (["--connect-base", "udpin:127.0.0.1:65530"], "vehicle 5's port 65570 is outside 1..65535"),
     (["--rrd", "nowhere/x.rrd"], "its directory nowhere does not exist"),
+    (["--connect", "udpin:127.0.0.1:99999", *["--connect", "udpin:127.0.0.1:14560"] * 4],
+     "--connect 'udpin:127.0.0.1:99999': port 99999 is outside 0..65535"),
 ])
 def test_plan_and_upload_numbers_and_addresses(args, message):
     one_line_exit_2(["plan-and-upload", "--map", "map2", *args], message)

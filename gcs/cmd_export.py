@@ -15,7 +15,7 @@ from gcs.options import number
 from missions import MapError, World, load_map
 from planner.plan import Plan, PlanError, check_against_world, load_plan, write_atomic
 
-TOLERANCE = number(lo=0, hi=10, lo_open=True, unit="map units")
+TOLERANCE = number(lo=0.001, hi=10, unit="map units")  # 0.001: about the 1e-7 deg rounding
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -55,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="vehicle i at this address's port + STEP*i (udpin:127.0.0.1:14550)")
     g.add_argument("--port-step", type=PORT_STEP, default=10, metavar="STEP",
                    help="port step for --connect-base (default 10, as ArduPilot SITL)")
-    g.add_argument("--speedup", type=number(lo=0, hi=100_000, lo_open=True),
+    g.add_argument("--speedup", type=number(lo=0.1, hi=100_000),
                    default=DEFAULT_SPEEDUP, metavar="S",
                    help=f"embedded simulator: sim seconds per wall second (default"
                         f" {DEFAULT_SPEEDUP:g})")
@@ -92,6 +92,8 @@ def _urls(args, n: int) -> list[str] | None:
         return list(args.connect)
     if args.connect_base:
         scheme, host, port = port_address(args.connect_base, "--connect-base")
+        if n > 1 and args.port_step == 0:
+            raise ValueError(f"--port-step 0 puts all {n} vehicles on one address")
         last = port + args.port_step * (n - 1)
         if not 1 <= last <= 65535:
             raise ValueError(f"--connect-base {args.connect_base} with --port-step"

@@ -108,3 +108,25 @@ def test_mission_file_mutants(files, tmp_path, name):
             read_mission_file(p)
         except ValueError as e:
             assert "\n" not in str(e) and str(e).startswith(str(p))
+
+
+def test_export_of_plan_mutants_never_crashes(files, tmp_path):
+    """End to end through `gcs export --force` (in-process): exit 0 or 2, never a traceback."""
+    import io
+
+    from gcs.cli import Env, main
+
+    d, _ = files
+    text = (d / "p.json").read_text()
+    where = list(paths(json.loads(text)))
+    rng = random.Random("salpgcs-export")
+    codes = []
+    for _ in range(100):
+        mutant, _ = mutate(rng, text, where)
+        p = tmp_path / "x.json"
+        p.write_text(json.dumps(mutant))
+        err = io.StringIO()
+        codes.append(main(["export", str(p), "--out", str(tmp_path / "o"), "--force"],
+                          Env(stdout=io.StringIO(), stderr=err)))
+        assert codes[-1] in (0, 2) and "Traceback" not in err.getvalue()
+    assert 0 in codes and 2 in codes

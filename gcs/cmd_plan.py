@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from missions import MapError, World, load_map
+from missions import MapError, World, check_plannable, load_map
 from missions.loader import MAX_EXTENT, MIN_SEPARATION
 from planner import Plan, plan_routes, save_plan
 from planner.checks import min_separation
@@ -124,6 +124,7 @@ def make_plan(args, env: Env, min_radius: float = 0.0) -> tuple[World, Plan] | E
         return ExitStatus.BAD_INPUT
     try:
         world = load_map(args.map)
+        check_plannable(world, args.map)
     except MapError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT

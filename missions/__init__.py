@@ -3,10 +3,11 @@ and in `missions.mavlink` the mission-protocol numbers and item type that both e
 MAVLink link (gcs and sim, which never import each other) share."""
 
 from .geo import from_geodetic, to_geodetic, to_int
-from .loader import MapError, builtin_maps, load_map, parse_map, validate
+from .loader import MapError, builtin_maps, check_plannable, load_map, parse_map, validate
 from .world import Ball, Box, Convex, GeoHome, Vehicle, World
 
 __all__ = [
     "Ball", "Box", "Convex", "GeoHome", "MapError", "Vehicle", "World",
-    "builtin_maps", "from_geodetic", "load_map", "parse_map", "to_geodetic", "to_int", "validate",
+    "builtin_maps", "check_plannable", "from_geodetic", "load_map", "parse_map", "to_geodetic",
+    "to_int", "validate",
 ]

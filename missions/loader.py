@@ -65,7 +65,8 @@ def resolve(name_or_path: str) -> Path:
 # conversion stops meaning anything, so such maps are refused up front.
 MAX_COORD = 1e6  # [map units] largest |coordinate|
 MIN_EXTENT, MAX_EXTENT = 0.1, 1000.0  # [map units] size of the bounds on each axis
-MAX_VEHICLES = 50  # planning is sequential; 100 vehicles in a 30-unit cube took 70 s
+MAX_VEHICLES = 255  # vehicle ids are MAVLink system ids (the simulator serves that many)
+MAX_PLANNED = 50  # planning is sequential; 100 vehicles in a 30-unit cube took 70 s
 MAX_OBSTACLES = 1000
 MAX_VERTICES = 1000  # per convex obstacle
 # planning time grows with vehicles x obstacle tests: 5 vehicles among 1000 convex obstacles
@@ -253,13 +254,6 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
                 r.fail(f"{f}.vertices", "vertices are degenerate (flat or repeated): no volume")
             obstacles.append(cv)
 
-    cost = sum(len(o.faces) if isinstance(o, Convex) else OBSTACLE_COST for o in obstacles)
-    if len(starts) * cost > MAX_WORK:
-        r.fail("obstacles", f"{len(starts)} vehicles x obstacle cost {cost:,} (a box or sphere"
-                            f" {OBSTACLE_COST}, a convex obstacle 1 per face) ="
-                            f" {len(starts) * cost:,}: at most {MAX_WORK:,} (planning would"
-                            " take minutes)")
-
     geo_raw = r.table(raw, "geo", required=False)
     home = geo_raw.get("home", None)
     geo = GeoHome()
@@ -331,19 +325,11 @@ def _obstacle_label(o) -> str:
 
 
 def validate(world: World, file: str | None = None) -> None:
-    """Geometric checks: each goal away from its start, starts/goals inside bounds, clear of
-    obstacles by the vehicle radius, no two vehicles starting (or ending) at the same point."""
+    """Geometric checks: starts/goals inside bounds, clear of obstacles by the vehicle
+    radius, no two vehicles starting (or ending) at the same point."""
     file = file or world.source or world.name
     lo, hi = world.lo, world.hi
     boxes = [o.aabb for o in world.obstacles]
-    for v in world.vehicles:
-        leg = float(np.linalg.norm(np.subtract(v.goal, v.start)))
-        if leg < MIN_LEG:  # refused, not planned as a zero-length route: nothing to fly
-            raise MapError(
-                file, f"vehicles.goals[{v.id - 1}]",
-                f"vehicle {v.id} goal {_fmt(v.goal)} is {leg:.3g} from its start: nothing to"
-                f" plan (start and goal must be at least {MIN_LEG:g} apart)",
-            )
     for kind in ("start", "goal"):
         pts = [np.asarray(getattr(v, kind)) for v in world.vehicles]
         for v, p in zip(world.vehicles, pts):
@@ -375,3 +361,28 @@ def validate(world: World, file: str | None = None) -> None:
                         file, f"vehicles.{kind}s[{j}]",
                         f"vehicles {i + 1} and {j + 1} both {kind} at {_fmt(pts[i])}",
                     )
+
+
+def check_plannable(world: World, file: str | None = None) -> None:
+    """What planning needs beyond a valid map (the simulator serves any valid map): at most
+    MAX_PLANNED vehicles, each goal away from its start, and a bounded amount of obstacle
+    work. Raises MapError naming the figure and the limit."""
+    file = file or world.source or world.name
+    n = len(world.vehicles)
+    if n > MAX_PLANNED:
+        raise MapError(file, "vehicles.starts", f"{n} vehicles: at most {MAX_PLANNED} can be"
+                                                " planned")
+    for v in world.vehicles:
+        leg = float(np.linalg.norm(np.subtract(v.goal, v.start)))
+        if leg < MIN_LEG:  # refused, not planned as a zero-length route: nothing to fly
+            raise MapError(
+                file, f"vehicles.goals[{v.id - 1}]",
+                f"vehicle {v.id} goal {_fmt(v.goal)} is {leg:.3g} from its start: nothing to"
+                f" plan (start and goal must be at least {MIN_LEG:g} apart)",
+            )
+    cost = sum(len(o.faces) if isinstance(o, Convex) else OBSTACLE_COST for o in world.obstacles)
+    if n * cost > MAX_WORK:
+        raise MapError(file, "obstacles", f"{n} vehicles x obstacle cost {cost:,} (a box or"
+                                          f" sphere {OBSTACLE_COST}, a convex obstacle 1 per"
+                                          f" face) = {n * cost:,}: at most {MAX_WORK:,}"
+                                          " (planning would take minutes)")

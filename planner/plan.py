@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from missions.loader import MAX_COORD, MAX_EXTENT, MAX_VEHICLES
+from missions.loader import MAX_COORD, MAX_EXTENT, MAX_PLANNED
 from missions.schema import SchemaError, check_keys, number, safe_name
 
 PLAN_FORMAT = "salpgcs-plan"
@@ -237,8 +237,8 @@ class _PlanReader:
             self.fail("vehicles", f"expected a list, got {_kind(raw_v)}")
         if not raw_v:
             self.fail("vehicles", "no vehicles")
-        if len(raw_v) > MAX_VEHICLES:
-            self.fail("vehicles", f"{len(raw_v)} vehicles: at most {MAX_VEHICLES}")
+        if len(raw_v) > MAX_PLANNED:
+            self.fail("vehicles", f"{len(raw_v)} vehicles: at most {MAX_PLANNED}")
         vehicles: list[VehiclePlan] = []
         dim = None
         for i, v in enumerate(raw_v):

@@ -119,6 +119,15 @@ def test_no_plan_file_is_left_when_the_recording_cannot_be_written(tmp_path, pla
     assert sorted(p.name for p in tmp_path.iterdir()) == ["somefile"]
 
 
+def test_a_vehicle_whose_goal_is_its_start_is_refused_before_planning(tmp_path):
+    m = tmp_path / "parked.toml"
+    m.write_text(CLOSE.replace("goals = [[3.5, 2, 1]", "goals = [[0.5, 1, 1]"))
+    one_line_exit_2(["plan", "--map", str(m), "--out", str(tmp_path / "p.json")],
+                    f"gcs: error: {m}: vehicles.goals[0]: vehicle 1 goal (0.5, 1, 1) is 0 from"
+                    " its start: nothing to plan")
+    assert not (tmp_path / "p.json").exists()
+
+
 def test_a_failed_plan_names_each_vehicle_and_pair_even_when_quiet(tmp_path):
     for name, text in (("close", CLOSE), ("walled", WALLED)):
         (tmp_path / f"{name}.toml").write_text(text)

@@ -58,7 +58,6 @@ def test_unknown_tables_and_keys_are_refused_with_a_suggestion(tmp_path, edit, m
     (("max = [10, 10, 10]", "max = [1e-9, 10, 10]"), "extent 1e-09 on axis x is outside"),
     (("[1, 1, 1], [2", f"[{'9' * 300}, 1, 1], [2"), "an integer of 300 digits"),
     (("[1, 1, 1], [2", "[-1e308, 1, 1], [2"), "vehicles.starts[0][0]: must be >= -1e+06"),
-    (("[9, 9, 9]", "[1, 1, 1]"), "vehicle 1 goal (1, 1, 1) is 0 from its start: nothing to plan"),
     (('name = "t"', 'name = "../escaped"'), "name: '../escaped' is not a usable name"),
     (("[vehicles]", "[vehicles]\nradius = 6"), "vehicles.radius: must be <= 5"),
     (("[vehicles]", "[vehicles]\nseparation = 0"), "vehicles.separation: must be >= 0.01"),
@@ -78,7 +77,29 @@ def test_numbers_are_finite_and_in_range(tmp_path, edit, message):
 def test_a_thousand_vehicles_are_refused_up_front(tmp_path):
     pts = ", ".join(f"[{1 + i % 30 * 0.3:.1f}, {1 + i // 30 * 0.2:.1f}, 1]" for i in range(1000))
     text = GOOD.replace("starts = [[1, 1, 1], [2, 2, 2]]", f"starts = [{pts}]")
-    assert refused(tmp_path, text).endswith("vehicles.starts: 1000 vehicles: at most 50 are supported")
+    assert refused(tmp_path, text).endswith("vehicles.starts: 1000 vehicles: at most 255 are supported")
+
+
+def grid(n: int, z: float) -> str:
+    return ", ".join(f"[{0.5 + i % 10 * 0.9:.1f}, {0.5 + i // 10 * 0.9:.1f}, {z}]" for i in range(n))
+
+
+@pytest.mark.parametrize("vehicles, message", [
+    (f"starts = [{grid(60, 1)}]\ngoals = [{grid(60, 9)}]",
+     "vehicles.starts: 60 vehicles: at most 50 can be planned"),
+    ("starts = [[1, 1, 1], [2, 2, 2]]\ngoals = [[1, 1, 1], [8, 8, 8]]",
+     "vehicles.goals[0]: vehicle 1 goal (1, 1, 1) is 0 from its start: nothing to plan"),
+])
+def test_maps_the_simulator_serves_but_the_planner_refuses(tmp_path, vehicles, message):
+    """A fleet parked on its pads (goal = start) or 60 vehicles is a valid map for `sim
+    serve`; planning it is refused up front, not attempted."""
+    from missions import check_plannable
+
+    text = GOOD.replace("starts = [[1, 1, 1], [2, 2, 2]]\ngoals = [[9, 9, 9], [8, 8, 8]]", vehicles)
+    world = load(tmp_path, text)
+    with pytest.raises(MapError) as e:
+        check_plannable(world, "m.toml")
+    assert str(e.value).startswith(f"m.toml: {message}")
 
 
 def test_map_source_is_absolute_and_a_directory_is_no_map(tmp_path, monkeypatch):
@@ -103,6 +124,10 @@ def test_too_much_planning_work_is_refused_up_front(tmp_path):
                     for i in range(600))
     text = (GOOD.split("[vehicles]")[0] + f"[vehicles]\nstarts = [{starts}]\ngoals = [{goals}]\n"
             + boxes)
-    assert refused(tmp_path, text).endswith(
+    from missions import check_plannable
+
+    with pytest.raises(MapError) as e:
+        check_plannable(load(tmp_path, text))
+    assert str(e.value).endswith(
         "obstacles: 20 vehicles x obstacle cost 6,000 (a box or sphere 10, a convex obstacle 1 per"
         " face) = 120,000: at most 100,000 (planning would take minutes)")

@@ -15,12 +15,18 @@ from gcs.options import add_vehicle_arguments, open_vehicle, timeouts_from
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", metavar="FILE", help="mission file: QGC .plan or .waypoints")
+    parser.add_argument("--allow-empty", action="store_true",
+                        help="upload a file that holds only home: this clears the vehicle's"
+                             " mission")
     add_vehicle_arguments(parser)
 
 
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     try:
         items = read_mission_file(args.file)
+        if len(items) < 2 and not args.allow_empty:
+            raise ValueError(f"{args.file}: holds only home, no mission items: uploading it"
+                             " would clear the vehicle's mission (pass --allow-empty to do that)")
         timeouts = timeouts_from(args)
         link = open_vehicle(args.connect, args)
     except ValueError as e:

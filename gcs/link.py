@@ -42,10 +42,13 @@ def parse_url(url: str) -> tuple[str, str, int]:
     Raises ValueError naming what is wrong."""
     scheme, _, rest = url.partition(":")
     host, _, port = rest.rpartition(":")
-    if scheme not in SCHEMES or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise ValueError(f"{url!r}: expected SCHEME:HOST:PORT with SCHEME one of"
-                         f" {', '.join(SCHEMES)} and PORT 0-65535, e.g. udpin:127.0.0.1:14550")
-    if int(port) == 0 and scheme != "udpin" and scheme != "udp":
+    if not scheme or not host or not port.isdigit():
+        raise ValueError(f"{url!r}: expected SCHEME:HOST:PORT, e.g. udpin:127.0.0.1:14550")
+    if scheme not in SCHEMES:
+        raise ValueError(f"{url!r}: unknown scheme {scheme!r} (one of {', '.join(SCHEMES)})")
+    if not 0 <= int(port) <= 65535:
+        raise ValueError(f"{url!r}: port {int(port)} is outside 0..65535")
+    if int(port) == 0 and scheme not in ("udpin", "udp"):
         raise ValueError(f"{url!r}: port 0 only makes sense for udpin (any free port)")
     return ("udpin" if scheme == "udp" else scheme), host, int(port)
 

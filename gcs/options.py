@@ -62,6 +62,9 @@ def output_file(text: str) -> str:
 def port_address(text: str, what: str, lowest: int = 1) -> tuple[str, str, int]:
     """A vehicle address (gcs.link.parse_url) with a port lowest..65535 (ValueError naming
     the option otherwise)."""
+    port = text.rpartition(":")[2]
+    if port.isdigit() and not lowest <= int(port) <= 65535:
+        raise ValueError(f"{what} {text!r}: port {int(port)} is outside {lowest}..65535")
     try:
         scheme, host, port = parse_url(text)
     except ValueError as e:

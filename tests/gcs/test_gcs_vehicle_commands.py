@@ -76,6 +76,6 @@ def test_commands_name_what_is_wrong(tmp_path):
                         str(tmp_path / "x.txt"))
     assert code == 2 and "must end in .plan or .waypoints" in err
     code, _, err = _run("status", "--connect", "udpin:127.0.0.1:99999")
-    assert code == 2 and "PORT 0-65535" in err
+    assert code == 2 and "port 99999 is outside" in err
     code, _, err = _run("clear", "--connect", "udpin:127.0.0.1:0", "--timeout", "0.3")
     assert code == 1 and "no HEARTBEAT" in err and "--timeout" in err

@@ -21,7 +21,7 @@ os.environ["MAVLINK20"] = "1"  # before any pymavlink import: MAVLink 2 framing
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.dialect import Dialect, dialect_for
-from missions.mavlink import Autopilot, ModeFlag, signing_timestamp
+from missions.mavlink import Autopilot, MavType, ModeFlag, signing_timestamp
 
 log = logging.getLogger(__name__)
 
@@ -202,7 +202,11 @@ class VehicleLink:
         the dialect). Raises LinkError naming `nominal` seconds if given (the overall timeout
         this wait is part of) and the option that sets it."""
         deadline = time.monotonic() + timeout
+        next_beat = 0.0
         while True:
+            if self.peer is not None and time.monotonic() >= next_beat:
+                self.send_heartbeat()  # a vehicle listening (udpout/tcp here) hears us first
+                next_beat = time.monotonic() + 1.0
             m = self.poll()
             if m is None:
                 left = deadline - time.monotonic()
@@ -253,6 +257,11 @@ class VehicleLink:
             s = self.mav.signing
             s.timestamp = max(s.timestamp, signing_timestamp())
         self.mav.send(getattr(self.mav, f"{message.lower()}_encode")(**fields))
+
+    def send_heartbeat(self) -> None:
+        """Our own HEARTBEAT, as a ground station sends it (type GCS, autopilot INVALID)."""
+        self.send("HEARTBEAT", type=MavType.GCS, autopilot=Autopilot.INVALID, base_mode=0,
+                  custom_mode=0, system_status=4)  # MAV_STATE_ACTIVE
 
     def command_long(self, command: int, *params: float, confirmation: int = 0) -> None:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))

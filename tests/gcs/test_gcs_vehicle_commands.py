@@ -79,3 +79,13 @@ def test_commands_name_what_is_wrong(tmp_path):
     assert code == 2 and "port 99999 is outside" in err
     code, _, err = _run("clear", "--connect", "udpin:127.0.0.1:0", "--timeout", "0.3")
     assert code == 1 and "no HEARTBEAT" in err and "--timeout" in err
+
+
+def test_status_over_udpout_to_a_listening_vehicle(tmp_path):
+    """A vehicle that listens (MAVSDK on udpin) hears our HEARTBEAT first, then answers."""
+    port = free_udp_ports(1)[0]
+    with mavsdk_fleet(1, tmp_path, listen_ports=[port]):
+        code, out, err = _run("status", "--connect", f"udpout:127.0.0.1:{port}",
+                              "--timeout", "5")
+    assert code == 0, err
+    assert _status_row(out)[:2] == ["1", "generic"]

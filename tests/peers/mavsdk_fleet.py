@@ -58,17 +58,21 @@ class Fleet:
 
 @contextlib.contextmanager
 def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: int = 1,
-                 refuse_arm: bool = False) -> Iterator[Fleet]:
-    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours."""
-    ports = free_udp_ports(n)
+                 refuse_arm: bool = False, listen_ports: list[int] | None = None
+                 ) -> Iterator[Fleet]:
+    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours, or, with
+    `listen_ports`, listen there themselves (udpin) for a ground station to speak first."""
+    ports = listen_ports or free_udp_ports(n)
     proxy = LossyProxy(ports, faults, seed=seed) if faults is not None else None
     targets = proxy.vehicle_ports if proxy else ports
     outs = [tmp / f"mavsdk{i + 1}.json" for i in range(n)]
     procs = []
     try:
         for i, port in enumerate(targets):
-            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect",
-                    f"udpout://127.0.0.1:{port}", "--out", str(outs[i])]
+            url = (f"udpin://127.0.0.1:{port}" if listen_ports else
+                   f"udpout://127.0.0.1:{port}")
+            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect", url,
+                    "--out", str(outs[i])]
             if refuse_arm:
                 argv.append("--refuse-arm")
             procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,

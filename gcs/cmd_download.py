@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _home(link: VehicleLink, items: list[MissionItem]) -> MissionItem:
     """A home row for a mission that has none: HOME_POSITION, else the first position."""
     link.command_long(Cmd.REQUEST_MESSAGE, 242)  # HOME_POSITION
-    m = link.recv_type("HOME_POSITION", 1.0)
+    m = link.recv_type("HOME_POSITION", 0.5)
     if m is not None:
         return MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT,
                            x=m.latitude, y=m.longitude, z=m.altitude / 1000.0)

@@ -14,7 +14,7 @@ from gcs.link import LinkError, VehicleLink, is_armed, wait_readable
 from gcs.options import add_vehicle_arguments, open_vehicle
 from missions.mavlink import Cmd, MissionResult, MissionType
 
-LISTEN = 1.5  # [s] how long to listen for telemetry at most
+LISTEN = 1.0  # [s] how long to listen for telemetry at most
 UNKNOWN_TOTAL = 65535  # MISSION_CURRENT.total when the vehicle does not say
 
 

@@ -68,7 +68,7 @@ class _RoundTrip:
     exchanges we did not repeat are measured (Karn's rule). The samples live on the link, so
     every transfer with a vehicle profits from the earlier ones."""
 
-    FLOOR = 0.1  # [s] never re-send faster than this (a re-request that overtakes a slow
+    FLOOR = 0.05  # [s] never re-send faster than this (a re-request that overtakes a slow
     # answer, or arrives late itself, confuses strict vehicles)
     FACTOR = 4.0  # re-send after this many median round trips
     INITIAL = 0.5  # [s] first re-send before anything was measured

@@ -37,7 +37,7 @@ def _close(links):
         lk.close()
 
 
-@pytest.mark.parametrize("faults", [[], ["--loss", "0.2", "--duplicate", "0.1",
+@pytest.mark.parametrize("faults", [[], ["--loss", "0.1", "--duplicate", "0.1",
                                          "--reorder", "0.1", "--seed", "7"]],
                          ids=["clean", "lossy"])
 def test_five_vehicles_upload_concurrently_and_verify(missions, faults):

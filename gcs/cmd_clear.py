@@ -6,9 +6,8 @@ from __future__ import annotations
 import argparse
 
 from gcs.cli import Env, ExitStatus
-from gcs.link import LinkError
 from gcs.mission_protocol import MissionClient, MissionError
-from gcs.options import add_vehicle_arguments, open_vehicle, timeouts_from
+from gcs.options import add_vehicle_arguments, connect_one
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -16,15 +15,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:
-    try:
-        timeouts = timeouts_from(args)
-        link = open_vehicle(args.connect, args)
-    except ValueError as e:
-        env.error(str(e))
-        return ExitStatus.BAD_INPUT
-    except LinkError as e:
-        env.error(str(e))
-        return ExitStatus.ERROR
+    connected = connect_one(args, env.error)
+    if isinstance(connected, int):
+        return ExitStatus(connected)
+    link, timeouts = connected
     try:
         client = MissionClient(link, timeouts)
         client.clear()

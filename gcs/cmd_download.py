@@ -12,9 +12,9 @@ from pathlib import Path
 
 from gcs.cli import Env, ExitStatus
 from gcs.export import to_qgc_plan, to_waypoints
-from gcs.link import LinkError, VehicleLink
+from gcs.link import VehicleLink
 from gcs.mission_protocol import MissionClient, MissionError, MissionItem
-from gcs.options import add_vehicle_arguments, open_vehicle, timeouts_from
+from gcs.options import add_vehicle_arguments, connect_one
 from missions.mavlink import GLOBAL_FRAMES, Cmd, Frame
 from planner.plan import write_atomic
 
@@ -54,15 +54,10 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
     if not out.parent.is_dir():
         env.error(f"--out {args.out}: no directory {out.parent}")
         return ExitStatus.BAD_INPUT
-    try:
-        timeouts = timeouts_from(args)
-        link = open_vehicle(args.connect, args)
-    except ValueError as e:
-        env.error(str(e))
-        return ExitStatus.BAD_INPUT
-    except LinkError as e:
-        env.error(str(e))
-        return ExitStatus.ERROR
+    connected = connect_one(args, env.error)
+    if isinstance(connected, int):
+        return ExitStatus(connected)
+    link, timeouts = connected
     try:
         items = MissionClient(link, timeouts).download()
         if not link.dialect.home_item:

@@ -8,9 +8,8 @@ import argparse
 
 from gcs.cli import Env, ExitStatus
 from gcs.export import read_mission_file
-from gcs.link import LinkError
 from gcs.mission_protocol import MissionClient, MissionError
-from gcs.options import add_vehicle_arguments, open_vehicle, timeouts_from
+from gcs.options import add_vehicle_arguments, connect_one
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,14 +26,13 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
         if len(items) < 2 and not args.allow_empty:
             raise ValueError(f"{args.file}: holds only home, no mission items: uploading it"
                              " would clear the vehicle's mission (pass --allow-empty to do that)")
-        timeouts = timeouts_from(args)
-        link = open_vehicle(args.connect, args)
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    except LinkError as e:
-        env.error(str(e))
-        return ExitStatus.ERROR
+    connected = connect_one(args, env.error)
+    if isinstance(connected, int):
+        return ExitStatus(connected)
+    link, timeouts = connected
     try:
         items = link.dialect.mission(items)
         client = MissionClient(link, timeouts)

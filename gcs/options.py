@@ -126,3 +126,18 @@ def open_vehicle(url: str, args: argparse.Namespace) -> VehicleLink:
         link.close()
         raise
     return link
+
+
+def connect_one(args: argparse.Namespace, report: Callable[[str], None]
+                ) -> tuple[VehicleLink, Timeouts] | int:
+    """For the one-vehicle commands: the link to `--connect` and the protocol's timeouts, or
+    the exit status after `report`ing why not (2 bad input, 1 a vehicle that never answered)."""
+    try:
+        timeouts = timeouts_from(args)
+        return open_vehicle(args.connect, args), timeouts
+    except ValueError as e:
+        report(str(e))
+        return 2
+    except LinkError as e:
+        report(str(e))
+        return 1

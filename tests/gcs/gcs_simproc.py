@@ -2,24 +2,11 @@
 
 from __future__ import annotations
 
-import socket
-
 from gcs_synthetic import make_plan, map2_slalom
+from ports import free_udp_ports  # noqa: F401 - re-exported for the tests
 
 from gcs.mission_build import build_missions
 from missions import load_map
-
-
-def free_udp_ports(n: int) -> list[int]:
-    """n distinct ports the OS just handed out (bound, then released)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def map2_missions():

@@ -5,22 +5,18 @@ each vehicle received is compared with what was planned, item by item."""
 from __future__ import annotations
 
 import io
-import sys
-from pathlib import Path
 
 import pytest
+from mavsdk_fleet import mavsdk_fleet
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "peers"))
-from mavsdk_fleet import mavsdk_fleet  # noqa: E402
-
-from gcs.cli import Env, main  # noqa: E402
-from gcs.dialect import GENERIC  # noqa: E402
-from gcs.export import to_qgc_plan  # noqa: E402
-from gcs.mission_build import build_missions  # noqa: E402
-from gcs.mission_items import compare_items  # noqa: E402
-from missions import load_map  # noqa: E402
-from planner.plan import load_plan  # noqa: E402
-from sim.faults import FaultConfig  # noqa: E402
+from gcs.cli import Env, main
+from gcs.dialect import GENERIC
+from gcs.export import to_qgc_plan
+from gcs.mission_build import build_missions
+from gcs.mission_items import compare_items
+from missions import load_map
+from planner.plan import load_plan
+from sim.faults import FaultConfig
 
 pytest.importorskip("mavsdk")
 

@@ -5,19 +5,15 @@ from __future__ import annotations
 
 import contextlib
 import io
-import sys
-from pathlib import Path
 
 import pytest
+from gcs_simproc import free_udp_ports, map2_missions
+from mavsdk_fleet import mavsdk_fleet
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "peers"))
-from gcs_simproc import free_udp_ports, map2_missions  # noqa: E402
-from mavsdk_fleet import mavsdk_fleet  # noqa: E402
-
-from gcs.cli import Env, main  # noqa: E402
-from gcs.embedded_sim import EmbeddedSim  # noqa: E402
-from gcs.export import read_mission_file, to_waypoints  # noqa: E402
-from gcs.mission_items import compare_items  # noqa: E402
+from gcs.cli import Env, main
+from gcs.embedded_sim import EmbeddedSim
+from gcs.export import read_mission_file, to_waypoints
+from gcs.mission_items import compare_items
 
 
 def _run(*argv):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -13,23 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lossy_proxy import LossyProxy
+from ports import free_udp_ports
 
 from missions.mavlink import MissionItem
 from sim.faults import FaultConfig
 
 VEHICLE = Path(__file__).with_name("mavsdk_vehicle.py")
-
-
-def free_udp_ports(n: int) -> list[int]:
-    """n distinct ports the OS just handed out (bound, then released)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 class _ItemMsg:

@@ -164,6 +164,8 @@ class MissionClient:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
                     until = count_at + self.rtt.rto(to.timeout)
+                elif sent_last:  # a vehicle that lacks the last item re-requests it soon
+                    until = heard + to.timeout
                 else:  # the vehicle drives: we only answer its requests
                     until = heard + to.silence
                 m = self._recv(min(until, progress.at + to.no_progress + 0.001), wanted,
@@ -338,8 +340,8 @@ class MissionClient:
         except MissionError as e:
             if not e.ack_missing:
                 raise
-            log.warning("%s: the final MISSION_ACK never arrived; checking by download",
-                        self.vehicle)
+            log.info("%s: the final MISSION_ACK never arrived; checking by download",
+                     self.vehicle)
         got = self.download(mission_type)
         home = self.link.dialect.home_item and mission_type == MissionType.MISSION
         if any(it.float_position for it in got[1 if home else 0:]):

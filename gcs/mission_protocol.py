@@ -184,8 +184,8 @@ class MissionClient:
                         if restarts > to.restarts:
                             raise MissionError(
                                 MissionResult.TIMEOUT, "upload", self.vehicle, item=highest,
-                                detail=f"the vehicle gave the transfer up {restarts} times"
-                                       " (--transfer-timeout)")
+                                detail=f"the vehicle gave the transfer up {restarts} times:"
+                                       " the link loses too much")
                         log.debug("%s: no request for %g s after item %d: starting the upload"
                                   " again", self.vehicle, to.silence, highest)
                         progress = _Progress()
@@ -267,8 +267,8 @@ class MissionClient:
                           self.vehicle, self.timeouts.item_requests)
                 progress = _Progress()
             raise MissionError(MissionResult.TIMEOUT, "download", self.vehicle,
-                               detail=f"started over {self.timeouts.restarts} times"
-                                      " (--transfer-timeout)")
+                               detail=f"started over {self.timeouts.restarts} times: the"
+                                      " link loses too much")
         finally:
             self.stats.duration += time.monotonic() - t0
 

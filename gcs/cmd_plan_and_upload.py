@@ -8,7 +8,6 @@ With no --connect the embedded simulator (`python -m sim serve`) is started and 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import shlex
 import signal
@@ -185,9 +184,15 @@ class _Signals:
                     "stopping already: the vehicles are told to hold, the recording is written"))
 
     def __exit__(self, *exc):
-        if not self.signalled:  # after a signal, keep ignoring them until the process ends
+        if not self.signalled:
             for s, h in self.saved.items():
                 signal.signal(s, h)
+        elif threading.current_thread() is threading.main_thread():
+            # after a signal, ignore further ones until the process ends: the interpreter's
+            # shutdown puts back the default action for Python-level handlers (not SIG_IGN),
+            # and a late Ctrl-C would then kill the process with no exit status of ours
+            for s in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(s, signal.SIG_IGN)
         return False
 
 
@@ -335,8 +340,8 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         status = ExitStatus.ERROR
     except KeyboardInterrupt:
         signals.stopping()
-        for c in clients:  # cancel transfers in flight: they give up at their next check
-            c.timeouts = dataclasses.replace(c.timeouts, no_progress=0.0)
+        for c in clients:  # cancel transfers in flight
+            c.cancel()
         for t in helpers:
             t.join(2.0)
         env.error("interrupted")

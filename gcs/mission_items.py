@@ -15,10 +15,11 @@ __all__ = ["Difference", "MissionError", "MissionItem", "MissionResult", "compar
 
 # MAV_MISSION_RESULT (0-15) plus the outcomes only the ground station sees (100+): TIMEOUT,
 # the vehicle stopped answering; MISMATCH, the downloaded mission differs from the uploaded
-# one; UNKNOWN, a result code this ground station does not know.
+# one; UNKNOWN, a result code this ground station does not know; CANCELLED, stopped by us.
 MissionResult = IntEnum(
     "MissionResult",
-    [(r.name, r.value) for r in SpecResult] + [("TIMEOUT", 100), ("MISMATCH", 101), ("UNKNOWN", 102)],
+    [(r.name, r.value) for r in SpecResult]
+    + [("TIMEOUT", 100), ("MISMATCH", 101), ("UNKNOWN", 102), ("CANCELLED", 103)],
     module=__name__,
 )
 
@@ -55,6 +56,8 @@ _ADVICE = {
                              "retry the upload; if it persists the vehicle alters items"),
     MissionResult.UNKNOWN: ("the vehicle answered with an unknown result code",
                             "check the vehicle's firmware"),
+    MissionResult.CANCELLED: ("the transfer was stopped (Ctrl-C or a signal)",
+                              "the vehicle keeps its previous mission until a transfer completes"),
 }
 
 

@@ -19,6 +19,7 @@ item-by-item comparison (`upload_verified`); only the documented rounding is tol
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
@@ -108,6 +109,13 @@ class MissionClient:
         self.timeouts = timeouts or Timeouts()
         self.stats = TransferStats()
         self.rtt = _RoundTrip(link.rtt_samples)
+        self._cancelled = threading.Event()
+
+    def cancel(self) -> None:
+        """Stop the transfer in progress (from another thread) within about 50 ms: it raises
+        MissionError(CANCELLED). A vehicle replaces its mission only when a transfer
+        completes, so it keeps the previous one."""
+        self._cancelled.set()
 
     @property
     def vehicle(self) -> str:
@@ -123,9 +131,14 @@ class MissionClient:
         """The next message of one of `types` for this mission type and for us, or None once
         the monotonic clock passes `until`."""
         while True:
-            m = self.link.recv(max(0.0, until - time.monotonic()))
+            if self._cancelled.is_set():
+                raise MissionError(MissionResult.CANCELLED, "transfer", self.vehicle)
+            left = until - time.monotonic()
+            m = self.link.recv(max(0.0, min(left, 0.05)))
             if m is None:
-                return None
+                if left <= 0.05:
+                    return None
+                continue
             if m.get_type() in types and getattr(m, "mission_type", 0) == mission_type:
                 tgt = getattr(m, "target_system", 0)  # another ground station's: not ours
                 if tgt in (0, self.link.mav.srcSystem):

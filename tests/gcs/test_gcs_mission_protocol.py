@@ -171,3 +171,32 @@ def test_exported_qgc_plan_uploads_and_verifies(tmp_path, missions):
                     Env(stdout=out, stderr=err))
     assert code == 0, err.getvalue()
     assert f"vehicle 1: uploaded and verified {len(items)} items" in out.getvalue()
+
+
+def test_cancel_stops_a_transfer_to_a_silent_vehicle():
+    """A transfer cancelled from another thread ends with CANCELLED, long before the
+    no-progress limit would end it."""
+    import threading
+
+    from gcs.mission_protocol import MissionError, MissionResult
+
+    silent = free_udp_ports(1)[0]  # nothing listens there
+    link = VehicleLink(f"udpout:127.0.0.1:{silent}", sysid=1)
+    client = MissionClient(link, Timeouts(no_progress=60.0))
+    errors = []
+
+    def upload():
+        try:
+            client.upload(map2_missions()[1].missions[0].items)
+        except MissionError as e:
+            errors.append(e)
+
+    t = threading.Thread(target=upload)
+    t.start()
+    time.sleep(0.2)
+    client.cancel()
+    t.join(5.0)
+    link.close()
+    assert not t.is_alive()
+    assert len(errors) == 1 and errors[0].result == MissionResult.CANCELLED
+    assert "stopped" in str(errors[0])

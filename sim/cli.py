@@ -28,8 +28,15 @@ class UsageError(Exception):
     """Bad command-line input: reported on one line, exit status 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with bad input reported on one line (`sim: error: ...`), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(ExitStatus.BAD_INPUT, f"sim: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="sim", description=__doc__)
+    ap = _Parser(prog="sim", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
     s = sub.add_parser("serve", help="simulate a map's vehicles, one MAVLink endpoint each")
     s.add_argument("--map", required=True, help="shipped map name (map1..map4, map2d, ...) or path")

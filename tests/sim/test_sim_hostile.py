@@ -33,6 +33,8 @@ def run_cli(*args, timeout=20):
     (["serve", "--map", "map1", "--host", "no.such.host.invalid"], "cannot open sockets"),
     (["serve", "--map", "map1", "--rate", "500"], "--rate must be"),
     (["check", "--connect", "bogus:thing"], "--connect"),
+    (["serve", "--map", "map1", "--autopilot", "bogus"], "invalid choice: 'bogus'"),
+    (["serve", "--map", "map1", "--speedup", "fast"], "invalid float value"),
 ])
 def test_bad_command_line_is_one_line_exit_2(args, needle):
     r = run_cli(*args)

@@ -6,7 +6,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import importlib.metadata
 import logging
+import re
 import sys
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -56,11 +58,27 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
+        # "argument --speed: must be > 0, got nan" -> "--speed must be > 0, got nan"
+        message = re.sub(r"^argument (-[\w-]+)(?:/[\w-]+)*: (?=must be)", r"\1 ", message)
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
+DESCRIPTION = ("gcs: the operator's ground station. Plan collision-free routes for a map's"
+               " vehicles, turn them into MAVLink missions, export, upload and fly them, and"
+               " compare the optimizers. Exit status: 0 ok, 1 the job failed, 2 bad input,"
+               " 130 interrupted.")
+
+
+def version() -> str:
+    try:
+        return importlib.metadata.version("salpgcs")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser() -> tuple[argparse.ArgumentParser, dict]:
-    parser = _Parser(prog="gcs", description=__doc__.split("\n")[0])
+    parser = _Parser(prog="gcs", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     modules = {}

@@ -27,9 +27,10 @@ from .vehicle import Vehicle
 log = logging.getLogger(__name__)
 
 PHYSICS_DT = 0.02  # [s sim] fixed physics step
-BURST_GAP = 0.002  # [s wall] a command burst counts as over after this much silence
-BURST_MAX = 0.010  # [s wall] longest a step waits for a burst to finish
+BURST_GAP = 0.005  # [s wall] a command burst counts as over after this much silence
+BURST_MAX = 0.020  # [s wall] longest a step waits for a burst to finish
 BURST_LIMIT = 64  # [commands] more than this in one wait is a flood, not a burst
+BURST_PER_VEHICLE = 1  # [commands] nor is a second one to the same vehicle (a start burst: 1)
 INPUT_SLICE = 0.004  # [s wall] longest one vehicle's input is handled before the others'
 BURST_TYPES = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE"}
 LOG_FLUSH = 1.0  # [s wall] the flight log is flushed this often (readable while running)
@@ -94,6 +95,8 @@ class Server:
         self._flushed = self._stored = time.monotonic()
         self._last_cmd = 0.0  # [s wall] when the last command was handled
         self._burst_cmds = 0  # commands handled in the current burst wait
+        self._burst_max = 0  # most commands any one vehicle got in it
+        self._burst_of: dict[int, int] = {}  # vehicle index -> commands in it
         self._errors = 0
         self.closed = False
 
@@ -123,6 +126,8 @@ class Server:
                 if msg.get_type() in BURST_TYPES:
                     self._last_cmd = now
                     self._burst_cmds += 1
+                    self._burst_of[i] = self._burst_of.get(i, 0) + 1
+                    self._burst_max = max(self._burst_max, self._burst_of[i])
                 try:
                     v.handle(msg, now)
                 except Exception:  # noqa: BLE001 - one message must never stop the server
@@ -162,14 +167,17 @@ class Server:
         """Take what is pending; while a burst of commands is still arriving (one came
         within BURST_GAP, e.g. MISSION_START to every vehicle) wait for it to end, so it lands
         in one physics step. Mission transfers, other traffic and floods (more than
-        BURST_LIMIT commands) never delay a step."""
+        BURST_LIMIT commands, or BURST_PER_VEHICLE to one vehicle) never delay a step."""
         end = time.monotonic() + BURST_MAX
-        self._burst_cmds = 0
+        self._burst_cmds, self._burst_max, self._burst_of = 0, 0, {}
+        if len(self.vehicles) == 1:  # a burst across vehicles needs two of them
+            self.poll(0.0, end)
+            return
         while True:
             self.poll(0.0, end)
             now = time.monotonic()
             if now - self._last_cmd >= BURST_GAP or now >= end \
-                    or self._burst_cmds > BURST_LIMIT:
+                    or self._burst_cmds > BURST_LIMIT or self._burst_max > BURST_PER_VEHICLE:
                 return
             self.poll(min(BURST_GAP, end - now), end)
 

@@ -68,7 +68,7 @@ class _RoundTrip:
     exchanges we did not repeat are measured (Karn's rule). The samples live on the link, so
     every transfer with a vehicle profits from the earlier ones."""
 
-    FLOOR = 0.1  # [s] never re-send faster than this (a re-request that overtakes a slow
+    FLOOR = 0.05  # [s] never re-send faster than this (a re-request that overtakes a slow
     # answer, or arrives late itself, confuses strict vehicles)
     FACTOR = 4.0  # re-send after this many median round trips
     INITIAL = 0.5  # [s] first re-send before anything was measured
@@ -164,6 +164,8 @@ class MissionClient:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
                     until = count_at + self.rtt.rto(to.timeout)
+                elif sent_last:  # a vehicle that lacks the last item re-requests it soon
+                    until = heard + to.timeout
                 else:  # the vehicle drives: we only answer its requests
                     until = heard + to.silence
                 m = self._recv(min(until, progress.at + to.no_progress + 0.001), wanted,
@@ -182,8 +184,8 @@ class MissionClient:
                         if restarts > to.restarts:
                             raise MissionError(
                                 MissionResult.TIMEOUT, "upload", self.vehicle, item=highest,
-                                detail=f"the vehicle gave the transfer up {restarts} times"
-                                       " (--transfer-timeout)")
+                                detail=f"the vehicle gave the transfer up {restarts} times:"
+                                       " the link loses too much")
                         log.debug("%s: no request for %g s after item %d: starting the upload"
                                   " again", self.vehicle, to.silence, highest)
                         progress = _Progress()
@@ -265,8 +267,8 @@ class MissionClient:
                           self.vehicle, self.timeouts.item_requests)
                 progress = _Progress()
             raise MissionError(MissionResult.TIMEOUT, "download", self.vehicle,
-                               detail=f"started over {self.timeouts.restarts} times"
-                                      " (--transfer-timeout)")
+                               detail=f"started over {self.timeouts.restarts} times: the"
+                                      " link loses too much")
         finally:
             self.stats.duration += time.monotonic() - t0
 
@@ -338,8 +340,8 @@ class MissionClient:
         except MissionError as e:
             if not e.ack_missing:
                 raise
-            log.warning("%s: the final MISSION_ACK never arrived; checking by download",
-                        self.vehicle)
+            log.info("%s: the final MISSION_ACK never arrived; checking by download",
+                     self.vehicle)
         got = self.download(mission_type)
         home = self.link.dialect.home_item and mission_type == MissionType.MISSION
         if any(it.float_position for it in got[1 if home else 0:]):

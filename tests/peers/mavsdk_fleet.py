@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -13,23 +12,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lossy_proxy import LossyProxy
+from ports import free_udp_ports
 
 from missions.mavlink import MissionItem
 from sim.faults import FaultConfig
 
 VEHICLE = Path(__file__).with_name("mavsdk_vehicle.py")
-
-
-def free_udp_ports(n: int) -> list[int]:
-    """n distinct ports the OS just handed out (bound, then released)."""
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 class _ItemMsg:
@@ -58,17 +46,21 @@ class Fleet:
 
 @contextlib.contextmanager
 def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: int = 1,
-                 refuse_arm: bool = False) -> Iterator[Fleet]:
-    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours."""
-    ports = free_udp_ports(n)
+                 refuse_arm: bool = False, listen_ports: list[int] | None = None
+                 ) -> Iterator[Fleet]:
+    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours, or, with
+    `listen_ports`, listen there themselves (udpin) for a ground station to speak first."""
+    ports = listen_ports or free_udp_ports(n)
     proxy = LossyProxy(ports, faults, seed=seed) if faults is not None else None
     targets = proxy.vehicle_ports if proxy else ports
     outs = [tmp / f"mavsdk{i + 1}.json" for i in range(n)]
     procs = []
     try:
         for i, port in enumerate(targets):
-            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect",
-                    f"udpout://127.0.0.1:{port}", "--out", str(outs[i])]
+            url = (f"udpin://127.0.0.1:{port}" if listen_ports else
+                   f"udpout://127.0.0.1:{port}")
+            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect", url,
+                    "--out", str(outs[i])]
             if refuse_arm:
                 argv.append("--refuse-arm")
             procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,

@@ -26,7 +26,7 @@ from test_sim_fuzz import exit_counters  # noqa: E402
 
 import missions  # noqa: E402
 
-SPEED = 1.0  # [m/s] 80 m: 80 s of sim time
+SPEED = 0.5  # [m/s] 80 m: 160 s of sim time, longer than the attack
 
 
 def run(tmp: Path, frames: list[bytes] | None, speedup: float, window: int) -> dict:

@@ -28,6 +28,13 @@ class UsageError(Exception):
     """Bad command-line input: reported on one line, exit status 2."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with bad input reported on one line (`sim: error: ...`), exit status 2."""
+
+    def error(self, message: str):
+        self.exit(ExitStatus.BAD_INPUT, f"sim: error: {message} (see {self.prog} --help)\n")
+
+
 class _WithDefaults(argparse.ArgumentDefaultsHelpFormatter):
     """Help that shows each option's default, where it has one."""
 
@@ -38,7 +45,7 @@ class _WithDefaults(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="sim", description=__doc__)
+    ap = _Parser(prog="sim", description=__doc__)
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     defaults = _WithDefaults

@@ -15,7 +15,7 @@ from gcs.export import to_qgc_plan, to_waypoints
 from gcs.link import VehicleLink
 from gcs.mission_protocol import MissionClient, MissionError, MissionItem
 from gcs.options import add_vehicle_arguments, connect_one
-from missions.mavlink import GLOBAL_FRAMES, Cmd, Frame
+from missions.mavlink import POSITION_FRAMES, Cmd, Frame
 from planner.plan import write_atomic
 
 DEFAULT_CRUISE = 5.0  # [m/s] a .plan's cruiseSpeed when the mission sets none
@@ -34,7 +34,7 @@ def _home(link: VehicleLink, items: list[MissionItem]) -> MissionItem:
     if m is not None:
         return MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT,
                            x=m.latitude, y=m.longitude, z=m.altitude / 1000.0)
-    first = next((it for it in items if it.frame in GLOBAL_FRAMES), None)
+    first = next((it for it in items if it.frame in POSITION_FRAMES), None)
     if first is None:
         return MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT)
     return replace(first, seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT,

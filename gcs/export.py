@@ -16,7 +16,7 @@ from pathlib import Path
 
 from gcs.mission_build import FILE_FRAME, INT_FRAME
 from gcs.mission_items import MissionItem
-from missions.mavlink import GLOBAL_FRAMES, Frame
+from missions.mavlink import POSITION_FRAMES, Frame
 from missions.schema import SchemaError, check_keys
 
 WPL_HEADER = "QGC WPL 110"
@@ -49,7 +49,7 @@ def to_waypoints(items: list[MissionItem]) -> str:
     check_items(items, "mission")
     lines = [WPL_HEADER]
     for k, it in enumerate(items):
-        positional = it.frame in GLOBAL_FRAMES or k == 0
+        positional = it.frame in POSITION_FRAMES or k == 0
         lat, lon = (_deg(it.x), _deg(it.y)) if positional else ("0", "0")
         lines.append("\t".join([
             str(k), "1" if k == 0 else "0", str(_file_frame(it.frame)), str(it.command),
@@ -67,7 +67,7 @@ def to_qgc_plan(items: list[MissionItem], *, cruise_speed: float) -> dict:
     out = []
     for k, it in enumerate(items[1:], start=1):
         frame = _file_frame(it.frame)
-        positional = it.frame in GLOBAL_FRAMES
+        positional = it.frame in POSITION_FRAMES
         params = [it.param1, it.param2, it.param3, it.param4,
                   it.x / 1e7 if positional else 0, it.y / 1e7 if positional else 0, it.z]
         item = {
@@ -138,7 +138,7 @@ def check_items(items: list[MissionItem], name: str) -> None:
     for k, it in enumerate(items):
         try:
             _check_fields(it.frame, it.command, [it.param1, it.param2, it.param3, it.param4],
-                          it.x / 1e7, it.y / 1e7, it.z, it.frame in GLOBAL_FRAMES or k == 0)
+                          it.x / 1e7, it.y / 1e7, it.z, it.frame in POSITION_FRAMES or k == 0)
         except ValueError as e:
             raise ValueError(f"{name}: item {k}: {e}") from None
 
@@ -150,7 +150,7 @@ def _item(seq: int, frame: int, command: int, params, lat, lon, alt, autocontinu
     except OverflowError:
         raise ValueError("a number too large for a mission item") from None
     _check_fields(int(frame), int(command), p, lat, lon, alt,
-                  _int_frame(int(frame)) in GLOBAL_FRAMES or seq == 0)
+                  _int_frame(int(frame)) in POSITION_FRAMES or seq == 0)
     if autocontinue not in (0, 1, True, False):
         raise ValueError(f"autocontinue {autocontinue!r} is not 0 or 1")
     return MissionItem(seq=seq, command=int(command), frame=_int_frame(int(frame)),

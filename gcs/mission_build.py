@@ -49,7 +49,8 @@ def clearance_radius(world: World) -> float:
 
 
 INT_FRAME = {Frame.GLOBAL: Frame.GLOBAL_INT,
-             Frame.GLOBAL_RELATIVE_ALT: Frame.GLOBAL_RELATIVE_ALT_INT}
+             Frame.GLOBAL_RELATIVE_ALT: Frame.GLOBAL_RELATIVE_ALT_INT,
+             Frame.GLOBAL_TERRAIN_ALT: Frame.GLOBAL_TERRAIN_ALT_INT}
 FILE_FRAME = {v: k for k, v in INT_FRAME.items()}
 
 

@@ -246,6 +246,14 @@ class Frame(IntEnum):
 GLOBAL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT, Frame.GLOBAL_RELATIVE_ALT,
                            Frame.GLOBAL_RELATIVE_ALT_INT})
 RELATIVE_FRAMES = frozenset({Frame.GLOBAL_RELATIVE_ALT, Frame.GLOBAL_RELATIVE_ALT_INT})
+TERRAIN_FRAMES = frozenset({Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT})
+POSITION_FRAMES = GLOBAL_FRAMES | TERRAIN_FRAMES  # x, y are latitude, longitude
+
+
+def xy_scale(frame: int) -> float:
+    """What MISSION_ITEM_INT's x, y are multiplied by: 1e7 (degrees) for a latitude and
+    longitude, 1e4 (metres) for local frames."""
+    return 1e7 if frame in POSITION_FRAMES else 1e4
 
 
 def f32(v: float) -> float:
@@ -310,12 +318,12 @@ class MissionItem:
     @classmethod
     def from_message(cls, m: Any) -> MissionItem:
         """From a MISSION_ITEM_INT, or a float MISSION_ITEM (scaled to the integer encoding:
-        1e7 for global frames, 1e4 otherwise). Raises BadItem for a float position that has
+        1e7 for latitude/longitude frames, 1e4 otherwise). Raises BadItem for a float position that has
         no integer encoding (NaN, inf, beyond int32)."""
         x, y = m.x, m.y
         as_float = m.get_type() == "MISSION_ITEM"
         if as_float:
-            k = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
+            k = xy_scale(m.frame)
             for v, res, name in ((x, MissionResult.INVALID_PARAM5_X, "x"),
                                  (y, MissionResult.INVALID_PARAM6_Y, "y")):
                 if not (math.isfinite(v) and -2**31 <= round(v * k) < 2**31):

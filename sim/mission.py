@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from missions.mavlink import BadItem, MissionItem
+from missions.mavlink import BadItem, MissionItem, xy_scale
 
 from . import limits
 from .executor import MISSION_COMMANDS
@@ -304,7 +304,7 @@ class MissionProtocol:
         if as_int:
             self.send("mission_item_int", **fields)
         else:
-            k = 1e7 if item.frame in POSITION_FRAMES else 1e4
+            k = xy_scale(item.frame)
             fields["x"], fields["y"] = item.x / k, item.y / k
             self.send("mission_item", **fields)
 

@@ -8,7 +8,9 @@ from enum import IntEnum, IntFlag
 
 from missions.mavlink import (  # noqa: F401 - re-exported for the simulator's modules
     GLOBAL_FRAMES,
+    POSITION_FRAMES,
     RELATIVE_FRAMES,
+    TERRAIN_FRAMES,
     Autopilot,
     Cmd,
     CopterMode,
@@ -26,8 +28,6 @@ from missions.mavlink import (  # noqa: F401 - re-exported for the simulator's m
     px4_mode_of,
 )
 
-TERRAIN_FRAMES = frozenset({Frame.GLOBAL_TERRAIN_ALT, Frame.GLOBAL_TERRAIN_ALT_INT})
-POSITION_FRAMES = GLOBAL_FRAMES | TERRAIN_FRAMES  # lat/lon frames the vehicle flies
 ABOVE_HOME_FRAMES = RELATIVE_FRAMES | TERRAIN_FRAMES  # terrain is flat at home's altitude
 
 

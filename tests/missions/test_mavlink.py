@@ -110,3 +110,11 @@ def test_signing_key_errors_name_the_file(tmp_path):
 def test_signing_timestamp_counts_10us_since_2015():
     assert core.signing_timestamp(core.SIGNING_EPOCH + 1.5) == 150_000
     assert core.signing_timestamp(0) == 0
+
+
+def test_terrain_frames_carry_latitude_and_longitude():
+    m = _item_msg("MISSION_ITEM", frame=core.Frame.GLOBAL_TERRAIN_ALT, x=-35.3632621, y=149.1652)
+    it = core.MissionItem.from_message(m)
+    assert (it.x, it.y) == (-353632621, 1491652000)
+    assert core.xy_scale(core.Frame.GLOBAL_TERRAIN_ALT_INT) == 1e7
+    assert core.xy_scale(core.Frame.LOCAL_NED) == 1e4

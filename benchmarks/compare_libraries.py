@@ -223,7 +223,7 @@ def main() -> int:
     if len(sys.argv) > 1 and sys.argv[1] == "--worker":
         print(json.dumps(worker(sys.argv[2], json.loads(sys.argv[3]))))
         return 0
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--setup", action="store_true", help="create/refresh the library venvs")
     ap.add_argument("--map", default="map1")
     ap.add_argument("--vehicle", type=int, default=0)

@@ -20,7 +20,7 @@ from planner.compare import DEFAULT_ALGORITHMS, PAPER_SETTINGS
 
 
 def run() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", type=Path, default=None, help="default: a fresh temporary dir")

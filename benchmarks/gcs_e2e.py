@@ -17,7 +17,7 @@ from pathlib import Path
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--speedup", default="300,1000")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-rrd", action="store_true", help="skip the Rerun recording")

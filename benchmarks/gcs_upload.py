@@ -67,7 +67,7 @@ def _vehicles(peer: str, n: int, loss: float, faults: bool, tmp: Path):
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--peers", default="sim,mavsdk", help="comma-separated: sim, mavsdk")
     ap.add_argument("--loss", default="0,0.1,0.2,0.3", help="comma-separated loss rates")
     ap.add_argument("--repeats", type=int, default=7)

@@ -37,7 +37,7 @@ def references(world) -> list[float]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--maps", default="map1,map2,map3,map4,map2d,rocks")
     ap.add_argument("--algorithms", default="hssa,ssa")

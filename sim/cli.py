@@ -44,6 +44,17 @@ class _WithDefaults(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+def _seed(text: str) -> int:
+    """argparse type of --seed: an integer 0..2**32-1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"{v} is outside 0..2**32-1")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="sim", description=__doc__)
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -60,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--speedup", type=float, default=1.0, help="sim seconds per wall second")
     s.add_argument("--rate", type=float, default=10.0, help="position telemetry [Hz sim time]")
     s.add_argument("--log", default=None, help="flight log, JSON lines")
-    s.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    s.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the fault injection, 0..2**32-1 (default 0)")
     s.add_argument("--loss", type=float, default=0.0, help="drop probability per datagram")
     s.add_argument("--duplicate", type=float, default=0.0, help="duplicate probability")
     s.add_argument("--reorder", type=float, default=0.0, help="reorder probability")

@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from missions.mavlink import (
@@ -40,18 +41,15 @@ class Command:
 
 @dataclass(frozen=True, kw_only=True)
 class Dialect:
+    """One autopilot family's conventions for missions and flying (module docstring)."""
+
     name: str
     home_item: bool  # mission seq 0 is home (the vehicle's to replace)
     prepare: tuple[Command, ...]  # after arming, in order
     go: Command  # starts the mission: sent to every vehicle in one synchronised burst
     hold: Command
-
-    def mode_name(self, custom_mode: int) -> str:
-        if self.name == "ArduPilot":
-            return copter_mode_name(custom_mode)
-        if self.name == "PX4":
-            return px4_mode_name(custom_mode)
-        return f"custom={custom_mode}"
+    # HEARTBEAT.custom_mode -> "AUTO", "AUTO.MISSION"; a generic vehicle's says nothing to us
+    mode_name: Callable[[int], str] = lambda custom_mode: f"custom={custom_mode}"
 
     def mission(self, items: list[MissionItem]) -> list[MissionItem]:
         """The mission as this dialect stores it, from one built with a home item at seq 0."""
@@ -63,14 +61,14 @@ class Dialect:
 CUSTOM = float(ModeFlag.CUSTOM_MODE_ENABLED)
 
 ARDUPILOT = Dialect(
-    name="ArduPilot", home_item=True,
+    name="ArduPilot", home_item=True, mode_name=copter_mode_name,
     prepare=(Command(what="switch to AUTO", command=Cmd.DO_SET_MODE,
                      params=(CUSTOM, CopterMode.AUTO)),),
     go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),
     hold=Command(what="hold (LOITER)", command=Cmd.DO_SET_MODE, params=(CUSTOM, CopterMode.LOITER)))
 
 PX4 = Dialect(
-    name="PX4", home_item=False,
+    name="PX4", home_item=False, mode_name=px4_mode_name,
     prepare=(),
     go=Command(what="start the mission (AUTO.MISSION)", command=Cmd.DO_SET_MODE,
                params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.MISSION)),

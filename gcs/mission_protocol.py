@@ -50,7 +50,8 @@ class Timeouts:
     timeout: float = 1.5  # [s] most we wait for a reply to COUNT / REQUEST_LIST / CLEAR_ALL
     item_timeout: float = 0.25  # [s] most we wait for a requested item in a download
     no_progress: float = 10.0  # [s] a transfer without progress for this long fails
-    silence: float = 2.0  # [s] a vehicle that requests nothing for this long mid-upload gave up
+    silence: float = 3.0  # [s] a vehicle that requests nothing for this long mid-upload gave
+    # up (vehicles re-request every 0.25-2 s: one that waits 2 s is not cut short)
     item_requests: int = 20  # download: requests for one item before starting over
     restarts: int = 10  # times a transfer starts over before it fails
 
@@ -177,10 +178,8 @@ class MissionClient:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
                     until = count_at + self.rtt.rto(to.timeout)
-                elif sent_last:  # a vehicle that lacks the last item re-requests it soon
-                    until = heard + to.timeout
-                else:  # the vehicle drives: we only answer its requests
-                    until = heard + to.silence
+                else:  # the vehicle drives: we only answer its requests (the last one too:
+                    until = heard + to.silence  # a download now would cross its re-request)
                 m = self._recv(min(until, progress.at + to.no_progress + 0.001), wanted,
                                mission_type)
                 if m is None:

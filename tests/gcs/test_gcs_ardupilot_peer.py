@@ -68,3 +68,69 @@ def test_mission_request_and_float_items_are_handled():
         stop.set()
         peer.join()
         link.close()
+
+
+def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int]) -> None:
+    """A vehicle that loses the first copy of the items in `lose` and re-requests only
+    after 2 s of waiting, the slow end of what vehicles do."""
+    v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                   source_component=1, dialect="ardupilotmega")
+    mission, expected, count, asked_at, last_hb = [], 0, 0, 0.0, 0.0
+    lost: set[int] = set()
+    while not stop.is_set():
+        now = time.monotonic()
+        if now - last_hb > 0.2:
+            v.mav.heartbeat_send(2, 3, 1 | 128, 0, 3)
+            last_hb = now
+        if count and expected < count and now - asked_at > 2.0:
+            v.mav.mission_request_int_send(255, 190, expected)
+            asked_at = now
+        m = v.recv_match(blocking=True, timeout=0.05)
+        if m is None:
+            continue
+        t = m.get_type()
+        if t == "MISSION_COUNT":
+            mission, expected, count = [], 0, m.count
+            v.mav.mission_request_int_send(255, 190, 0)
+            asked_at = time.monotonic()
+        elif t == "MISSION_ITEM_INT" and m.seq == expected:
+            if m.seq in lose and m.seq not in lost:
+                lost.add(m.seq)  # as if the radio dropped it
+                continue
+            mission.append(m)
+            expected += 1
+            if expected < count:
+                v.mav.mission_request_int_send(255, 190, expected)
+                asked_at = time.monotonic()
+            else:
+                v.mav.mission_ack_send(255, 190, 0)
+                got.append(list(mission))
+        elif t == "MISSION_REQUEST_LIST":
+            v.mav.mission_count_send(255, 190, len(mission))
+        elif t == "MISSION_REQUEST_INT" and m.seq < len(mission):
+            it = mission[m.seq]
+            v.mav.mission_item_int_send(255, 190, it.seq, it.frame, it.command, it.current,
+                                        it.autocontinue, it.param1, it.param2, it.param3,
+                                        it.param4, it.x, it.y, it.z)
+    v.close()
+
+
+def test_a_vehicle_that_re_requests_every_2_s_is_waited_for():
+    items = map2_missions()[1].missions[0].items
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+    stop, got = threading.Event(), []
+    lose = {5, len(items) - 1}  # one mid-transfer, and the last item
+    peer = threading.Thread(target=_slow_rerequester, args=(link.local_port, stop, got, lose))
+    peer.start()
+    try:
+        link.wait_heartbeat(5)
+        client = MissionClient(link)
+        back = client.upload_verified(items)
+        assert compare_items(items, back) == []
+        assert len(got) == 1 and len(got[0]) == len(items)  # one transfer: never restarted
+        # the two lost items were sent again once each, on the vehicle's re-request only
+        assert client.stats.resends == 2
+    finally:
+        stop.set()
+        peer.join()
+        link.close()

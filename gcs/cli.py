@@ -9,7 +9,9 @@ import importlib
 import importlib.metadata
 import logging
 import re
+import signal
 import sys
+import threading
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import TextIO
@@ -110,11 +112,30 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
         stream=env.stderr,
     )
+    with _sigterm_as_ctrl_c():
+        try:
+            return int(modules[args.command].run(args, env))
+        except KeyboardInterrupt:
+            env.error("interrupted")
+            return ExitStatus.INTERRUPTED
+
+
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c():
+    """SIGTERM takes the Ctrl-C path in every command (files closed, exit status 130);
+    plan-and-upload refines this with its own handlers while it talks to vehicles."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    saved = signal.signal(signal.SIGTERM, interrupt)
     try:
-        return int(modules[args.command].run(args, env))
-    except KeyboardInterrupt:
-        env.error("interrupted")
-        return ExitStatus.INTERRUPTED
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, saved)
 
 
 if __name__ == "__main__":

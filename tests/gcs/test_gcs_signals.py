@@ -72,3 +72,24 @@ def test_quiet_flight_prints_nothing(tmp_path):
     assert code == 0, err.getvalue()
     assert out.getvalue() == "" and err.getvalue() == ""
     assert "/world/uav1/flown" in {ch.entity_path for ch in RrdReader(str(tmp_path / "f.rrd")).stream()}
+
+
+def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
+    """Not only plan-and-upload: `gcs status` waiting for a vehicle stops on SIGTERM with
+    the Ctrl-C exit status and message, no traceback."""
+    argv = [sys.executable, "-m", "gcs", "status", "--connect", "udpin:127.0.0.1:0",
+            "--timeout", "60"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path, env=env)
+    try:
+        time.sleep(1.0)  # imported and waiting for a HEARTBEAT
+        assert p.poll() is None
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err
+    assert err.strip() == "gcs: error: interrupted"

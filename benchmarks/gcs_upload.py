@@ -40,30 +40,23 @@ from sim.faults import FaultConfig  # noqa: E402
 def _vehicles(peer: str, n: int, loss: float, faults: bool, tmp: Path):
     """Links to n vehicles of `peer` (heartbeats heard) with `loss` on the way."""
     dup = 0.1 if faults else 0.0
-    if peer == "sim":
-        links = [VehicleLink("udpin:127.0.0.1:0", sysid=i + 1) for i in range(n)]
-        extra = ["--loss", str(loss), "--seed", "1"]
-        if faults:
-            extra += ["--duplicate", str(dup), "--reorder", str(dup)]
-        try:
-            with EmbeddedSim("map2", [lk.local_port for lk in links], speedup=10, extra=extra):
-                for lk in links:
-                    lk.wait_heartbeat(10)
-                yield links
-        finally:
-            for lk in links:
-                lk.close()
-    else:
-        cfg = FaultConfig(loss=loss, duplicate=dup, reorder=dup)
-        with mavsdk_fleet(n, tmp, faults=cfg, seed=1) as fleet:
+    with contextlib.ExitStack() as stack:
+        if peer == "sim":
+            links = [VehicleLink("udpin:127.0.0.1:0", sysid=i + 1) for i in range(n)]
+            extra = ["--loss", str(loss), "--seed", "1"]
+            if faults:
+                extra += ["--duplicate", str(dup), "--reorder", str(dup)]
+            stack.callback(lambda: [lk.close() for lk in links])
+            stack.enter_context(EmbeddedSim("map2", [lk.local_port for lk in links],
+                                            speedup=10, extra=extra))
+        else:
+            cfg = FaultConfig(loss=loss, duplicate=dup, reorder=dup)
+            fleet = stack.enter_context(mavsdk_fleet(n, tmp, faults=cfg, seed=1))
             links = [VehicleLink(url, sysid=i + 1) for i, url in enumerate(fleet.urls)]
-            try:
-                for lk in links:
-                    lk.wait_heartbeat(10)
-                yield links
-            finally:
-                for lk in links:
-                    lk.close()
+            stack.callback(lambda: [lk.close() for lk in links])
+        for lk in links:
+            lk.wait_heartbeat(10)
+        yield links
 
 
 def main() -> int:

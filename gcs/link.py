@@ -91,6 +91,7 @@ class VehicleLink:
         self.dialect: Dialect = dialect_for(Autopilot.GENERIC)
         self.bad_signatures = 0
         self._pending: list[Any] = []  # received, not yet returned by poll()
+        self.closed_by_peer = False  # a TCP vehicle hung up: nothing more will come
 
     def _open(self, host: str, port: int) -> socket.socket:
         kind = socket.SOCK_STREAM if self.scheme == "tcp" else socket.SOCK_DGRAM
@@ -136,7 +137,8 @@ class VehicleLink:
             try:
                 if self.scheme == "tcp":
                     data, addr = self.sock.recv(MAX_DATAGRAM), None
-                    if not data:
+                    if not data:  # the vehicle closed the connection
+                        self.closed_by_peer = True
                         break
                 else:
                     data, addr = self.sock.recvfrom(MAX_DATAGRAM)
@@ -280,8 +282,12 @@ def wait_readable(links: list[VehicleLink], timeout: float) -> None:
     """Block until one of the links' sockets has data (or `timeout` seconds pass)."""
     if any(lk._pending for lk in links):
         return
+    open_links = [lk for lk in links if not lk.closed_by_peer]  # EOF reads ready forever
+    if not open_links:
+        time.sleep(max(0.0, timeout))
+        return
     try:
-        select.select([lk.fileno() for lk in links], [], [], max(0.0, timeout))
+        select.select([lk.fileno() for lk in open_links], [], [], max(0.0, timeout))
     except (OSError, ValueError):
         time.sleep(max(0.0, timeout))
 

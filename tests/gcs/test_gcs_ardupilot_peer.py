@@ -1,23 +1,33 @@
 """The client against a peer that makes ArduPilot's documented choices, which our simulator
 does not: it requests items with the deprecated MISSION_REQUEST, answers downloads with the
-float MISSION_ITEM, and puts its own home in item 0. A scripted vehicle over real UDP with
-real pymavlink (not one of our parts)."""
+float MISSION_ITEM, and puts its own home in item 0. A scripted vehicle over real UDP (and
+TCP, where the vehicle listens as ArduPilot SITL does) with real pymavlink (not one of our
+parts)."""
 
 import os
+import socket
 import threading
 import time
+
+import pytest
 
 os.environ["MAVLINK20"] = "1"
 from gcs_simproc import map2_missions  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from gcs.link import VehicleLink  # noqa: E402
+from gcs.link import LinkError, VehicleLink  # noqa: E402
 from gcs.mission_protocol import MissionClient, compare_items  # noqa: E402
 
 
-def _ardupilot_like(port: int, stop: threading.Event, got: list) -> None:
-    v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
-                                   source_component=1, dialect="ardupilotmega")
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _ardupilot_like(url: str, stop: threading.Event, got: list) -> None:
+    v = mavutil.mavlink_connection(url, source_system=1, source_component=1,
+                                   dialect="ardupilotmega")
     mission, expected, count = [], 0, 0
     last_hb = 0.0
     while not stop.is_set():
@@ -52,12 +62,27 @@ def _ardupilot_like(port: int, stop: threading.Event, got: list) -> None:
     v.close()
 
 
-def test_mission_request_and_float_items_are_handled():
+@pytest.mark.parametrize("transport", ["udp", "tcp"])
+def test_mission_request_and_float_items_are_handled(transport):
     items = map2_missions()[1].missions[0].items
-    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
     stop, got = threading.Event(), []
-    peer = threading.Thread(target=_ardupilot_like, args=(link.local_port, stop, got))
+    if transport == "udp":
+        link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+        url = f"udpout:127.0.0.1:{link.local_port}"
+    else:  # the vehicle listens, as ArduPilot SITL does on TCP 5760
+        port = free_tcp_port()
+        url = f"tcpin:127.0.0.1:{port}"
+    peer = threading.Thread(target=_ardupilot_like, args=(url, stop, got))
     peer.start()
+    if transport == "tcp":
+        deadline = time.monotonic() + 5
+        while True:  # until the vehicle listens
+            try:
+                link = VehicleLink(f"tcp:127.0.0.1:{port}", sysid=1)
+                break
+            except LinkError:
+                assert time.monotonic() < deadline, "the TCP vehicle never listened"
+                time.sleep(0.05)
     try:
         link.wait_heartbeat(5)
         back = MissionClient(link).upload_verified(items)

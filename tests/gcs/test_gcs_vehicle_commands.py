@@ -1,5 +1,5 @@
-"""`gcs status`, `upload`, `download` and `clear` against our simulator (ArduPilot dialect)
-and MAVSDK's vehicle side (generic dialect), over real UDP."""
+"""`gcs status`, `upload`, `download` and `clear` against our simulator (ArduPilot and PX4
+dialects) and MAVSDK's vehicle side (generic dialect), over real UDP."""
 
 from __future__ import annotations
 
@@ -24,10 +24,11 @@ def _run(*argv):
 
 @contextlib.contextmanager
 def _vehicle(kind, tmp_path):
-    if kind == "sim":
+    if kind in ("sim", "sim-px4"):
         ports = free_udp_ports(1)
-        with EmbeddedSim("map2", ports, speedup=10):
-            yield f"udpin:127.0.0.1:{ports[0]}", "ArduPilot"
+        extra = ["--autopilot", "px4"] if kind == "sim-px4" else []
+        with EmbeddedSim("map2", ports, speedup=10, extra=extra):
+            yield f"udpin:127.0.0.1:{ports[0]}", "PX4" if extra else "ArduPilot"
     else:
         with mavsdk_fleet(1, tmp_path) as fleet:
             yield fleet.urls[0], "generic"
@@ -39,7 +40,7 @@ def _status_row(out):
     return lines[1].split()
 
 
-@pytest.mark.parametrize("kind", ["sim", "mavsdk"])
+@pytest.mark.parametrize("kind", ["sim", "sim-px4", "mavsdk"])
 def test_status_upload_download_clear(tmp_path, kind):
     items = map2_missions()[1].missions[0].items
     src = tmp_path / "m.waypoints"

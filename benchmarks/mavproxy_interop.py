@@ -15,7 +15,6 @@ import math
 import queue
 import re
 import shutil
-import socket
 import statistics
 import subprocess
 import sys
@@ -26,6 +25,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "sim"))
+sys.path.insert(0, str(REPO / "tests" / "peers"))
+from ports import free_udp_ports  # noqa: E402
 from qgc_plan import plan_items  # noqa: E402
 
 PLAN = REPO / "tests" / "sim" / "fixtures" / "survey_camera.plan"
@@ -44,14 +45,6 @@ def write_wpl(path: Path) -> int:
                                str(it["command"]), *cells, str(it["autocontinue"])]))
     path.write_text("\n".join(rows) + "\n")
     return len(rows) - 1
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Lines:
@@ -84,7 +77,7 @@ class Lines:
 def run_once(tmp: Path, speedup: float) -> dict:
     wpl = tmp / "survey.waypoints"
     n = write_wpl(wpl)
-    port = free_port()
+    port = free_udp_ports(1)[0]
     sim = subprocess.Popen([sys.executable, "-m", "sim", "serve", "--map", "map1", "--vehicles",
                             "1", "--out-ports", str(port), "--speedup", str(speedup), "--quiet"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -8,6 +8,18 @@ import numpy as np
 from planner.checks import densify
 from planner.plan import CostBreakdown, Plan, VehiclePlan
 
+# a small map whose two goals lie 0.3 apart with a required separation of 0.5: no plan of it
+# can be safe
+CLOSE = """
+name = "close"
+[bounds]
+min = [0, 0, 0]
+max = [4, 4, 2]
+[vehicles]
+starts = [[0.5, 1, 1], [0.5, 3, 1]]
+goals = [[3.5, 2, 1], [3.5, 2.3, 1]]
+"""
+
 
 def rounded_corners(points, r: float = 0.3, n: int = 12) -> np.ndarray:
     """A polyline with each inner corner replaced by a quadratic Bezier arc (smooth curve)."""

@@ -5,7 +5,6 @@ TCP, where the vehicle listens as ArduPilot SITL does) with real pymavlink (not 
 parts)."""
 
 import os
-import socket
 import threading
 import time
 
@@ -13,16 +12,11 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from gcs_simproc import map2_missions  # noqa: E402
+from ports import free_tcp_port  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.link import LinkError, VehicleLink  # noqa: E402
 from gcs.mission_protocol import MissionClient, compare_items  # noqa: E402
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _ardupilot_like(url: str, stop: threading.Event, got: list) -> None:

@@ -6,18 +6,10 @@ import io
 import json
 
 import pytest
+from gcs_synthetic import CLOSE
 
 from gcs.cli import Env, ExitStatus, main
 
-CLOSE = """
-name = "close"
-[bounds]
-min = [0, 0, 0]
-max = [4, 4, 2]
-[vehicles]
-starts = [[0.5, 1, 1], [0.5, 3, 1]]
-goals = [[3.5, 2, 1], [3.5, 2.3, 1]]
-"""
 WALLED = """
 name = "walled"
 [bounds]

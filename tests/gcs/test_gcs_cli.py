@@ -5,19 +5,9 @@ import io
 import re
 
 import pytest
+from gcs_synthetic import CLOSE
 
 from gcs.cli import Env, main
-
-# two goals 0.3 apart with a required separation of 0.5: no plan can be safe
-CLOSE = """
-name = "close"
-[bounds]
-min = [0, 0, 0]
-max = [4, 4, 2]
-[vehicles]
-starts = [[0.5, 1, 1], [0.5, 3, 1]]
-goals = [[3.5, 2, 1], [3.5, 2.3, 1]]
-"""
 
 
 def _run(argv):

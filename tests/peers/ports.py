@@ -1,4 +1,4 @@
-"""Free loopback UDP ports for tests and benchmarks."""
+"""Free loopback ports for tests and benchmarks."""
 
 from __future__ import annotations
 
@@ -15,3 +15,10 @@ def free_udp_ports(n: int) -> list[int]:
     finally:
         for s in socks:
             s.close()
+
+
+def free_tcp_port() -> int:
+    """A TCP port the OS just handed out (bound, then released)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

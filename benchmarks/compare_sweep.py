@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from gcs.cli import Env, main
-from planner.compare import DEFAULT_ALGORITHMS, PAPER_SETTINGS
+from study.sweep import DEFAULT_ALGORITHMS, PAPER_SETTINGS
 
 
 def run() -> int:

@@ -26,7 +26,7 @@ SETTINGS = ((20, 25), (25, 40))  # (population, iterations), the paper's Tables 
 
 def references(world) -> list[float]:
     try:
-        from planner.reference import reference_length
+        from study.reference import reference_length
     except ImportError:  # reference module not there: the grid search, refined
         from planner import grid
 

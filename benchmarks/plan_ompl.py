@@ -7,7 +7,7 @@ PathSimplifier.simplifyMax, each planning one vehicle alone, at the wall-clock b
 planner took per vehicle (plan_routes(...).planning_time / n_vehicles, hssa, same map and
 seed) and at 1 s. Our rows plan all vehicles together (with space-time separation), and
 their length is the flown quintic trajectory's; OMPL's is its polyline's. Quality is
-length / reference, the deterministic shortest path of planner.reference.
+length / reference, the deterministic shortest path of study.reference.
 
 Collision test: a state is valid iff it is outside every obstacle grown by world.radius
 (ObstacleArrays.contains), a motion iff the exact segment test finds no hit (a custom
@@ -75,7 +75,7 @@ def ompl_run(world, index: int, planner: str, budget: float, free) -> dict:
     from ompl import geometric as og
 
     from planner.problem import ObstacleArrays
-    from planner.reference import flyable_box
+    from study.reference import flyable_box
 
     dim = world.dim
     lo, hi = flyable_box(world, world.radius)
@@ -246,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         print(INSTALL_HINT)
         return 0
     from missions import load_map
-    from planner.reference import reference_length
+    from study.reference import reference_length
 
     seeds = range(2 if args.quick else args.seeds)
     rows: list[dict] = []

@@ -1,5 +1,5 @@
 """`gcs compare`: the paper's Section 5 sweep, its tables, figures and Rerun recording. The
-experiment itself lives in planner.compare*; this is its command line (in gcs, which may use
+experiment itself lives in the study package; this is its command line (in gcs, which may use
 both the planner and the one module that imports rerun).
 
     gcs compare --out results/            # quick: 3 seeds
@@ -15,9 +15,9 @@ import os
 import time
 from pathlib import Path
 
-from planner.compare import DEFAULT_ALGORITHMS, PAPER_SETTINGS, RESULTS_FILE, make_tasks, sweep
-from planner.compare_figures import convergence_curves, write_figures
-from planner.compare_tables import group_runs, reference_length, write_report
+from study.figures import convergence_curves, write_figures
+from study.sweep import DEFAULT_ALGORITHMS, PAPER_SETTINGS, RESULTS_FILE, make_tasks, sweep
+from study.tables import group_runs, reference_length, write_report
 
 from .cli import Env, ExitStatus
 
@@ -124,8 +124,8 @@ def _run(args: argparse.Namespace, env: Env) -> ExitStatus:
          "Times are CPU seconds per run, summed over vehicles."),
         ("p = two-sided Mann-Whitney U of SSA's total cost (sum over vehicles) against each "
          "algorithm's, over seeds."
-         + ("" if has_ref else " No reference optimum available (planner.reference "
-                               "missing): the length / reference column is omitted.")),
+         + ("" if has_ref else " No reference optimum available (study.reference "
+                               "failed): the length / reference column is omitted.")),
     ]
     report = write_report(groups, args.out, extra)
     print(f"report: {report}", file=env.stdout)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare_paper import (
+from .paper import (
     CONVERGENCE_ITERATIONS,
     PAPER_ALGORITHMS,
     TABLE6,
@@ -86,7 +86,7 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> float:
 
 @functools.cache
 def reference_length(map_name: str, vehicle: int) -> float | None:
-    """The planning core's shortest-path reference if it exists (planner.reference)."""
+    """The shortest-path reference (study.reference), None if it fails."""
     try:
         from missions import load_map
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare_paper import PAPER_ALGORITHMS
+from .paper import PAPER_ALGORITHMS
 
 
 def _plt():

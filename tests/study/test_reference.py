@@ -1,6 +1,6 @@
 """The reference shortest paths: the exact optimum of the paper's 2D map (Table 4), map 1
-vehicle 1 at zero radius against the optimum measured with OMPL and the grid (NOTES.md),
-and every reference path collision-free from start to goal."""
+vehicle 1 at zero radius against the optimum measured with OMPL and the grid
+(benchmarks/plan_ompl.py), and every reference path collision-free from start to goal."""
 
 import dataclasses
 
@@ -10,10 +10,10 @@ import pytest
 from missions import load_map
 from planner import grid
 from planner.problem import ObstacleArrays
-from planner.reference import flyable_box, reference_length, reference_path
+from study.reference import flyable_box, reference_length, reference_path
 
-MAP2D_OPTIMUM = 7.4897  # NOTES.md; the paper's SSA reports 7.9340
-MAP1_V1_OPTIMUM_R0 = 14.4261  # NOTES.md, map 1 vehicle 1 with a point vehicle
+MAP2D_OPTIMUM = 7.4897  # the tangent-graph optimum; the paper's SSA reports 7.9340
+MAP1_V1_OPTIMUM_R0 = 14.4261  # OMPL and the grid agree, map 1 vehicle 1 as a point vehicle
 
 
 def test_map2d_reference_is_the_exact_tangent_graph_optimum():

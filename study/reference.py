@@ -1,12 +1,13 @@
 """Deterministic reference shortest paths, one per vehicle: route quality is reported as
-length / reference (../shared/NOTES.md, "The paper's data": the paper's costs use unstated
-weights, so lengths are compared with a shortest-path reference instead).
+length / reference (the paper's costs use unstated weights, so lengths are compared with a
+shortest-path reference instead).
 
 - 2D worlds whose obstacles are all circles (the paper's Table 4): the exact optimum by a
   tangent visibility graph (start/goal tangents, bitangents between circles, arcs along the
-  circles; Dijkstra). A shortest path among discs is made of such tangent segments and arcs
-  (Chen & Wang, "Computing shortest paths among curved obstacles in the plane", ACM Trans.
-  Algorithms 11(4), 2015; LaValle, "Planning Algorithms", 2006, Sec. 6.2.4 for polygons).
+  circles; scipy.sparse.csgraph.dijkstra). A shortest path among discs is made of such
+  tangent segments and arcs (Chen & Wang, "Computing shortest paths among curved obstacles
+  in the plane", ACM Trans. Algorithms 11(4), 2015; LaValle, "Planning Algorithms", 2006,
+  Sec. 6.2.4 for polygons).
 - Otherwise: the voxel grid path of grid.shortest_path (A*, taut, tighten, polish)
   and, where there are boxes, a visibility graph over points along the grown boxes' edges
   (3D shortest paths among polyhedra bend on edges: Sharir & Schorr, SIAM J. Comput. 15(1),
@@ -18,7 +19,6 @@ returned path is collision-free under ObstacleArrays(world, world.radius).first_
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -27,9 +27,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from missions import Ball, World
-
-from . import grid
-from .problem import ObstacleArrays, flyable_box
+from planner import grid
+from planner.problem import ObstacleArrays, flyable_box
 
 ARC_STEP = 1e-3  # [rad] angular spacing of the arc samples in a returned 2D path
 GRID_CELLS = 150_000  # voxel budget of the grid reference
@@ -192,25 +191,23 @@ def _add_arcs(adj, pts, owner, k, c, r, lo, hi) -> None:
 
 
 def _dijkstra(adj, source: int, target: int) -> tuple[list[int], float] | None:
-    dist = {source: 0.0}
-    pred: dict[int, int] = {}
-    heap = [(0.0, source)]
-    done = set()
-    while heap:
-        d, u = heapq.heappop(heap)
-        if u in done:
-            continue
-        done.add(u)
-        if u == target:
-            chain = [u]
-            while chain[-1] != source:
-                chain.append(pred[chain[-1]])
-            return chain[::-1], d
-        for v, w, _ in adj[u]:
-            if d + w < dist.get(v, math.inf):
-                dist[v], pred[v] = d + w, u
-                heapq.heappush(heap, (d + w, v))
-    return None
+    """Shortest chain source -> target over `adj` (scipy.sparse.csgraph.dijkstra on the
+    lightest of any parallel edges) and its length; None if the target is unreachable."""
+    best: dict[tuple[int, int], float] = {}
+    for u, edges in adj.items():
+        for v, w, _ in edges:
+            if w < best.get((u, v), math.inf):
+                best[(u, v)] = w
+    n = len(adj)
+    ij = np.array(list(best), dtype=np.int64).reshape(-1, 2)
+    g = coo_matrix((list(best.values()), (ij[:, 0], ij[:, 1])), shape=(n, n)).tocsr()
+    dist, pred = dijkstra(g, directed=True, indices=source, return_predecessors=True)
+    if not np.isfinite(dist[target]):
+        return None
+    chain = [target]
+    while chain[-1] != source:
+        chain.append(int(pred[chain[-1]]))
+    return chain[::-1], float(dist[target])
 
 
 def _polyline(chain, pts, adj, c, r, sample: bool) -> np.ndarray:

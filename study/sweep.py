@@ -23,10 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from missions import load_map
-
-from . import kernels
-from .optimizers import ALGORITHMS, make, minimize
-from .problem import RouteProblem
+from planner import kernels
+from planner.optimizers import ALGORITHMS, make, minimize
+from planner.problem import RouteProblem
 
 log = logging.getLogger(__name__)
 

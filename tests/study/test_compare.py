@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 
 from gcs.cli import Env, ExitStatus, main
-from planner import compare
-from planner.compare import Task, execute, load_results, make_tasks, run_task, sweep
-from planner.compare_paper import TABLE6, TABLES_7_10, TABLES_11_14
-from planner.compare_tables import mann_whitney
+from study import sweep as compare
+from study.paper import TABLE6, TABLES_7_10, TABLES_11_14
+from study.sweep import Task, execute, load_results, make_tasks, run_task, sweep
+from study.tables import mann_whitney
 
 TINY = {"map1": ((6, 4),), "map2d": ((8, 5),)}
-PAPER_TEXT = Path("/work/shared/seed/000_1e2a810279c58e07.txt")
+# the paper's Tables 6-14, verbatim from its LaTeX source
+PAPER_TEXT = Path(__file__).parent.parent / "fixtures" / "paper_tables_6_14.tex"
 
 
 def tiny_tasks(seeds=2):
@@ -100,7 +101,6 @@ def test_mann_whitney():
     assert np.isnan(mann_whitney(np.ones(1), np.ones(5)))
 
 
-@pytest.mark.skipif(not PAPER_TEXT.exists(), reason="the paper's text is not on this machine")
 def test_paper_numbers_are_transcribed_exactly():
     txt = PAPER_TEXT.read_text()
     labels = {"map1": "tab:12", "map2": "tab:10.1", "map3": "tab:10.2", "map4": "tab:10.3"}

@@ -137,3 +137,9 @@ TABLES_11_14: dict[str, dict[str, tuple[float, ...]]] = {
         "ssa": (471.60, 342.95, 289.45, 273.40, 271.25, 269.85, 269.10, 268.55),
     },
 }
+
+# Section 5.2, Eq. 15-16: the improvement of SSA over GWO the paper states [%], per map and
+# averaged over maps 1-4 (cost: "1.04 %, 0.81 %, 0.94 % and 2.21 %", 1.25 %; time: "9.40 %,
+# 6.90 %, 2.27 % and 5.57 %", 6.035 %)
+EQ15_STATED = {"map1": 1.04, "map2": 0.81, "map3": 0.94, "map4": 2.21, "average": 1.25}
+EQ16_STATED = {"map1": 9.40, "map2": 6.90, "map3": 2.27, "map4": 5.57, "average": 6.035}

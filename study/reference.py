@@ -44,9 +44,13 @@ class Reference:
 
     path: np.ndarray
     length: float
+    bends: int  # interior points a collision-free polyline along this route needs
+    corners: np.ndarray | None = None  # that polyline, start to goal (None for circle worlds)
 
     def __post_init__(self):
         self.path.setflags(write=False)  # shared through the cache
+        if self.corners is not None:
+            self.corners.setflags(write=False)
 
 
 _CACHE: dict[tuple[str, int, float], Reference] = {}
@@ -90,7 +94,8 @@ def circle_reference(world: World, start: np.ndarray, goal: np.ndarray) -> Refer
     poly = _tangent_graph_path(c, inflated, start, goal, lo, hi, sample=True)
     if exact is None or poly is None:
         raise ValueError(f"{world.name}: no path from {tuple(start)} to {tuple(goal)} among the circles")
-    return Reference(path=poly[0], length=exact[1])
+    # each arc (all are under half a turn) becomes the corner where its two tangents meet
+    return Reference(path=poly[0], length=exact[1], bends=exact[2])
 
 
 def _tangents_from_point(p: np.ndarray, c: np.ndarray, r: float) -> list[np.ndarray]:
@@ -133,7 +138,7 @@ def _in_box(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _tangent_graph_path(c, r, start, goal, lo, hi, *, sample: bool):
-    """Dijkstra over the tangent graph -> (polyline, length) or None. With `sample` the
+    """Dijkstra over the tangent graph -> (polyline, length, arcs) or None. With `sample` the
     arcs are sampled every ARC_STEP rad, else the polyline has the tangent points only."""
     nodes: list[np.ndarray] = [start, goal]
     owner: list[int] = [-1, -1]  # circle a node lies on, -1 for start and goal
@@ -166,7 +171,9 @@ def _tangent_graph_path(c, r, start, goal, lo, hi, *, sample: bool):
     if found is None:
         return None
     chain, length = found
-    return _polyline(chain, pts, adj, c, r, sample), length
+    arcs = sum(min(adj[u], key=lambda e: e[1] if e[0] == v else math.inf)[2] is not None
+               for u, v in zip(chain[:-1], chain[1:]))
+    return _polyline(chain, pts, adj, c, r, sample), length, arcs
 
 
 def _add_arcs(adj, pts, owner, k, c, r, lo, hi) -> None:
@@ -236,7 +243,27 @@ def general_reference(world: World, start: np.ndarray, goal: np.ndarray) -> Refe
             best = edge
     if best is None:
         raise ValueError(f"{world.name}: no path from {tuple(start)} to {tuple(goal)}")
-    return Reference(path=best, length=grid.length(best))
+    corners = shortcut(best, ObstacleArrays(world, world.radius))
+    return Reference(path=best, length=grid.length(best), bends=len(corners) - 2,
+                     corners=corners)
+
+
+def shortcut(path: np.ndarray, obstacles: ObstacleArrays) -> np.ndarray:
+    """The polyline pulled straight greedily: from each kept point to the farthest later
+    point it sees (its interior points are the bends this route needs)."""
+    i, kept = 0, [0]
+    while i < len(path) - 1:
+        later = path[i + 1:]
+        clear = ~np.isfinite(obstacles.first_hit(np.repeat(path[i][None], len(later), 0), later))
+        i = i + 1 + (int(np.flatnonzero(clear)[-1]) if clear.any() else 0)
+        kept.append(i)
+    return path[kept]
+
+
+def reference_bends(world: World, index: int) -> int:
+    """Bends of vehicle `index`'s reference route: the K (free waypoints) that route needs
+    (`gcs compare --k auto`)."""
+    return reference(world, index).bends
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -345,4 +372,5 @@ def edge_graph_path(world: World, start: np.ndarray, goal: np.ndarray) -> np.nda
     return grid.polish(path, eg.obstacles, step=eg.spacing / 2, min_step=1e-5)
 
 
-__all__ = ["Reference", "flyable_box", "reference", "reference_length", "reference_path"]
+__all__ = ["Reference", "flyable_box", "reference", "reference_bends", "reference_length",
+           "reference_path", "shortcut"]

@@ -1,11 +1,17 @@
 """The paper's comparison experiment (Saxena & Dewangan, Section 5): every algorithm on every
 map and setting over many seeds, each run an independent task.
 
-A run is (algorithm, map, pop, iters, seed): each vehicle of the map gets its own
-single-vehicle `RouteProblem`, as the paper plans them, and its own generator seeded from
+A run is (algorithm, map, pop, iters, K, seed): each vehicle of the map gets its own
+single-vehicle `RouteProblem` (our reading of the paper: its Eq. 3-4 couple the vehicles,
+but its tables report one cost per UAV and no separation term) and its own generator seeded from
 numpy `SeedSequence` over the run's key and the vehicle index, so a run's costs are the same
 whichever executor (inline, local process pool, Dask) runs it. Finished runs are appended
 to `runs.jsonl` one JSON line each, so an interrupted sweep resumes where it stopped.
+
+Every optimizer's update runs as numpy (SSA's chain too, `compiled=False`, the same numbers
+as its numba kernel), so times compare algorithms, not implementations; the cost function is
+the one compiled call for all. Our hybrid `hssa` (not one of the paper's eight) keeps its
+compiled moves.
 """
 
 from __future__ import annotations
@@ -51,15 +57,20 @@ class Task:
     pop: int
     iters: int
     seed: int
-    k: int = 6  # free waypoints per route
+    k: int | tuple[int, ...] = 6  # free waypoints per route; a tuple gives one per vehicle
 
     @property
     def key(self) -> str:
-        return f"{self.algorithm}|{self.map}|{self.pop}x{self.iters}|k{self.k}|s{self.seed}"
+        k = self.k if isinstance(self.k, int) else "-".join(map(str, self.k))
+        return f"{self.algorithm}|{self.map}|{self.pop}x{self.iters}|k{k}|s{self.seed}"
+
+    def k_of(self, vehicle: int) -> int:
+        return self.k if isinstance(self.k, int) else self.k[vehicle]
 
     def seed_sequence(self, vehicle: int) -> np.random.SeedSequence:
         """Entropy from the run's identity only (never the global numpy state)."""
-        words = [self.seed, _crc(self.algorithm), _crc(self.map), self.pop, self.iters, self.k]
+        k = [self.k] if isinstance(self.k, int) else [_crc("k" + "-".join(map(str, self.k)))]
+        words = [self.seed, _crc(self.algorithm), _crc(self.map), self.pop, self.iters, *k]
         return np.random.SeedSequence(words, spawn_key=(vehicle,))
 
 
@@ -71,11 +82,11 @@ def make_tasks(
     algorithms: Iterable[str] = DEFAULT_ALGORITHMS,
     maps: Iterable[str] = tuple(PAPER_SETTINGS),
     seeds: int = 20,
-    k: int = 6,
+    k: int | dict[str, tuple[int, ...]] = 6,
     settings: dict[str, tuple[tuple[int, int], ...]] | None = None,
 ) -> list[Task]:
     """The sweep algorithm x map x setting x seed, in a stable order (ValueError if a name
-    is unknown)."""
+    is unknown). `k`: one K for all, or map -> K per vehicle (`--k auto`)."""
     settings = settings or PAPER_SETTINGS
     algorithms, maps = list(algorithms), list(maps)
     for a in algorithms:
@@ -86,10 +97,13 @@ def make_tasks(
             raise ValueError(f"no paper setting for map {m!r} (choose from {', '.join(settings)})")
     if seeds < 1:
         raise ValueError(f"--seeds must be at least 1, got {seeds}")
-    if k < 1:
-        raise ValueError(f"--k must be at least 1, got {k}")
+    ks = k if isinstance(k, dict) else dict.fromkeys(maps, k)
+    for m in maps:
+        if min(np.atleast_1d(ks[m])) < 1:
+            raise ValueError(f"--k must be at least 1, got {ks[m]}")
     return [
-        Task(algorithm=a, map=m, pop=p, iters=i, seed=s, k=k)
+        Task(algorithm=a, map=m, pop=p, iters=i, seed=s,
+             k=ks[m] if isinstance(ks[m], int) else tuple(int(x) for x in ks[m]))
         for m in maps for (p, i) in settings[m] for a in algorithms for s in range(seeds)
     ]
 
@@ -97,13 +111,15 @@ def make_tasks(
 def run_task(task: Task) -> dict:
     """Plan every vehicle of the map alone with the task's algorithm; a JSON-able record."""
     kernels.load()  # a worker's first run must not be charged numba's start-up
+    import scipy.signal  # noqa: F401 - nor the import of SSA's numpy chain (lfilter)
     world = load_map(task.map)
     vehicles = []
     for v, veh in enumerate(world.vehicles):
-        prob = RouteProblem(world, veh.start, veh.goal, k=task.k)
+        prob = RouteProblem(world, veh.start, veh.goal, k=task.k_of(v))
         rng = np.random.Generator(np.random.PCG64(task.seed_sequence(v)))
+        numpy_update = {"compiled": False} if task.algorithm == "ssa" else {}
         opt = make(task.algorithm, lb=prob.lb, ub=prob.ub, pop=task.pop, iters=task.iters,
-                   rng=rng)
+                   rng=rng, **numpy_update)
         t0, c0 = time.perf_counter(), time.process_time()
         res = minimize(prob, opt)
         cpu, wall = time.process_time() - c0, time.perf_counter() - t0
@@ -113,7 +129,7 @@ def run_task(task: Task) -> dict:
             "turns": float(terms["divergence"]), "collided": bool(terms["collided"]),
             "success": bool(terms["gap"] == 0.0 and not terms["collided"]),
             "nfev": int(res.nfev), "time": cpu, "wall": wall, "history": res.history.tolist(),
-            "x": res.x.tolist(),
+            "x": res.x.tolist(), "k": task.k_of(v),
         })
     # time: CPU seconds of this run (what the tables compare; immune to the other workers
     # sharing the machine), wall: elapsed seconds

@@ -32,31 +32,54 @@ def c1_schedule(l: int, L: int) -> float:  # noqa: E741 - the paper's symbols
 
 def salp_step(
     X: np.ndarray, food: np.ndarray, c1: float, lb: np.ndarray, ub: np.ndarray,
-    rng: np.random.Generator, out: np.ndarray | None = None,
+    rng: np.random.Generator, out: np.ndarray | None = None, *, compiled: bool = True,
 ) -> np.ndarray:
     """One SSA move of the whole chain (returns the new positions, clipped; into `out` if
-    given). The first half leads; c2, c3 are drawn per leader and dimension."""
+    given). The first half leads; c2, c3 are drawn per leader and dimension. `compiled`
+    picks the numba kernel, else numpy (the same numbers, bit for bit: the peers' updates
+    are numpy, so the comparison times SSA this way)."""
     n, dim = X.shape
     lead = n // 2 if n > 1 else 1
     c2, c3 = rng.random((2, lead, dim))  # the same draws as c2 then c3, in one call
     out = np.empty_like(X) if out is None else out
-    kernels.salp_chain(X, food, c1, lb, ub, c2, c3, out)
+    if compiled:
+        kernels.salp_chain(X, food, c1, lb, ub, c2, c3, out)
+    else:
+        salp_chain_numpy(X, food, c1, lb, ub, c2, c3, out)
     return out
 
 
-class SSA(Optimizer):
-    """The paper's SSA, faithful: `--algorithm ssa`."""
+def salp_chain_numpy(X, food, c1, lb, ub, c2, c3, out) -> None:
+    """kernels.salp_chain in numpy: leaders by Eq. 6, followers by the recurrence of Eq. 8,
+    y_i = (x_i + y_{i-1}) / 2, as one linear filter (scipy.signal.lfilter; halving is exact,
+    so 0.5 x + 0.5 y is the kernel's 0.5 (x + y) to the bit), then the bounds."""
+    from scipy.signal import lfilter
 
-    def __init__(self, **kw):
+    lead = c2.shape[0]
+    step = c1 * ((ub - lb) * c2 + lb)
+    out[:lead] = np.where(c3 >= 0.5, food + step, food - step)
+    if len(X) > lead:
+        out[lead:len(X)] = lfilter([0.5], [1.0, -0.5], X[lead:], axis=0,
+                                   zi=0.5 * out[lead - 1][None])[0]
+    np.clip(out[:len(X)], lb, ub, out=out[:len(X)])
+
+
+class SSA(Optimizer):
+    """The paper's SSA, faithful: `--algorithm ssa`. `compiled=False` moves the chain with
+    numpy instead of numba (identical results; what the comparison times)."""
+
+    def __init__(self, *, compiled: bool = True, **kw):
         kw.setdefault("name", "ssa")
         super().__init__(**kw)
+        self.compiled = compiled
 
     def ask(self) -> np.ndarray:
         if self.iteration == 0:
             self.X = self.initial_population()
         else:
             c1 = c1_schedule(self.iteration + 1, self.iters)
-            self.X = salp_step(self.X, self.best_x, c1, self.lb, self.ub, self.rng)
+            self.X = salp_step(self.X, self.best_x, c1, self.lb, self.ub, self.rng,
+                               compiled=self.compiled)
         return self.X
 
 

@@ -110,3 +110,21 @@ def test_glowworm_moves_a_step_towards_a_brighter_neighbour_only():
     np.testing.assert_allclose(new[0], [0.25, 0.0])  # Eq. 3: a step s towards worm 1
     np.testing.assert_array_equal(new[1:], X[1:])  # no brighter neighbour: stays
     np.testing.assert_allclose(r_new, np.minimum(5.0, r_d + 0.08 * (5 - np.array([1, 0, 0]))))
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 20])
+def test_numpy_salp_chain_is_the_compiled_one_to_the_bit(n):
+    rng = np.random.default_rng(n)
+    X, food = rng.normal(size=(n, 18)) * 5, rng.normal(size=18)
+    lb, ub = np.full(18, -3.0), np.full(18, 4.0)
+    a = salp_step(X, food, 1.3, lb, ub, np.random.default_rng(1), compiled=True)
+    b = salp_step(X, food, 1.3, lb, ub, np.random.default_rng(1), compiled=False)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_ssa_with_the_numpy_update_gives_the_compiled_run(route_problem):
+    p = route_problem
+    runs = [minimize(p, make("ssa", lb=p.lb, ub=p.ub, pop=20, iters=25, compiled=c,
+                             rng=np.random.default_rng(3))) for c in (True, False)]
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
+    np.testing.assert_array_equal(runs[0].history, runs[1].history)

@@ -141,6 +141,9 @@ def run_cli(*argv):
     (["--workers", "0"], "--workers must be at least 1"),
     (["--scheduler", "localhost"], "--scheduler wants an address"),
     (["--seeds", "many"], "invalid int value"),
+    (["--k", "some"], "wants an integer or 'auto'"),
+    (["--budgets", "1,x"], "wants comma-separated numbers"),
+    (["--budgets", "0"], "--budgets factors must be positive"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, needle):
     code, _, err = run_cli("compare", "--out", str(tmp_path / "o"), *argv)

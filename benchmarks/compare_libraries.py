@@ -13,10 +13,20 @@ solution; ours evaluate whole populations.
 Each seed runs `--repeat` times (the same run, deterministic) and its fastest wall time
 counts; evaluations per second are the median over seeds.
 
-Where the libraries' versions differ from the original papers (see ../shared/NOTES.md):
-mealpy's OriginalSSO re-sorts the chain and keeps a salp's move only if better; mealpy's BA
-is Yang's original bat (no improved variant), it has no glowworm; niapy's SCA never moves
-(r1 is always 0 in 2.7.1).
+Every algorithm that either library has is run (mealpy has no glowworm; niapy has no SSA,
+WOA or BBO). Where a library's variant differs from ours (read from their 3.0.3 / 2.7.1
+sources; VARIANTS below, printed beside the table):
+- greedy selection: mealpy's OriginalSSO, OriginalWOA, OriginalSCA, OriginalGWO and
+  OriginalBBO keep a moved agent only if it is better than the one it replaces (ours, like
+  the original papers, move the whole population); OriginalSSO also re-sorts the chain.
+- velocity caps: mealpy's PSO caps velocities at 0.5 (ub - lb) and has a fixed inertia;
+  niapy's PSO clamps them to [-1.5, 1.5] absolute with w = 0.7 (ours: Shi & Eberhart's
+  0.9 -> 0.4, no cap).
+- re-drawing: mealpy's PSO and SCA re-draw a coordinate that leaves the box uniformly inside
+  it (ours clip); niapy repairs by reflection (PSO) or its task's repair (others).
+- the bat: both libraries' BA is Yang's original (no improved variant; ours is EBA).
+- niapy's GSO uses the paper's absolute step s = 0.03 (ours scale it to the box diagonal);
+  niapy's SCA never moves (r1 is always 0 in 2.7.1).
 """
 
 from __future__ import annotations
@@ -50,6 +60,22 @@ LIBRARY_ALGORITHMS = {
         "gwo": "niapy.algorithms.basic:GreyWolfOptimizer",
         "iba": "niapy.algorithms.basic:BatAlgorithm",
     },
+}
+
+
+VARIANTS = {
+    ("mealpy", "ssa"): "greedy per salp, chain re-sorted",
+    ("mealpy", "woa"): "greedy per whale",
+    ("mealpy", "sca"): "greedy; out-of-box coordinates re-drawn",
+    ("mealpy", "pso"): "velocity cap 0.5 (ub - lb), fixed w; out-of-box re-drawn",
+    ("mealpy", "gwo"): "greedy per wolf",
+    ("mealpy", "bbo"): "greedy per habitat, elites",
+    ("mealpy", "iba"): "Yang's original BA (no EBA)",
+    ("niapy", "gso"): "absolute step s = 0.03",
+    ("niapy", "sca"): "r1 = 0: never moves (2.7.1)",
+    ("niapy", "pso"): "velocity clamp [-1.5, 1.5], w = 0.7, reflect repair",
+    ("niapy", "gwo"): "original update",
+    ("niapy", "iba"): "Yang's original BA (no EBA)",
 }
 
 
@@ -204,8 +230,10 @@ def summarise(rows: list[dict]) -> list[str]:
     by = {}
     for r in rows:
         by.setdefault((r["algorithm"], r["library"]), []).append(r)
-    lines = ["| algorithm | library | implementation | cost mean ± std | best | evals | evals/s (median) |",
-             "|---|---|---|---|---|---|---|"]
+    from scipy.stats import mannwhitneyu
+
+    lines = ["| algorithm | library | implementation | cost mean ± std | best | evals | "
+             "evals/s (median) | p vs ours | variant |", "|---|---|---|---|---|---|---|---|---|"]
     for (alg, lib), rs in sorted(by.items()):
         errs = [r["error"] for r in rs if "error" in r]
         if errs:
@@ -214,8 +242,13 @@ def summarise(rows: list[dict]) -> list[str]:
         f = np.array([r["fun"] for r in rs])
         ev = np.mean([r["nfev"] for r in rs])
         rate = _rate(rs)
-        lines.append(f"| {alg} | {lib} | {rs[0]['impl']} | {f.mean():.3f} ± {f.std():.3f} | "
-                     f"{f.min():.3f} | {ev:.0f} | {rate:,.0f} |")
+        mine = [r["fun"] for r in by.get((alg, "ours"), []) if "error" not in r]
+        p = ("—" if lib == "ours" or len(mine) < 2 or len(f) < 2 else
+             f"{mannwhitneyu(mine, f, alternative='two-sided').pvalue:.2g}")
+        sd = f.std(ddof=1) if len(f) > 1 else float("nan")
+        lines.append(f"| {alg} | {lib} | {rs[0]['impl']} | {f.mean():.3f} ± {sd:.3f} | "
+                     f"{f.min():.3f} | {ev:.0f} | {rate:,.0f} | {p} | "
+                     f"{VARIANTS.get((lib, alg), '')} |")
     return lines
 
 

@@ -14,7 +14,10 @@ import argparse
 import logging
 import os
 import time
+import uuid
 from pathlib import Path
+
+import numpy as np
 
 from study import sensitivity
 from study.figures import convergence_curves, write_figures
@@ -226,9 +229,43 @@ def _auto_k(maps: list[str], env: Env) -> dict[str, tuple[int, ...]]:
 
 
 def _record(groups: dict, out: Path) -> Path:
-    """Convergence curves into a Rerun recording (gcs.recording imports rerun)."""
-    from .recording import record_convergence
+    """The Tables 11-14 curves as a Rerun recording readable on open: one time-series panel
+    per map (`convergence/<map>/<algorithm>`, every algorithm in its figure colour, a
+    penalised one named so), the `iteration` timeline selected. Written to a temporary
+    file and renamed, also on errors."""
+    import rerun as rr
+    import rerun.blueprint as rrb
 
+    from study.figures import rgb
+
+    curves = convergence_curves(groups)
+    rate = {(m, a): float(g.success.mean()) for (m, p, i, a), g in groups.items()
+            if (p, i) == max(((k[1], k[2]) for k in groups if k[0] == m),
+                             key=lambda s: (s[1], s[0]))}
+    views = [rrb.TimeSeriesView(origin=f"/convergence/{m}", name=f"{m}: average best cost",
+                                plot_legend=rrb.PlotLegend(corner="RightTop", visible=True))
+             for m in curves]
+    blueprint = rrb.Blueprint(rrb.Grid(*views, grid_columns=min(3, max(1, len(views)))),
+                              rrb.TimePanel(timeline="iteration", state="collapsed"),
+                              collapse_panels=True)
     path = out / "convergence.rrd"
-    record_convergence(path, convergence_curves(groups))
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    rec = rr.RecordingStream("salpgcs-compare", recording_id=str(uuid.uuid4()))
+    rec.save(str(tmp), default_blueprint=blueprint)
+    try:
+        for m, by_alg in curves.items():
+            for a, curve in by_alg.items():
+                r = rate.get((m, a), 1.0)
+                name = a.upper() + ("" if r == 1.0 else " (penalised)" if r == 0.0
+                                    else f" ({100 * r:.0f}% ok)")
+                entity = f"convergence/{m}/{a}"
+                rec.log(entity, rr.SeriesLines(colors=[rgb(a)], names=name,
+                                               widths=2.5 if a == "ssa" else 1.5), static=True)
+                rec.send_columns(entity, indexes=[rr.TimeColumn(
+                    "iteration", sequence=np.arange(1, len(curve) + 1))],
+                    columns=rr.Scalars.columns(scalars=np.asarray(curve, float)))
+    finally:
+        rec.flush()
+        rec.disconnect()
+        os.replace(tmp, path)
     return path

@@ -125,7 +125,16 @@ def _convergence_axes(ax, groups: dict, m: str) -> None:
     ax.set_title(f"{m} (pop {p}, {i} iterations)")
     ax.set_xlabel("iteration")
     ax.set_ylabel("average best cost")
+    _log_y(ax)
+
+
+def _log_y(ax) -> None:
+    """Log y axis with plain numbers on its ticks (no 2 x 10^2)."""
+    from matplotlib.ticker import FormatStrFormatter
+
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
 
 
 def figure9(groups: dict, out: Path) -> Path | None:

@@ -165,6 +165,10 @@ def k_statements(cs: dict, auto: dict | None, checks: dict | None = None) -> lis
               f"{100 * best[ks[-1]]:.0f}%")
         if auto and m in auto:
             s += f". Its reference routes bend {', '.join(map(str, auto[m]))} times"
+            a_best = [cs[kk].success.mean() for kk in keys if kk[2] == "auto"]
+            if a_best:
+                s += (f"; with K = auto (each vehicle's bends) the best success is "
+                      f"{100 * max(a_best):.0f}%")
         chk = (checks or {}).get(m)
         if chk and all(c[0] is not None and c[1] is not None for c in chk):
             n_ok = sum(c[0][0] for c in chk)
@@ -175,13 +179,10 @@ def k_statements(cs: dict, auto: dict | None, checks: dict | None = None) -> lis
                   f"the bends themselves are a valid route for {own} of {len(chk)} vehicles "
                   f"at K = their bends")
             if n_ok == 0 and best[ks[0]] == 0:
-                auto_best = max([cs[kk].success.mean() for kk in keys if kk[2] == "auto"],
-                                default=0.0)
                 s += (f": K = {ks[0]} is too small for this map, the cause of 0% success at "
                       f"the paper's K whatever the budget (budget table), so every cost there "
                       f"ranks penalties. A larger K is needed but not enough from random "
-                      f"initial populations: the best success at K = auto is "
-                      f"{100 * auto_best:.0f}%")
+                      f"initial populations at these budgets")
         out.append(s + ".")
     return out
 

@@ -188,7 +188,7 @@ def execute(tasks: list[Task], workers: int | None = None,
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # Workers ignore Ctrl-C: the parent stops handing out runs and the ones in flight finish.
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals)
     try:
         futures = [pool.submit(run_task, t) for t in tasks]
         for f in as_completed(futures):
@@ -197,8 +197,11 @@ def execute(tasks: list[Task], workers: int | None = None,
         pool.shutdown(wait=False, cancel_futures=True)
 
 
-def _ignore_sigint() -> None:
+def _worker_signals() -> None:
+    """Ctrl-C is the parent's; SIGTERM ends a worker (a forked worker would otherwise inherit
+    the command's SIGTERM-as-Ctrl-C handler and carry on with the next run)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _execute_dask(tasks: list[Task], scheduler: str) -> Iterator[dict]:

@@ -9,9 +9,11 @@ Movement    x_i(t+1) = x_i(t) + s (x_j - x_i) / ||x_j - x_i||                   
 Range       r_d^i(t+1) = min(r_s, max(0, r_d^i(t) + beta (n_t - |N_i(t)|)))          (Eq. 4)
 
 The paper's constants: rho = 0.4, gamma = 0.6, beta = 0.08, n_t = 5, l_0 = 5. It leaves the
-step s and the sensor range r_s to the problem (s = 0.03 and r_s = 3 on its [-3, 3]^2 tests);
-we scale them to the box: s = 0.005 * ||ub - lb|| and r_s = r_d(0) = 0.5 * ||ub - lb||
-(the same ratios as the paper's tests in 2D). J = -cost, since GSO maximises. A glowworm with
+step s and the sensor range r_s to the problem (s = 0.03 and r_s = 3 on its [-3, 3]^2 tests,
+0.005 and 0.5 of the box's side). We scale them by the box's diagonal instead: s = 0.005 *
+||ub - lb|| and r_s = r_d(0) = 0.5 * ||ub - lb||, which is not the paper's ratio to its
+diagonal (0.03 / 8.49 = 0.0035, 3 / 8.49 = 0.35): our choice, a step and range about 1.4x
+the paper's in 2D, larger still in more dimensions. J = -cost, since GSO maximises. A glowworm with
 no brighter neighbour stays put and is evaluated again, so every iteration costs exactly pop
 evaluations. Iteration 1 evaluates the initial swarm and sets l(1) by Eq. 1 from l_0.
 """
@@ -28,9 +30,10 @@ def glowworm_step(
     beta: float, n_t: int, lb: np.ndarray, ub: np.ndarray, rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Movement (Eq. 2-3) and range update (Eq. 4): returns (new positions, new ranges)."""
+    from scipy.spatial.distance import cdist
+
     n = len(X)
-    diff = X[None, :, :] - X[:, None, :]  # (i, j, dim): x_j - x_i
-    dist = np.linalg.norm(diff, axis=-1)
+    dist = cdist(X, X)  # (i, j): ||x_j - x_i||, without the (n, n, dim) differences
     gain = luciferin[None, :] - luciferin[:, None]  # l_j - l_i
     nb = (dist < r_d[:, None]) & (gain > 0)
     weight = np.where(nb, gain, 0.0)
@@ -40,7 +43,7 @@ def glowworm_step(
     j = np.minimum((cum <= u[:, None]).sum(axis=1), n - 1)  # roulette wheel (Eq. 2)
     moves = total > 0
     rows = np.arange(n)
-    step = diff[rows, j]
+    step = X[j] - X
     norm = np.maximum(dist[rows, j], 1e-300)[:, None]
     new = np.where(moves[:, None], X + s * step / norm, X)
     r_new = np.minimum(r_s, np.maximum(0.0, r_d + beta * (n_t - nb.sum(axis=1))))

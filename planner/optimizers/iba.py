@@ -2,6 +2,9 @@
 modification approach on bat algorithm for solving optimization problems", Applied Soft
 Computing 28 (2015) 259-275, on top of Yang's bat algorithm (NICSO 2010, Eq. 2-6).
 
+Saxena & Dewangan never say which "improved bat algorithm" they ran (no citation, no
+equations): EBA is our choice of a published, cited improvement of BA, not the paper's.
+
 The paper (abstract, verified) enhances BA's local and global search by three methods and
 calls the result EBA. As we read them: IS1 a nonlinearly decreasing inertia weight on the
 velocity, IS2 a velocity that is pulled towards the best bat and towards a random other

@@ -162,18 +162,30 @@ def test_cli_end_to_end(tmp_path):
     report = (out / "report.md").read_text()
     assert "Table 7: map1" in report and "Table 11: map1" in report
     assert "in the paper" in report  # the plain statements
+    assert "raw / Holm" in report and "Eq. 15-16" in report
     with open(out / "table07_map1.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 2 * 5  # algorithms x settings x vehicles
     assert {r["paper_cost_cm"] for r in rows if r["algorithm"] == "ssa"} >= {"202", "200"}
     for png in ("fig8_time_cost.png", "fig9_convergence.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    try:
-        from gcs.recording import record_convergence  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        assert (out / "convergence.rrd").stat().st_size > 0
+    # the recording read back: one coloured, named curve per algorithm, as in the figures
+    from rerun.chunk import RrdReader
+
+    from study.figures import rgb
+
+    styles, points = {}, {}
+    for chunk in RrdReader(str(out / "convergence.rrd")).stream():
+        for row in chunk.to_record_batch().to_pylist():
+            if "SeriesLines:colors" in row:
+                styles[str(chunk.entity_path)] = row
+            if "Scalars:scalars" in row:
+                points[str(chunk.entity_path)] = points.get(str(chunk.entity_path), 0) + 1
+    assert set(styles) == set(points) == {"/convergence/map1/ssa", "/convergence/map1/gwo"}
+    assert all(n == 40 for n in points.values())  # the longer setting's 40 iterations
+    r, g, b = rgb("ssa")
+    assert styles["/convergence/map1/ssa"]["SeriesLines:colors"] == [(r << 24) | (g << 16) | (b << 8) | 255]
+    assert styles["/convergence/map1/ssa"]["SeriesLines:names"][0].startswith("SSA")
     # a second invocation resumes: nothing left to run, same report
     code, _, err = run_cli("compare", "--out", str(out), "--maps", "map1",
                            "--algorithms", "ssa,gwo", "--seeds", "2", "--workers", "1",

@@ -2,7 +2,10 @@
 
 - ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA): mission item 0 is home (the vehicle replaces it
   with its own); ArduCopter custom modes; a mission is flown by arm, DO_SET_MODE AUTO
-  (custom mode 3), MISSION_START. Hold is LOITER (5).
+  (custom mode 3), MISSION_START. Hold is LOITER (5). It answers every MISSION_REQUEST_INT
+  by its seq (GCS_MAVLink's MissionItemProtocol looks the item up), so a download may keep
+  several requests outstanding (ArduPilot's documented behaviour; tested against our
+  simulator, which answers the same way, not a real ArduPilot).
 - PX4 (MAV_AUTOPILOT_PX4): no home item (seq 0 is the first real item); custom_mode is
   main/sub mode; a mission is flown by arm, then DO_SET_MODE AUTO.MISSION (param1
   CUSTOM_MODE_ENABLED, param2 main 4, param3 sub 4), as MAVSDK's `start_mission` does for PX4.
@@ -50,6 +53,9 @@ class Dialect:
     hold: Command
     # HEARTBEAT.custom_mode -> "AUTO", "AUTO.MISSION"; a generic vehicle's says nothing to us
     mode_name: Callable[[int], str] = lambda custom_mode: f"custom={custom_mode}"
+    # download: requests outstanding at once (1: strictly in order, as MAVSDK's vehicle and
+    # PX4 answer; ArduPilot answers every MISSION_REQUEST_INT by its seq)
+    download_window: int = 1
 
     def mission(self, items: list[MissionItem]) -> list[MissionItem]:
         """The mission as this dialect stores it, from one built with a home item at seq 0."""
@@ -61,7 +67,7 @@ class Dialect:
 CUSTOM = float(ModeFlag.CUSTOM_MODE_ENABLED)
 
 ARDUPILOT = Dialect(
-    name="ArduPilot", home_item=True, mode_name=copter_mode_name,
+    name="ArduPilot", home_item=True, mode_name=copter_mode_name, download_window=16,
     prepare=(Command(what="switch to AUTO", command=Cmd.DO_SET_MODE,
                      params=(CUSTOM, CopterMode.AUTO)),),
     go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),

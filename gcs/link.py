@@ -87,6 +87,9 @@ class VehicleLink:
             s.timestamp = signing_timestamp()
         self.heard = False
         self.rtt_samples: list[float] = []  # [s] measured by the mission protocol, kept here
+        self.in_order_only = False  # a windowed download stalled: the vehicle answers in order
+        self.rerequest_gaps: list[float] = []  # [s] the vehicle's re-request period, seen
+        # by the mission protocol (kept here with the round trips: later transfers use both)
         self.last_heartbeat: Any = None
         self.dialect: Dialect = dialect_for(Autopilot.GENERIC)
         self.bad_signatures = 0

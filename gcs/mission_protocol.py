@@ -10,7 +10,9 @@ on a timer of our own (a strict vehicle such as MAVSDK's resets its re-request t
 item it receives, so streamed repeats would silence it).
 Download (we drive it): MISSION_REQUEST_LIST -> MISSION_COUNT -> one MISSION_REQUEST_INT at a
 time, re-sent when its item is overdue (vehicles that answer strictly in order ignore requests
-beyond the next) -> we send the final ACK. Clear: MISSION_CLEAR_ALL -> ACK.
+beyond the next), or for a dialect that answers any request (ArduPilot) up to
+`Dialect.download_window` at once, falling back to one at a time if that stalls -> we send
+the final ACK. Clear: MISSION_CLEAR_ALL -> ACK.
 A transfer gives up after `Timeouts.no_progress` seconds without progress (default 10 s, for
 lossy radio links; `--transfer-timeout`). Every upload is followed by a download and an
 item-by-item comparison (`upload_verified`); only the documented rounding is tolerated.
@@ -63,6 +65,10 @@ class TransferStats:
     duration: float = 0.0  # [s] wall clock
 
 
+WINDOW_TRIES = 4  # a windowed download falls back to one request at a time once an item
+# was asked for this often in vain (a vehicle that answers only in order ignores the rest)
+
+
 class _RoundTrip:
     """Measured round-trip time, so a re-send goes out as soon as a reply is overdue, never
     later than the spec's timeout. The median of recent samples is used: a reply that was
@@ -110,6 +116,7 @@ class MissionClient:
         self.timeouts = timeouts or Timeouts()
         self.stats = TransferStats()
         self.rtt = _RoundTrip(link.rtt_samples)
+        self.rerequest_gaps = link.rerequest_gaps  # [s] from our item to its asking again
         self._cancelled = threading.Event()
 
     def cancel(self) -> None:
@@ -174,10 +181,13 @@ class MissionClient:
         sent_last = n == 0
         count_at = heard = self._send("MISSION_COUNT", count=n, mission_type=mission_type)
         repeated = False
+        answered = 0.0  # when we last sent an item
         try:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
                     until = count_at + self.rtt.rto(to.timeout)
+                elif sent_last and self.rerequest_gaps:  # its re-request of the last item
+                    until = answered + self._ack_wait()  # would have come by now: ACK lost
                 else:  # the vehicle drives: we only answer its requests (the last one too:
                     until = heard + to.silence  # a download now would cross its re-request)
                 m = self._recv(min(until, progress.at + to.no_progress + 0.001), wanted,
@@ -223,12 +233,26 @@ class MissionClient:
                 heard = time.monotonic()
                 if highest < 0 and not repeated:
                     self.rtt.sample(heard - count_at)
+                elif 0 <= seq <= highest and answered:  # a re-request: the vehicle's timer
+                    self.rerequest_gaps.append(heard - answered)
+                    del self.rerequest_gaps[:-_RoundTrip.KEEP]
                 progress.reached(seq)
-                self._send("MISSION_ITEM_INT", resend=seq <= highest, **items[seq].fields())
+                answered = self._send("MISSION_ITEM_INT", resend=seq <= highest,
+                                      **items[seq].fields())
                 highest = max(highest, seq)
                 sent_last = sent_last or seq == n - 1
         finally:
             self.stats.duration += time.monotonic() - t0
+
+    def _ack_wait(self) -> float:
+        """[s] How long after sending the last item a missing final ACK means the ACK was
+        lost: three of the vehicle's re-request periods (the median seen in this and earlier
+        uploads: had the item been lost, a re-request would have come), at most `silence`.
+        A wrong guess costs nothing: `upload_verified` then finds the old mission and uploads
+        again."""
+        return min(self.timeouts.silence,
+                   max(self.rtt.rto(self.timeouts.timeout),
+                       3 * float(np.median(self.rerequest_gaps))))
 
     # --- download --------------------------------------------------------------------------
     def _exchange(self, message: str, fields: dict, replies: set[str], cap: float,
@@ -286,10 +310,72 @@ class MissionClient:
 
     def _read_items(self, count: int, mission_type: int,
                     progress: _Progress) -> list[MissionItem] | None:
-        """Items 0..count-1 in one download attempt (None: start over)."""
+        """Items 0..count-1 in one download attempt (None: start over): with several requests
+        outstanding where the dialect allows it, else (or once that stalls) one at a time."""
+        window = self.link.dialect.download_window
+        got: list[MissionItem] | None = []
+        if window > 1 and not self.link.in_order_only:
+            got = self._read_window(count, mission_type, progress, window)
+            if got is None or len(got) < count:
+                log.debug("%s: the windowed download stalled: one request at a time from now"
+                          " on", self.vehicle)
+                self.link.in_order_only = True
+        return None if got is None else self._read_in_order(count, mission_type, progress, got)
+
+    def _read_window(self, count: int, mission_type: int, progress: _Progress,
+                     window: int) -> list[MissionItem] | None:
+        """Items 0..count-1 read with up to `window` requests outstanding, each re-sent when
+        overdue. A vehicle that never answered out of order (it may answer only in order)
+        and left an item unanswered WINDOW_TRIES times gets the run read so far returned, to
+        go on one request at a time; any other item unanswered `item_requests` times: None
+        (start over; the caller goes on one request at a time, for a vehicle that answers in
+        order but went back to an item whose answer we lost)."""
+        rto = self.rtt.rto(self.timeouts.item_timeout)
+        wanted = {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
+        held: dict[int, MissionItem] = {}
+        asked: dict[int, tuple[float, int]] = {}  # seq -> (last sent, times sent)
+        first = 0  # the lowest seq not held
+        any_order = False  # an item came while an earlier one was missing
+        while first < count:
+            now = time.monotonic()
+            for k in range(first, min(count, first + window)):
+                if k in held:
+                    continue
+                at, times = asked.get(k, (0.0, 0))
+                if times and now < at + rto:
+                    continue
+                if times >= (self.timeouts.item_requests if any_order else WINDOW_TRIES):
+                    return [held[j] for j in range(first)] if not any_order else None
+                asked[k] = (self._send("MISSION_REQUEST_INT", resend=times > 0, seq=k,
+                                       mission_type=mission_type), times + 1)
+            due = min(at for k, (at, _) in asked.items() if k not in held) + rto
+            m = self._recv(due, wanted, mission_type)
+            if m is None:
+                if err := self._timeout("download", progress, item=first):
+                    raise err
+                continue
+            if m.get_type() == "MISSION_ACK":
+                res = result_of(m.type)
+                if res not in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
+                    raise MissionError(res, "download", self.vehicle, item=first)
+                continue  # stale, from an earlier transfer
+            k = m.seq
+            if first <= k < count and k not in held:
+                any_order = any_order or k > first
+                held[k] = MissionItem.from_message(m)
+                at, times = asked.get(k, (0.0, 0))
+                if times == 1:
+                    self.rtt.sample(time.monotonic() - at)
+                while first in held:
+                    progress.reached(first)
+                    first += 1
+        return [held[j] for j in range(count)]
+
+    def _read_in_order(self, count: int, mission_type: int, progress: _Progress,
+                       got: list[MissionItem]) -> list[MissionItem] | None:
+        """Items len(got)..count-1, one request outstanding at a time."""
         to = self.timeouts
         wanted = {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
-        got: list[MissionItem] = []
         behind = None  # an item before the one wanted, seen while waiting for it
         sends, repeated, sent_at = 0, False, 0.0
         while len(got) < count:
@@ -347,25 +433,36 @@ class MissionClient:
         """Upload, download and compare item by item (`items` as the vehicle's dialect stores
         them: see gcs.dialect). Returns the downloaded items; raises
         MissionError(MISMATCH, "verify", ...) if they differ beyond the rounding."""
-        try:
-            self.upload(items, mission_type)
-        except MissionError as e:
-            if not e.ack_missing:
-                raise
-            log.info("%s: the final MISSION_ACK never arrived; checking by download",
-                     self.vehicle)
-        got = self.download(mission_type)
-        home = self.link.dialect.home_item and mission_type == MissionType.MISSION
-        if any(it.float_position for it in got[1 if home else 0:]):
-            log.warning("%s: the vehicle answered with float MISSION_ITEM: positions verified"
-                        " only to float32 precision (~0.4 m)", self.vehicle)
-        sent = [replace(it, seq=k, mission_type=mission_type) for k, it in enumerate(items)]
-        diffs = compare_items(sent, got, home_item=home)
+        for attempt in range(self.timeouts.restarts + 1):
+            try:
+                self.upload(items, mission_type)
+                unconfirmed = False
+            except MissionError as e:
+                if not e.ack_missing or attempt == self.timeouts.restarts:
+                    raise
+                log.info("%s: the final MISSION_ACK never arrived; checking by download",
+                         self.vehicle)
+                unconfirmed = True
+            got = self.download(mission_type)
+            diffs = self._differences(items, got, mission_type)
+            if not (unconfirmed and diffs):
+                break
+            log.info("%s: the vehicle still has its old mission (our last item was lost, not"
+                     " its ACK): uploading again", self.vehicle)
         if diffs:
             more = f" (+{len(diffs) - 3} more)" if len(diffs) > 3 else ""
             raise MissionError(MissionResult.MISMATCH, "verify", self.vehicle, item=diffs[0].seq,
                                detail="; ".join(map(str, diffs[:3])) + more)
         return got
+
+    def _differences(self, items: list[MissionItem], got: list[MissionItem],
+                     mission_type: int) -> list[Difference]:
+        home = self.link.dialect.home_item and mission_type == MissionType.MISSION
+        if any(it.float_position for it in got[1 if home else 0:]):
+            log.warning("%s: the vehicle answered with float MISSION_ITEM: positions verified"
+                        " only to float32 precision (~0.4 m)", self.vehicle)
+        sent = [replace(it, seq=k, mission_type=mission_type) for k, it in enumerate(items)]
+        return compare_items(sent, got, home_item=home)
 
 
 @dataclass(kw_only=True)

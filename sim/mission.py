@@ -3,7 +3,9 @@ and rally lists (mavlink.io "Mission Protocol", with ArduPilot's choices where t
 room).
 
 Upload: MISSION_COUNT -> we send MISSION_REQUEST_INT(0..n-1) -> MISSION_ITEM_INT (or the float
-MISSION_ITEM) -> MISSION_ACK. A lost request is repeated on a timer; a stale or duplicate
+MISSION_ITEM) -> MISSION_ACK. A lost request is repeated on a timer that adapts to the
+link (as TCP's retransmission timer: REREQUEST_RTT_FACTOR x the smoothed time from a request to
+its item, between REREQUEST_MIN and REREQUEST_INTERVAL); a stale or duplicate
 item is answered with a request only if none was sent in the last STALE_ANSWER_GAP, so a
 duplicating link does not multiply the traffic. The new list
 replaces the old one only when the last item arrived and every item was valid, so a failed
@@ -29,8 +31,11 @@ from .protocol import POSITION_FRAMES, Cmd, Frame, MissionResult, MissionType
 log = logging.getLogger(__name__)
 
 CAPACITY = 10_000  # [items] per mission type, including item 0 (home)
-REREQUEST_INTERVAL = 0.25  # [s wall] re-send MISSION_REQUEST_INT after this long without the
-# awaited item (the spec's per-item timeout, 250 ms)
+REREQUEST_INTERVAL = 0.25  # [s wall] re-send MISSION_REQUEST_INT at the latest after this long
+# without the awaited item (the spec's per-item timeout, 250 ms) ...
+REREQUEST_MIN = 0.05  # [s wall] ... and at the earliest after this long (a fast link) ...
+REREQUEST_RTT_FACTOR = 3.0  # ... with this many smoothed round trips in between
+RTT_GAIN = 0.125  # weight of a new round-trip sample in the smoothed round trip (TCP's 1/8)
 STALE_ANSWER_GAP = 0.2  # [s wall] a stale item is answered with a request only this long
 # after the last request: duplicates (which come at once) never are, so they cannot multiply
 IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
@@ -124,10 +129,30 @@ class _Upload:
     started: float  # [s wall] when its MISSION_COUNT came
     start: int = 0  # MISSION_WRITE_PARTIAL_LIST: the items replace seq start..count-1
     partial: bool = False
+    srtt: float | None = None  # [s wall] smoothed time from a request to its item
+    repeated: bool = False  # the awaited item was requested more than once
 
     @property
     def expected(self) -> int:
         return self.start + len(self.items)
+
+    def rerequest_after(self) -> float:
+        """[s wall] How long to wait for the awaited item before asking again: a few smoothed
+        round trips (the spec's 250 ms until one was measured, and at most that). No backoff:
+        a re-request is one small datagram, and a ground station answers a late duplicate
+        of our request with an item we ignore."""
+        if self.srtt is None:
+            return REREQUEST_INTERVAL
+        return min(REREQUEST_INTERVAL, max(REREQUEST_MIN, REREQUEST_RTT_FACTOR * self.srtt))
+
+    def took(self, now: float) -> None:
+        """The awaited item came: a round-trip sample unless its request was a repeat (which
+        of the requests it answers is unknown: Karn's rule)."""
+        if not self.repeated:
+            sample = now - self.last_request
+            self.srtt = sample if self.srtt is None else \
+                (1 - RTT_GAIN) * self.srtt + RTT_GAIN * sample
+        self.repeated = False
 
 
 class MissionProtocol:
@@ -191,7 +216,8 @@ class MissionProtocol:
             log.info("upload from %s cancelled: no item for %.0f s", up.peer, IDLE_CANCEL)
             self.upload = None
             self._ack(up.peer, MissionResult.OPERATION_CANCELLED, up.mission_type)
-        elif now - up.last_request > REREQUEST_INTERVAL:
+        elif now - up.last_request > up.rerequest_after():
+            up.repeated = True
             self._request(up, now)
 
     # --- upload ------------------------------------------------------------------------
@@ -269,6 +295,7 @@ class MissionProtocol:
             self.upload = None
             self._ack(peer, result, mtype)
             return
+        up.took(now)
         up.items.append(item)
         if up.expected < up.count:
             self._request(up, now)

@@ -19,11 +19,14 @@ from gcs.link import LinkError, VehicleLink  # noqa: E402
 from gcs.mission_protocol import MissionClient, compare_items  # noqa: E402
 
 
-def _ardupilot_like(url: str, stop: threading.Event, got: list) -> None:
+def _ardupilot_like(url: str, stop: threading.Event, got: list, *,
+                    in_order_from: int | None = None) -> None:
+    """in_order_from=k: answer download requests only in order (as MAVSDK's vehicle does,
+    going back on a request for an earlier item), and lose the first answer for item k."""
     v = mavutil.mavlink_connection(url, source_system=1, source_component=1,
                                    dialect="ardupilotmega")
     mission, expected, count = [], 0, 0
-    last_hb = 0.0
+    last_hb, next_out, dropped = 0.0, 0, False
     while not stop.is_set():
         if time.monotonic() - last_hb > 0.2:
             v.mav.heartbeat_send(2, 3, 1 | 128, 0, 3)
@@ -45,7 +48,15 @@ def _ardupilot_like(url: str, stop: threading.Event, got: list) -> None:
                 got.append(list(mission))
         elif t == "MISSION_REQUEST_LIST":
             v.mav.mission_count_send(255, 190, len(mission))
+            next_out = 0
         elif t == "MISSION_REQUEST_INT":
+            if in_order_from is not None:
+                if m.seq > next_out:
+                    continue  # "ahead": ignored
+                next_out = m.seq + 1
+                if m.seq == in_order_from and not dropped:
+                    dropped = True  # as if the radio lost the answer
+                    continue
             it = mission[m.seq]
             x, y, z = it.x / 1e7, it.y / 1e7, it.z
             if m.seq == 0:  # ArduPilot's own home, not what was uploaded
@@ -89,9 +100,35 @@ def test_mission_request_and_float_items_are_handled(transport):
         link.close()
 
 
-def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int]) -> None:
+def test_a_download_window_falls_back_for_a_vehicle_that_answers_in_order():
+    """An ArduPilot-dialect vehicle gets several download requests at once; one that answers
+    only in order and loses an answer (so it goes back and ignores the rest) still gets its
+    mission verified, then one request at a time."""
+    items = map2_missions()[1].missions[0].items
+    stop, got = threading.Event(), []
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+    peer = threading.Thread(target=_ardupilot_like,
+                            args=(f"udpout:127.0.0.1:{link.local_port}", stop, got),
+                            kwargs={"in_order_from": 3})
+    peer.start()
+    try:
+        link.wait_heartbeat(5)
+        assert link.dialect.download_window > 1 and not link.in_order_only
+        back = MissionClient(link).upload_verified(items)
+        assert compare_items(items, back) == []
+        assert len(got) == 1  # uploaded once: only the download started over
+        assert link.in_order_only
+    finally:
+        stop.set()
+        peer.join()
+        link.close()
+
+
+def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int], *,
+                      wait_for: dict[int, float] | None = None) -> None:
     """A vehicle that loses the first copy of the items in `lose` and re-requests only
-    after 2 s of waiting, the slow end of what vehicles do."""
+    after 2 s of waiting (or wait_for[seq] s), the slow end of what vehicles do."""
+    wait_for = wait_for or {}
     v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                    source_component=1, dialect="ardupilotmega")
     mission, expected, count, asked_at, last_hb = [], 0, 0, 0.0, 0.0
@@ -101,7 +138,7 @@ def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int
         if now - last_hb > 0.2:
             v.mav.heartbeat_send(2, 3, 1 | 128, 0, 3)
             last_hb = now
-        if count and expected < count and now - asked_at > 2.0:
+        if count and expected < count and now - asked_at > wait_for.get(expected, 2.0):
             v.mav.mission_request_int_send(255, 190, expected)
             asked_at = now
         m = v.recv_match(blocking=True, timeout=0.05)
@@ -149,6 +186,32 @@ def test_a_vehicle_that_re_requests_every_2_s_is_waited_for():
         assert len(got) == 1 and len(got[0]) == len(items)  # one transfer: never restarted
         # the two lost items were sent again once each, on the vehicle's re-request only
         assert client.stats.resends == 2
+    finally:
+        stop.set()
+        peer.join()
+        link.close()
+
+
+def test_a_last_item_lost_and_re_requested_late_is_uploaded_again():
+    """The final ACK is given up for after three of the vehicle's usual re-request periods;
+    when it was our last item that got lost (and the vehicle is slower to ask for it than
+    usual), the verifying download finds the vehicle without the new mission and the upload
+    is done again, never reported as a mismatch."""
+    items = map2_missions()[1].missions[0].items
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+    stop, got = threading.Event(), []
+    last = len(items) - 1
+    peer = threading.Thread(target=_slow_rerequester, args=(link.local_port, stop, got,
+                                                           {2, 5, 9, last}),
+                            kwargs={"wait_for": {2: 0.1, 5: 0.1, 9: 0.1, last: 1.5}})
+    peer.start()
+    try:
+        link.wait_heartbeat(5)
+        client = MissionClient(link)
+        back = client.upload_verified(items)
+        assert compare_items(items, back) == []
+        assert len(got) == 1 and len(got[0]) == len(items)
+        assert client.stats.sent > 2 * len(items)  # it really was uploaded twice
     finally:
         stop.set()
         peer.join()

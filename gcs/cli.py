@@ -14,6 +14,7 @@ import sys
 import threading
 from dataclasses import dataclass, field
 from enum import IntEnum
+from pathlib import Path
 from typing import TextIO
 
 
@@ -88,12 +89,35 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as e:
-            if e.name != modname:
-                raise
-            continue  # command not built yet
+            if e.name is None or _is_ours(e.name):
+                raise  # a bug of ours (a misspelt module): never silently drop a command
+            mod = _MissingDependency(name, e.name)
         mod.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
         modules[name] = mod
     return parser, modules
+
+
+def _is_ours(module: str) -> bool:
+    """Whether `module` would live in this project's tree (gcs/, planner/, ...)."""
+    top = module.partition(".")[0]
+    root = Path(__file__).resolve().parents[1]
+    return (root / top).is_dir() or (root / f"{top}.py").is_file()
+
+
+class _MissingDependency:
+    """A command whose third-party dependency is not installed: it still shows in --help,
+    and running it is a one-line error naming the module (the other commands work)."""
+
+    def __init__(self, command: str, module: str):
+        self.command, self.module = command, module
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None:
+        pass  # its options are unknown: main() lets any through to the error
+
+    def run(self, args: argparse.Namespace, env: Env) -> ExitStatus:
+        env.error(f"gcs {self.command} needs the Python module {self.module!r}, which is not"
+                  " installed here (python -m pip install -e . installs it)")
+        return ExitStatus.ERROR
 
 
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
@@ -101,7 +125,9 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
     parser, modules = build_parser()
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
-            args = parser.parse_args(argv)
+            args, rest = parser.parse_known_args(argv)
+            if rest and not isinstance(modules.get(args.command), _MissingDependency):
+                parser.error(f"unrecognized arguments: {' '.join(rest)}")  # as parse_args
     except UsageError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT

@@ -20,6 +20,7 @@ from planner.compare_figures import convergence_curves, write_figures
 from planner.compare_tables import group_runs, reference_length, write_report
 
 from .cli import Env, ExitStatus
+from .progress import StatusLine
 
 log = logging.getLogger(__name__)
 
@@ -52,29 +53,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 class _Progress:
-    """One status line on stderr: rewritten in place on a terminal, every 5 s otherwise."""
+    """The sweep's progress as one status line on stderr (gcs.progress), every 5 s off a
+    terminal."""
 
     def __init__(self, stream):
-        self.stream = stream
-        self.tty = hasattr(stream, "isatty") and stream.isatty()
-        self.last = -1e9
+        self.line = StatusLine(stream, every=5.0)
         self.start = None  # runs already done when this invocation began (resumed)
 
     def __call__(self, done: int, total: int, elapsed: float) -> None:
         if self.start is None:
             self.start = done
-        now = time.monotonic()
         final = done == total
-        if not (self.tty or final or now - self.last >= 5.0):
+        if not (final or self.line.due()):
             return
-        self.last = now
         msg = f"compare: {done}/{total} runs ({100 * done / max(total, 1):.0f}%)"
         fresh = done - self.start
         if fresh > 0 and not final:
             left = elapsed / fresh * (total - done)
             msg += f", {elapsed:.0f} s elapsed, ~{left:.0f} s left"
-        end = "\n" if final or not self.tty else ""
-        print(("\r" if self.tty else "") + msg, end=end, file=self.stream, flush=True)
+        self.line.show(msg, final=final)
 
 
 def run(args: argparse.Namespace, env: Env) -> ExitStatus:

@@ -76,3 +76,50 @@ def test_forced_unsafe_flight_is_reported_with_violations_recorded(tmp_path):
     assert [r[1] for r in rows[-2:]] == ["CRASH", "CRASH"]
     paths = {ch.entity_path for ch in RrdReader(str(rrd)).stream()}
     assert "/flight/violations/separation" in paths
+
+
+def test_every_command_is_registered_and_a_misspelt_module_is_not_dropped(monkeypatch):
+    from gcs import cli
+
+    _, modules = cli.build_parser()
+    assert set(modules) == set(cli.COMMANDS)
+    monkeypatch.setitem(cli.COMMANDS, "typo", ("gcs.cmd_no_such_module", "a typo"))
+    with pytest.raises(ModuleNotFoundError, match="gcs.cmd_no_such_module"):
+        cli.build_parser()
+
+
+def test_a_missing_third_party_module_fails_only_its_command(monkeypatch, tmp_path):
+    from gcs import cli
+
+    (tmp_path / "cmd_needs_extra.py").write_text("import no_such_third_party_module\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setitem(cli.COMMANDS, "extra", ("cmd_needs_extra", "needs an extra"))
+    code, out, err = _run(["extra", "--any", "thing"])
+    assert code == 1 and out == ""
+    assert err == ("gcs: error: gcs extra needs the Python module 'no_such_third_party_module',"
+                   " which is not installed here (python -m pip install -e . installs it)\n")
+    code, out, err = _run(["export", "--help"])  # the others still work
+    assert code == 0 and "usage: gcs export" in out
+
+
+def test_status_line_rewrites_on_a_terminal_and_throttles_elsewhere(monkeypatch):
+    from gcs import progress
+
+    clock = [100.0]
+    monkeypatch.setattr(progress.time, "monotonic", lambda: clock[0])
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    log, tty = io.StringIO(), Tty()
+    lines = [progress.StatusLine(s, every=5.0, tty_every=0.2) for s in (log, tty)]
+    for t, text in [(100.0, "a"), (100.1, "b"), (103.0, "c"), (105.5, "d")]:
+        clock[0] = t
+        for line in lines:
+            line.show(text)
+    for line in lines:
+        line.show("end", final=True)
+        progress.StatusLine(None, every=1.0).show("nothing", final=True)  # no stream: silent
+    assert log.getvalue() == "a\nd\nend\n"
+    assert tty.getvalue() == "\ra\rc\rd\rend\n"

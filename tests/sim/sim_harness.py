@@ -19,7 +19,9 @@ from pathlib import Path
 import pytest
 
 os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil
+from pymavlink import mavutil  # noqa: E402
+
+import missions  # noqa: E402
 
 mavlink = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
@@ -233,3 +235,63 @@ def download(conn, sysid=1, timeout=5.0, mission_type=0, retry=0.3):
             raise AssertionError(f"no item {seq}")
     conn.mav.mission_ack_send(sysid, 1, 0, mission_type)
     return out
+
+
+# --- missions shared by the sim tests ----------------------------------------------------
+MAP1 = missions.load_map("map1")
+HOME = missions.to_geodetic(MAP1.geo, MAP1.vehicles[0].start)
+WP = mavlink.MAV_CMD_NAV_WAYPOINT
+
+
+def sample_items(n=6):
+    items = [item(0, WP, *HOME[:2], HOME[2], frame=0), item(1, 22, alt=5),
+             item(2, 178, p2=4.0)]
+    for k in range(3, n):
+        lat, lon, alt = missions.to_geodetic(MAP1.geo, (2 + 0.1 * k, 10, 2.5))
+        items.append(item(k, WP, lat, lon, alt, frame=mavlink.MAV_FRAME_GLOBAL_INT))
+    return items
+
+
+ARENA = """
+name = "arena"
+[bounds]
+min = [0, 0, 0]
+max = [20, 20, 6]
+[vehicles]
+radius = 0.1
+starts = [[1, 5, 2], [9, 5, 2], [1, 15, 2]]
+goals = [[9, 5, 2], [1, 5, 2], [19, 15, 2]]
+[[obstacles]]
+type = "box"
+min = [10, 12, 0]
+max = [10.01, 18, 6]
+"""
+
+
+def mission_for(world, vid, points, *, speed=5.0, takeoff_alt=0.0, extra=()):
+    """seq 0 home, 1 takeoff, 2 change speed, 3.. waypoints (GLOBAL_INT, AMSL), then extra."""
+    home = missions.to_geodetic(world.geo, world.vehicles[vid - 1].start)
+    items = [item(0, 16, *home[:2], home[2], frame=0), item(1, 22, alt=takeoff_alt),
+             item(2, 178, p2=speed)]
+    for p in points:
+        lat, lon, alt = missions.to_geodetic(world.geo, p)
+        items.append(item(len(items), 16, lat, lon, alt, frame=mavlink.MAV_FRAME_GLOBAL_INT))
+    for e in extra:
+        e = dict(e)
+        e["seq"] = len(items)
+        items.append(e)
+    return items
+
+
+def fly(conn, items, sysid=1, start=True):
+    hello(conn, sysid)
+    assert upload(conn, items, sysid=sysid) == mavlink.MAV_MISSION_ACCEPTED
+    assert command(conn, 400, 1, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
+    assert command(conn, 176, 1, 3, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
+    if start:
+        assert command(conn, 300, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
+
+
+def events(recs, vid, prefix=""):
+    return [r for r in recs if r["id"] == vid and r.get("event", "").startswith(prefix)
+            and "event" in r]

@@ -5,8 +5,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_harness import command, hello, item, mavlink, reached_until_complete, upload, wait_msg
-from test_sim_flight import fly, mission_for
+from sim_harness import (
+    command,
+    fly,
+    hello,
+    item,
+    mavlink,
+    mission_for,
+    reached_until_complete,
+    upload,
+    wait_msg,
+)
 
 import missions
 from sim import protocol

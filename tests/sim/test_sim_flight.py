@@ -10,25 +10,22 @@ import time
 
 import numpy as np
 import pytest
-from sim_harness import command, hello, item, mavlink, reached_until_complete, upload, wait_msg
+from sim_harness import (
+    ARENA,
+    command,
+    events,
+    fly,
+    hello,
+    item,
+    mavlink,
+    mission_for,
+    reached_until_complete,
+    wait_msg,
+)
 
 import missions
 
 SPEEDUP = "40"
-ARENA = """
-name = "arena"
-[bounds]
-min = [0, 0, 0]
-max = [20, 20, 6]
-[vehicles]
-radius = 0.1
-starts = [[1, 5, 2], [9, 5, 2], [1, 15, 2]]
-goals = [[9, 5, 2], [1, 5, 2], [19, 15, 2]]
-[[obstacles]]
-type = "box"
-min = [10, 12, 0]
-max = [10.01, 18, 6]
-"""
 
 
 @pytest.fixture
@@ -38,38 +35,9 @@ def arena(tmp_path):
     return p
 
 
-def mission_for(world, vid, points, *, speed=5.0, takeoff_alt=0.0, extra=()):
-    """seq 0 home, 1 takeoff, 2 change speed, 3.. waypoints (GLOBAL_INT, AMSL), then extra."""
-    home = missions.to_geodetic(world.geo, world.vehicles[vid - 1].start)
-    items = [item(0, 16, *home[:2], home[2], frame=0), item(1, 22, alt=takeoff_alt),
-             item(2, 178, p2=speed)]
-    for p in points:
-        lat, lon, alt = missions.to_geodetic(world.geo, p)
-        items.append(item(len(items), 16, lat, lon, alt, frame=mavlink.MAV_FRAME_GLOBAL_INT))
-    for e in extra:
-        e = dict(e)
-        e["seq"] = len(items)
-        items.append(e)
-    return items
-
-
-def fly(conn, items, sysid=1, start=True):
-    hello(conn, sysid)
-    assert upload(conn, items, sysid=sysid) == mavlink.MAV_MISSION_ACCEPTED
-    assert command(conn, 400, 1, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
-    assert command(conn, 176, 1, 3, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
-    if start:
-        assert command(conn, 300, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
-
-
 def read_log(sim):
     sim.stop()
     return [json.loads(line) for line in sim.log_path.read_text().splitlines()]
-
-
-def events(recs, vid, prefix=""):
-    return [r for r in recs if r["id"] == vid and r.get("event", "").startswith(prefix)
-            and "event" in r]
 
 
 def dist_to_polyline(p, pts):

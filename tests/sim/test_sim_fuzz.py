@@ -15,8 +15,7 @@ import time
 import numpy as np
 import pytest
 from hostile_frames import ACKED_IDS, hostile_frames, msg_id
-from sim_harness import command, hello, mavlink, wait_msg
-from test_sim_flight import ARENA, events, fly, mission_for
+from sim_harness import ARENA, command, events, fly, hello, mavlink, mission_for, wait_msg
 
 import missions
 

@@ -10,8 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from sim_harness import REPO, command, download, hello, mavlink, upload, wait_msg
-from test_sim_mission_protocol import sample_items
+from sim_harness import REPO, command, download, hello, mavlink, sample_items, upload, wait_msg
 
 from sim.faults import FaultConfig, FaultyChannel
 

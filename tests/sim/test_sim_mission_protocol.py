@@ -2,22 +2,9 @@
 
 from __future__ import annotations
 
-from sim_harness import download, hello, item, mavlink, upload, wait_msg
+from sim_harness import HOME, MAP1, WP, download, hello, item, mavlink, sample_items, upload, wait_msg
 
 import missions
-
-MAP1 = missions.load_map("map1")
-HOME = missions.to_geodetic(MAP1.geo, MAP1.vehicles[0].start)
-WP, WP_RELATIVE = mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-
-
-def sample_items(n=6):
-    items = [item(0, WP, *HOME[:2], HOME[2], frame=0), item(1, 22, alt=5),
-             item(2, 178, p2=4.0)]
-    for k in range(3, n):
-        lat, lon, alt = missions.to_geodetic(MAP1.geo, (2 + 0.1 * k, 10, 2.5))
-        items.append(item(k, WP, lat, lon, alt, frame=mavlink.MAV_FRAME_GLOBAL_INT))
-    return items
 
 
 def test_upload_download_roundtrip_and_home_replacement(sim_factory):

@@ -3,10 +3,8 @@ item, and MAVSDK's PX4-oriented Mission plugin (a peer we did not write) flying 
 
 from __future__ import annotations
 
-import socket
 import time
 
-import pytest
 from sim_harness import command, download, hello, item, mavlink, upload, wait_msg
 
 import missions
@@ -63,28 +61,6 @@ def test_px4_heartbeat_modes_and_mission_numbering(sim_factory):
     assert cur.total == 3 and cur.mission_state == mavlink.MISSION_STATE_COMPLETE
     hb = wait_msg(conn, "HEARTBEAT", 3)
     assert hb.system_status == mavlink.MAV_STATE_ACTIVE  # still in the air, holding
-
-
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-@pytest.fixture
-def mavsdk_ground():
-    """MAVSDK's ground side listening on a free UDP port: (Mavsdk, port)."""
-    mavsdk = pytest.importorskip("mavsdk")
-    port = _free_udp_port()
-    m = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
-        mavsdk.ComponentType.GROUND_STATION))
-    assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == mavsdk.ConnectionResult.SUCCESS
-    try:
-        yield m, port
-    finally:
-        m.destroy()
 
 
 def test_mavsdk_mission_plugin_flies_px4_personality(sim_factory, mavsdk_ground):

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from qgc_plan import plan_items
 from sim_harness import command, download, hello, mavlink, reached_until_complete, upload
-from test_sim_px4 import mavsdk_ground  # noqa: F401 - fixture
 
 import missions
 from sim.executor import LOGGED, NAV

@@ -13,6 +13,7 @@ from missions import MapError, load_map
 from missions.mavlink import read_signing_key
 
 from .faults import FaultConfig
+from .mission import IDLE_CANCEL
 
 if TYPE_CHECKING:
     from .server import ServeConfig
@@ -84,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
                    help="which autopilot the vehicles behave as (HEARTBEAT, modes, missions)")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
+    s.add_argument("--idle-cancel", type=float, default=IDLE_CANCEL, metavar="S",
+                   help="cancel a mission upload that gets no item for this long [s wall]"
+                        " (ArduPilot's 8 s)")
     s.add_argument("--quiet", action="store_true", help="no per-vehicle lines, warnings only")
     c = sub.add_parser("check", help="conformance check of one vehicle with plain pymavlink",
                        formatter_class=defaults)
@@ -144,6 +148,8 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
                  for i in range(n)]
     if not args.speedup > 0:
         raise UsageError(f"--speedup must be > 0, got {args.speedup:g}")
+    if not args.idle_cancel > 0:
+        raise UsageError(f"--idle-cancel must be > 0 s, got {args.idle_cancel:g}")
     if not 0 < args.rate <= 50:
         raise UsageError(f"--rate must be in (0, 50] Hz, got {args.rate:g}")
     try:
@@ -156,7 +162,7 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
     return ServeConfig(world=world, vehicles=n, out_addrs=[(args.host, p) for p in ports[:n]],
                        host=args.host, speedup=args.speedup, rate=args.rate, log_path=args.log,
                        seed=args.seed, faults=faults, signing_key=key, signing_state=state,
-                       autopilot=args.autopilot)
+                       autopilot=args.autopilot, idle_cancel=args.idle_cancel)
 
 
 def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:

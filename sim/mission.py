@@ -33,7 +33,8 @@ REREQUEST_INTERVAL = 0.25  # [s wall] re-send MISSION_REQUEST_INT after this lon
 # awaited item (the spec's per-item timeout, 250 ms)
 STALE_ANSWER_GAP = 0.2  # [s wall] a stale item is answered with a request only this long
 # after the last request: duplicates (which come at once) never are, so they cannot multiply
-IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot)
+IDLE_CANCEL = 8.0  # [s wall] an upload with no item for this long is cancelled (ArduPilot's
+# default; `sim serve --idle-cancel`)
 
 # navigation items with a position (checked against home); RTL and NAV_DELAY have none
 NAV_COMMANDS = {Cmd.NAV_WAYPOINT, Cmd.NAV_LOITER_UNLIM, Cmd.NAV_LOITER_TIME, Cmd.NAV_LAND,
@@ -138,8 +139,10 @@ class MissionProtocol:
     def __init__(self, *, send: Callable[..., None],
                  home_item: Callable[[], MissionItem] | None,
                  on_replaced: Callable[[int], None], capacity: int = CAPACITY,
-                 check_position: Callable[[MissionItem], MissionResult] | None = None):
+                 check_position: Callable[[MissionItem], MissionResult] | None = None,
+                 idle_cancel: float = IDLE_CANCEL):
         self.send, self.home_item, self.on_replaced = send, home_item, on_replaced
+        self.idle_cancel = idle_cancel  # [s wall] see IDLE_CANCEL
         self.first = 1 if home_item is not None else 0  # no home item: PX4's numbering
         self.check_position = check_position
         self.capacity = capacity
@@ -183,12 +186,12 @@ class MissionProtocol:
             self.on_replaced(mtype)
 
     def tick(self, now: float) -> None:
-        """Re-request the awaited item; cancel an upload idle for IDLE_CANCEL seconds."""
+        """Re-request the awaited item; cancel an upload idle for `idle_cancel` seconds."""
         up = self.upload
         if up is None:
             return
-        if now - up.last_rx > IDLE_CANCEL:
-            log.info("upload from %s cancelled: no item for %.0f s", up.peer, IDLE_CANCEL)
+        if now - up.last_rx > self.idle_cancel:
+            log.info("upload from %s cancelled: no item for %g s", up.peer, self.idle_cancel)
             self.upload = None
             self._ack(up.peer, MissionResult.OPERATION_CANCELLED, up.mission_type)
         elif now - up.last_request > REREQUEST_INTERVAL:

@@ -20,6 +20,7 @@ from .collision import ObstacleSet, vehicle_contacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
+from .mission import IDLE_CANCEL
 from .personality import personality
 from .signing_state import STORE_INTERVAL, SigningState
 from .vehicle import Vehicle
@@ -52,6 +53,7 @@ class ServeConfig:
     signing_state: str | None = None  # file of stored signing timestamps (sim.signing_state)
     dt: float = PHYSICS_DT
     autopilot: str = "ardupilot"  # the vehicles' personality (sim.personality)
+    idle_cancel: float = IDLE_CANCEL  # [s wall] an upload idle this long is cancelled
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -89,6 +91,7 @@ class Server:
                         speedup=config.speedup)
             v.telemetry.link = link.stats
             v.dt = self.dt
+            v.protocol.idle_cancel = config.idle_cancel
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)
         self._log_due = 0.0

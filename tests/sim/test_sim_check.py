@@ -3,12 +3,14 @@ fails, saying why, when nobody answers."""
 
 from __future__ import annotations
 
+import io
 import json
 import socket
-import subprocess
-import sys
+from types import SimpleNamespace
 
-from sim_harness import REPO, start_sim
+from sim_harness import start_sim
+
+from sim.cli import main
 
 
 def free_udp_port() -> int:
@@ -19,9 +21,12 @@ def free_udp_port() -> int:
     return port
 
 
-def run_check(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "sim", "check", *args], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
+def run_check(*args):
+    """`sim check ARGS` in this process (tests/sim/test_sim_hostile.py runs the real command
+    line's exit statuses)."""
+    out, err = io.StringIO(), io.StringIO()
+    code = main(["check", *args], out=out, err=err)
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 class _PortOnly:

@@ -20,7 +20,16 @@ def run_cli(*args, timeout=20):
                           text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("args, needle", [
+def run_in_process(capsys, *args) -> tuple[int, str]:
+    """`sim ARGS` through sim.cli.main in this process: (exit status, stderr)."""
+    from sim.cli import main
+
+    capsys.readouterr()
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
+BAD_COMMAND_LINES = [
     (["serve", "--map", "nosuchmap"], "unknown map name"),
     (["serve", "--map", "map1", "--out-ports", "15000,abc"], "not a port number"),
     (["serve", "--map", "map1", "--out-ports", "15000,15010"], "2 port(s) given for 5"),
@@ -28,14 +37,28 @@ def run_cli(*args, timeout=20):
     (["serve", "--map", "map1", "--loss", "1.5"], "--loss must be a probability"),
     (["serve", "--map", "map1", "--signing-key", "/nonexistent/key"], "cannot read"),
     (["serve", "--map", "map1", "--speedup", "0"], "--speedup must be > 0"),
+    (["serve", "--map", "map1", "--idle-cancel", "0"], "--idle-cancel must be > 0"),
     (["serve", "--map", "map1", "--log", "/nonexistent/dir/log.jsonl"], "cannot open --log"),
     (["serve", "--map", "map1", "--host", "no.such.host.invalid"], "cannot open sockets"),
     (["serve", "--map", "map1", "--rate", "500"], "--rate must be"),
     (["check", "--connect", "bogus:thing"], "--connect"),
     (["serve", "--map", "map1", "--autopilot", "bogus"], "invalid choice: 'bogus'"),
     (["serve", "--map", "map1", "--speedup", "fast"], "invalid float value"),
-])
-def test_bad_command_line_is_one_line_exit_2(args, needle):
+]
+
+
+@pytest.mark.parametrize("args, needle", BAD_COMMAND_LINES)
+def test_bad_command_line_is_one_line_exit_2(capsys, args, needle):
+    code, err = run_in_process(capsys, *args)
+    assert code == 2
+    assert needle in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("args, needle", [BAD_COMMAND_LINES[0], BAD_COMMAND_LINES[-1]],
+                         ids=["checked-by-sim", "checked-by-argparse"])
+def test_bad_command_line_exits_2_from_the_process(args, needle):
+    """The same through the real `python -m sim` process: its exit status, no traceback."""
     r = run_cli(*args)
     assert r.returncode == 2
     assert needle in r.stderr
@@ -127,7 +150,7 @@ def test_clean_shutdown_flushes_log(sim_factory, sig):
     assert "flight log closed" in sim.stderr_path.read_text()
 
 
-def test_signing_key_file_is_read_by_the_core(tmp_path):
+def test_signing_key_file_is_read_by_the_core(tmp_path, capsys):
     """`sim serve` reads keys with the shared core's reader (one reader for both ends;
     tests/missions/test_mavlink.py covers its formats); a bad file is a one-line error."""
     import hashlib
@@ -139,6 +162,7 @@ def test_signing_key_file_is_read_by_the_core(tmp_path):
     assert read_key(str(tmp_path / "phrase")) == read_signing_key(tmp_path / "phrase") == \
         hashlib.sha256(b"correct horse battery staple").digest()
     (tmp_path / "empty").write_text("  \n")
-    r = run_cli("serve", "--map", "map1", "--signing-key", str(tmp_path / "empty"))
-    assert r.returncode == 2 and "empty signing key file" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    code, err = run_in_process(capsys, "serve", "--map", "map1", "--signing-key",
+                               str(tmp_path / "empty"))
+    assert code == 2 and "empty signing key file" in err
+    assert len(err.strip().splitlines()) == 1

@@ -85,13 +85,37 @@ def test_sequence_errors_rerequests_and_second_uploader(sim_factory):
     assert len(download(conn)) == 5
 
 
-def test_idle_upload_cancelled_after_8_s_and_clear(sim_factory):
-    conn = sim_factory(vehicles=1).conns[0]
+def test_idle_upload_cancelled_after_8_s_by_default():
+    """ArduPilot's 8 s, on the vehicle's own protocol state with the clock it is given."""
+    from sim.mission import IDLE_CANCEL, MissionProtocol
+
+    assert IDLE_CANCEL == 8.0
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    count = gcs.mission_count_encode(1, 1, 9, 0)
+    count.pack(gcs)  # gives it a header: sent by system 255
+    sent = []
+    vehicle = MissionProtocol(send=lambda name, **f: sent.append((name, f)), home_item=None,
+                              on_replaced=lambda t: None)
+    vehicle.handle(count, now=100.0)
+    for now in (100.3, 104.0, 107.9):
+        vehicle.tick(now)
+    cancelled = mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert [f["seq"] for name, f in sent if name == "mission_request_int"] == [0, 0, 0, 0]
+    assert not any(name == "mission_ack" for name, _ in sent)
+    vehicle.tick(108.1)
+    assert sent[-1] == ("mission_ack", {"target_system": 255, "target_component": 190,
+                                        "type": cancelled, "mission_type": 0})
+    assert vehicle.upload is None
+
+
+def test_idle_upload_cancelled_and_clear(sim_factory):
+    """The same over UDP with the idle limit shortened (`--idle-cancel`)."""
+    conn = sim_factory("--idle-cancel", "1", vehicles=1).conns[0]
     hello(conn)
     assert upload(conn, sample_items(4)) == mavlink.MAV_MISSION_ACCEPTED
     conn.mav.mission_count_send(1, 1, 9, 0)
     conn.mav.mission_item_int_send(1, 1, **sample_items(4)[0])
-    ack = wait_msg(conn, "MISSION_ACK", 11)
+    ack = wait_msg(conn, "MISSION_ACK", 5)
     assert ack.type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert len(download(conn)) == 4  # the abandoned upload changed nothing
     conn.mav.mission_clear_all_send(1, 1, 0)

@@ -6,6 +6,11 @@ public encoder/decoder (`MAVLink`) on it. It learns the vehicle's system id and 
 its first HEARTBEAT, addresses everything it sends to that vehicle, and signs what it sends when
 given a signing key. Messages come back as pymavlink message objects; callers read their fields
 by name (`m.get_type()`, `m.seq`) and never need pymavlink themselves.
+
+A link may also be handed a socket already open: a bound `udpin:` socket (held from the
+moment its port was chosen, so no other program can take the port in between), or one end
+of `memory_pair()`, an in-memory datagram channel (`MEMORY`) for running the protocol against
+a vehicle in the same process without ports.
 """
 
 from __future__ import annotations
@@ -31,6 +36,17 @@ AUTOPILOT_COMPID = 1
 RECEIVE_BUFFER = 4 << 20  # [bytes] asked of the OS for each socket
 MAX_DATAGRAM = 65535
 SCHEMES = ("udpin", "udpout", "udp", "tcp")
+MEMORY = "memory:"  # the address of a link over one end of memory_pair()
+
+
+def memory_pair() -> tuple[socket.socket, socket.socket]:
+    """Two connected in-memory datagram sockets (AF_UNIX): one for a `VehicleLink(MEMORY,
+    sock=...)`, the other for the vehicle. Room for bursts as on a UDP socket."""
+    pair = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    for s in pair:
+        for opt in (socket.SO_SNDBUF, socket.SO_RCVBUF):
+            s.setsockopt(socket.SOL_SOCKET, opt, RECEIVE_BUFFER)
+    return pair
 
 
 class LinkError(Exception):
@@ -68,15 +84,27 @@ class VehicleLink:
     ValueError for a malformed address, LinkError for one that cannot be opened."""
 
     def __init__(self, url: str, *, sysid: int | None = None,
-                 signing_key: bytes | None = None, name: str | None = None):
+                 signing_key: bytes | None = None, name: str | None = None,
+                 sock: socket.socket | None = None):
+        """`sock`: a socket to use instead of opening one, a bound UDP socket for `udpin:`
+        (its port is the one in `url`) or a memory_pair() end for `MEMORY`."""
         self.url = url
         self.expected_sysid = sysid
         self.sysid = sysid or 0
         self.compid = AUTOPILOT_COMPID
         self.name = name or (f"vehicle {sysid}" if sysid else url)
-        self.scheme, host, port = parse_url(url)  # ValueError: the address is malformed
         self.peer: tuple[str, int] | None = None
-        self.sock = self._open(host, port)
+        if url == MEMORY:
+            if sock is None:
+                raise ValueError(f"{url!r}: an in-memory link needs its memory_pair() socket")
+            self.scheme = "memory"
+        else:
+            self.scheme, host, port = parse_url(url)  # ValueError: the address is malformed
+        if sock is not None:
+            sock.setblocking(False)
+            self.sock = sock
+        else:
+            self.sock = self._open(host, port)
         self.mav = mavlink.MAVLink(_Out(self), srcSystem=GCS_SYSID, srcComponent=GCS_COMPID)
         self.mav.robust_parsing = True
         self.signed = signing_key is not None
@@ -121,6 +149,8 @@ class VehicleLink:
     @property
     def local_port(self) -> int | None:
         """The local port (for `udpin:HOST:0`, the ephemeral port the OS chose)."""
+        if self.scheme == "memory":
+            return None
         try:
             return int(self.sock.getsockname()[1])
         except OSError:
@@ -140,6 +170,8 @@ class VehicleLink:
                     if not data:  # the vehicle closed the connection
                         self.closed_by_peer = True
                         break
+                elif self.scheme == "memory":
+                    data, addr = self.sock.recv(MAX_DATAGRAM), None
                 else:
                     data, addr = self.sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -240,6 +272,8 @@ class VehicleLink:
         try:
             if self.scheme == "tcp":
                 self.sock.sendall(buf)
+            elif self.scheme == "memory":
+                self.sock.send(buf)
             elif self.peer is not None:
                 self.sock.sendto(buf, self.peer)
             else:

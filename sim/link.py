@@ -4,6 +4,8 @@ A link owns one UDP socket bound on the host (ephemeral port). It sends to a fix
 address (the ground station's `udpin:` port, like MAVProxy's 14550+10i outputs) and also to
 whoever last sent it a valid packet, so a `udpout:` client that speaks first works too.
 Each datagram is parsed on its own (a truncated frame never swallows the next datagram).
+A link can also be given a connected datagram socket instead (one end of an in-memory pair,
+for a ground station in the same process): it then sends everything there.
 """
 
 from __future__ import annotations
@@ -88,15 +90,19 @@ class Link:
     def __init__(self, *, sysid: int, host: str, out_addr: tuple[str, int],
                  tx: FaultyChannel, rx: FaultyChannel, signing_key: bytes | None = None,
                  signing_timestamp_min: int = 0,
-                 streams: dict[tuple[int, int, int], int] | None = None):
+                 streams: dict[tuple[int, int, int], int] | None = None,
+                 sock: socket.socket | None = None):
         self.sysid = sysid
         self.out_addr = out_addr
         self.peer: tuple[str, int] | None = None
         self.tx, self.rx = tx, rx
         self.stats = LinkStats()
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind((host, 0))
+        self.connected = sock is not None  # a connected socket: no addresses
+        if sock is None:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            sock.bind((host, 0))
+        self.sock = sock
         self.sock.setblocking(False)
         self.mav = _SigningMAVLink(_Writer(self), srcSystem=sysid, srcComponent=1)
         self.mav.stats = self.stats
@@ -204,6 +210,14 @@ class Link:
             self._sendto(d)
 
     def _sendto(self, buf: bytes) -> None:
+        if self.connected:
+            try:
+                self.sock.send(buf)
+                self.stats.datagrams_out += 1
+            except OSError as e:  # a full in-memory channel drops, as a full UDP buffer
+                self.stats.send_errors += 1
+                log.debug("sysid %d send failed: %s", self.sysid, e)
+            return
         targets = [self.out_addr]
         if self.peer is not None and self.peer != self.out_addr:
             targets.append(self.peer)

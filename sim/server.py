@@ -54,6 +54,8 @@ class ServeConfig:
     dt: float = PHYSICS_DT
     autopilot: str = "ardupilot"  # the vehicles' personality (sim.personality)
     idle_cancel: float = IDLE_CANCEL  # [s wall] an upload idle this long is cancelled
+    sockets: tuple | None = None  # one connected datagram socket per vehicle (an in-memory
+    # ground station in this process) instead of UDP sockets bound on `host`
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -84,7 +86,8 @@ class Server:
                         tx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i])),
                         rx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i + 1])),
                         signing_key=config.signing_key, signing_timestamp_min=stored,
-                        streams=self.signing.streams.get(i + 1) if self.signing else None)
+                        streams=self.signing.streams.get(i + 1) if self.signing else None,
+                        sock=config.sockets[i] if config.sockets else None)
             self.links.append(link)
             v = Vehicle(vid=i + 1, world=world, send=link.send, event=self._on_event,
                         rate=config.rate, personality=personality(config.autopilot),

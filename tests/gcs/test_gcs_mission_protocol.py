@@ -1,17 +1,20 @@
-"""The mission protocol client against the real simulator process over real UDP: concurrent
-verified upload (also on a lossy, duplicating, reordering link), download, clear, result
-codes turned into messages, an unreachable vehicle, and MAVLink 2 signing."""
+"""The mission protocol client: against the real simulator in this process over in-memory
+links (concurrent verified upload, also on a lossy, duplicating, reordering link; download;
+clear; result codes turned into messages; cancel), and end to end over real UDP against the
+real simulator process (an unreachable vehicle, MAVLink 2 signing, an exported QGC plan)."""
 
 import io
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from gcs_simproc import free_udp_ports, map2_missions
+from memory_sim import memory_sim
 
 from gcs.cli import Env, main
 from gcs.embedded_sim import EmbeddedSim
 from gcs.export import to_waypoints
-from gcs.link import LinkError, VehicleLink
+from gcs.link import MEMORY, LinkError, VehicleLink, memory_pair
 from gcs.mission_protocol import (
     MissionClient,
     MissionError,
@@ -21,6 +24,7 @@ from gcs.mission_protocol import (
     upload_all,
 )
 from missions.mavlink import Cmd
+from sim.faults import FaultConfig
 
 
 @pytest.fixture(scope="module")
@@ -28,58 +32,45 @@ def missions():
     return map2_missions()[1]
 
 
-def _links(n, key=None):
-    return [VehicleLink("udpin:127.0.0.1:0", sysid=i + 1, signing_key=key) for i in range(n)]
-
-
-def _close(links):
-    for lk in links:
-        lk.close()
-
-
-@pytest.mark.parametrize("faults", [[], ["--loss", "0.1", "--duplicate", "0.1",
-                                         "--reorder", "0.1", "--seed", "7"]],
+@pytest.mark.parametrize("faults", [FaultConfig(), FaultConfig(loss=0.1, duplicate=0.1,
+                                                              reorder=0.1)],
                          ids=["clean", "lossy"])
 def test_five_vehicles_upload_concurrently_and_verify(missions, faults):
-    links = _links(5)
-    try:
-        with EmbeddedSim("map2", [lk.local_port for lk in links], speedup=10, extra=faults):
-            for lk in links:
-                lk.wait_heartbeat(10)
-            clients = [MissionClient(lk) for lk in links]
-            t0 = time.monotonic()
-            out = upload_all(clients, [m.items for m in missions.missions])
-            elapsed = time.monotonic() - t0
-            assert all(o.ok for o in out), [str(o.error) for o in out if not o.ok]
-            assert elapsed < (2.0 if not faults else 20.0)
-            # read back once more, independently of upload_verified
-            for c, m in zip(clients, missions.missions):
-                assert compare_items(m.items, c.download()) == []
-            if faults:
-                assert sum(o.stats.resends for o in out) > 0
-    finally:
-        _close(links)
+    with memory_sim("map2", seed=7, faults=faults) as links:
+        for lk in links:
+            lk.wait_heartbeat(10)
+        clients = [MissionClient(lk) for lk in links]
+        t0 = time.monotonic()
+        out = upload_all(clients, [m.items for m in missions.missions])
+        elapsed = time.monotonic() - t0
+        assert all(o.ok for o in out), [str(o.error) for o in out if not o.ok]
+        # concurrently: the five transfers overlapped (one after the other, their durations
+        # would add up to the elapsed time)
+        assert sum(o.stats.duration for o in out) > 1.5 * elapsed
+        # read back once more, independently of upload_verified (one thread per vehicle)
+        with ThreadPoolExecutor(len(clients)) as pool:
+            back = list(pool.map(MissionClient.download, clients))
+        for m, got in zip(missions.missions, back, strict=True):
+            assert compare_items(m.items, got) == []
+        if faults.active:
+            assert sum(o.stats.resends for o in out) > 0
 
 
 def test_clear_then_download_gives_only_home_and_errors_name_vehicle_and_item(missions):
-    links = _links(1)
-    try:
-        with EmbeddedSim("map2", [links[0].local_port], speedup=10):
-            links[0].wait_heartbeat(10)
-            c = MissionClient(links[0])
-            c.upload_verified(missions.missions[0].items)
-            c.clear()
-            assert len(c.download()) == 1  # item 0, home, always remains
-            bad = list(missions.missions[0].items)
-            bad[5] = type(bad[5])(**{**bad[5].fields(), "command": 31999})
-            with pytest.raises(MissionError) as e:
-                c.upload(bad)
-            assert e.value.result == MissionResult.UNSUPPORTED
-            msg = str(e.value)
-            assert msg.startswith("vehicle 1: mission upload failed at item 5")
-            assert "command" in msg and "remove the item" in msg
-    finally:
-        _close(links)
+    with memory_sim("map2", 1) as links:
+        links[0].wait_heartbeat(10)
+        c = MissionClient(links[0])
+        c.upload_verified(missions.missions[0].items)
+        c.clear()
+        assert len(c.download()) == 1  # item 0, home, always remains
+        bad = list(missions.missions[0].items)
+        bad[5] = type(bad[5])(**{**bad[5].fields(), "command": 31999})
+        with pytest.raises(MissionError) as e:
+            c.upload(bad)
+        assert e.value.result == MissionResult.UNSUPPORTED
+        msg = str(e.value)
+        assert msg.startswith("vehicle 1: mission upload failed at item 5")
+        assert "command" in msg and "remove the item" in msg
 
 
 def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete():
@@ -101,8 +92,7 @@ def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete(
 
 
 def test_upload_to_a_silent_vehicle_times_out_with_advice():
-    ports = free_udp_ports(1)
-    link = VehicleLink(f"udpin:127.0.0.1:{ports[0]}", sysid=1)
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)  # nobody sends to it
     try:
         with pytest.raises(LinkError, match="no HEARTBEAT .* within 0.5 s"):
             link.wait_heartbeat(0.5)
@@ -146,14 +136,10 @@ def test_takeoff_and_speed_items_are_what_the_vehicle_stores(missions):
     m = missions.missions[0]
     assert [it.command for it in m.items[:3]] == [
         Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.DO_CHANGE_SPEED]
-    links = _links(1)
-    try:
-        with EmbeddedSim("map2", [links[0].local_port], speedup=10):
-            links[0].wait_heartbeat(10)
-            got = MissionClient(links[0], Timeouts()).upload_verified(m.items)
-            assert got[2].param2 == m.items[2].param2
-    finally:
-        _close(links)
+    with memory_sim("map2", 1) as links:
+        links[0].wait_heartbeat(10)
+        got = MissionClient(links[0], Timeouts()).upload_verified(m.items)
+        assert got[2].param2 == m.items[2].param2
 
 
 def test_exported_qgc_plan_uploads_and_verifies(tmp_path, missions):
@@ -180,8 +166,8 @@ def test_cancel_stops_a_transfer_to_a_silent_vehicle():
 
     from gcs.mission_protocol import MissionError, MissionResult
 
-    silent = free_udp_ports(1)[0]  # nothing listens there
-    link = VehicleLink(f"udpout:127.0.0.1:{silent}", sysid=1)
+    ours, silent = memory_pair()  # nothing reads the other end
+    link = VehicleLink(MEMORY, sysid=1, sock=ours)
     client = MissionClient(link, Timeouts(no_progress=60.0))
     errors = []
 
@@ -197,6 +183,7 @@ def test_cancel_stops_a_transfer_to_a_silent_vehicle():
     client.cancel()
     t.join(5.0)
     link.close()
+    silent.close()
     assert not t.is_alive()
     assert len(errors) == 1 and errors[0].result == MissionResult.CANCELLED
     assert "stopped" in str(errors[0])

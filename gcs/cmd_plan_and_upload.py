@@ -13,6 +13,7 @@ import shlex
 import signal
 import threading
 import time
+from dataclasses import dataclass
 
 from gcs.cli import Env, ExitStatus
 from gcs.cmd_export import TOLERANCE, warn_unsafe
@@ -20,10 +21,11 @@ from gcs.cmd_plan import add_planning_arguments, failures, make_plan
 from gcs.embedded_sim import EmbeddedSim, SimError
 from gcs.flight_report import FlightReport, analyse
 from gcs.flight_report import format_table as flight_table
-from gcs.fly import Flight, FlightError, fly
+from gcs.flight_telemetry import Flight
+from gcs.fly import FlightError, fly
 from gcs.link import LinkError, VehicleLink
 from gcs.mission_build import DEFAULT_TOLERANCE, POINT_RADIUS, MissionSet, build_missions
-from gcs.mission_protocol import MissionClient, UploadOutcome, upload_all
+from gcs.mission_protocol import MissionClient, Timeouts, upload_all
 from gcs.options import (
     PORT_STEP,
     add_link_arguments,
@@ -33,7 +35,7 @@ from gcs.options import (
     signing_key_from,
     timeouts_from,
 )
-from missions import load_map
+from missions import World, load_map
 from planner import Plan, save_plan
 
 log = logging.getLogger(__name__)
@@ -115,45 +117,103 @@ def _summary(plan: Plan, ms: MissionSet) -> str:
     return "\n".join(rows)
 
 
-def _connect(urls: list[str], ids: list[int], key: bytes | None) -> tuple[list, list[str]]:
-    """Open a link per vehicle (system id = vehicle id); returns the links (None where one
-    could not be opened) and the errors."""
-    links: list[VehicleLink | None] = []
-    errors = []
-    for vid, url in zip(ids, urls):
-        try:
-            links.append(VehicleLink(url, sysid=vid, signing_key=key))
-        except LinkError as e:
-            links.append(None)
-            errors.append(str(e))
-    return links, errors
+@dataclass(frozen=True, kw_only=True)
+class Settings:
+    """The options checked before planning (a mistake there should not cost a planning run)."""
+
+    timeouts: Timeouts
+    key: bytes | None
+    sim_extra: list[str]
+    urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
 
 
-def _wait_heartbeats(links: list, timeout: float) -> list[str]:
-    deadline = time.monotonic() + timeout
-    errors = []
-    for i, lk in enumerate(links):
-        if lk is None:
-            continue
-        try:
-            lk.wait_heartbeat(max(0.05, deadline - time.monotonic()), nominal=timeout)
-        except LinkError as e:
-            errors.append(str(e))
-            links[i] = None
-    return errors
+@dataclass(frozen=True, kw_only=True)
+class Planned:
+    """The plan, and the missions built from it as they will be flown."""
+
+    world: World
+    plan: Plan
+    missions: MissionSet
 
 
-def _record(path: str, world, plan: Plan, ms: MissionSet, outcomes, flight: Flight | None,
-            report: FlightReport | None) -> None:
-    from gcs import recording
+@dataclass(frozen=True, kw_only=True)
+class VehicleUpload:
+    """One vehicle's upload: verified by download (`ok`), or why not (`error`)."""
 
-    with recording.recording(path, series=("checks", "flight")) as rec:
-        recording.log_world(rec, world)
-        recording.log_plan(rec, world, plan)
-        recording.log_missions(rec, world, ms, outcomes)
-        if flight is not None and report is not None:
-            recording.log_flight(rec, world, flight, report)
+    id: int
+    ok: bool
+    items: int = 0  # in the dialect's mission (ArduPilot: with the home item)
+    error: str | None = None
 
+
+@dataclass(frozen=True, kw_only=True)
+class Uploads:
+    vehicles: list[VehicleUpload]  # map order
+    seconds: float = 0.0  # [s wall] the concurrent upload
+
+    @property
+    def failed(self) -> dict[int, str]:
+        return {u.id: u.error or "failed" for u in self.vehicles if not u.ok}
+
+    @property
+    def verified(self) -> int:
+        return sum(u.ok for u in self.vehicles)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Flown:
+    """The flight as telemetry said and the report on it; `error`: a vehicle refused."""
+
+    flight: Flight | None = None
+    report: FlightReport | None = None
+    error: str | None = None
+
+
+class _Vehicles:
+    """The links (by vehicle id) and the embedded simulator when there is one; `errors`:
+    the vehicles that could not be reached, by id. `close()` closes everything."""
+
+    def __init__(self):
+        self.links: dict[int, VehicleLink] = {}
+        self.errors: dict[int, str] = {}
+        self.sim: EmbeddedSim | None = None
+        self.clients: list[MissionClient] = []
+        self.helpers: list[threading.Thread] = []
+
+    def connect(self, settings: Settings, ids: list[int], args) -> None:
+        """Open a link per vehicle (system id = vehicle id), start the embedded simulator
+        when there are no addresses, wait for every vehicle's HEARTBEAT."""
+        urls = settings.urls or ["udpin:127.0.0.1:0"] * len(ids)
+        for vid, url in zip(ids, urls):
+            try:
+                self.links[vid] = VehicleLink(url, sysid=vid, signing_key=settings.key)
+            except LinkError as e:
+                self.errors[vid] = str(e)
+        if settings.urls is None:
+            self.sim = EmbeddedSim(args.map, [lk.local_port for lk in self.links.values()],
+                                   speedup=args.speedup, signing_key=args.signing_key,
+                                   log_path=args.sim_log, extra=settings.sim_extra)
+            self.sim.start()
+        deadline = time.monotonic() + args.timeout
+        for vid, lk in list(self.links.items()):
+            try:
+                lk.wait_heartbeat(max(0.05, deadline - time.monotonic()), nominal=args.timeout)
+            except LinkError as e:
+                self.errors[vid] = str(e)
+                del self.links[vid]
+
+    def cancel(self) -> None:
+        """Ctrl-C: cancel the transfers in flight and give their threads a moment."""
+        for c in self.clients:
+            c.cancel()
+        for t in self.helpers:
+            t.join(2.0)
+
+    def close(self) -> None:
+        for lk in self.links.values():
+            lk.close()
+        if self.sim is not None:
+            self.sim.stop()
 
 class _Signals:
     """SIGTERM takes the Ctrl-C path (KeyboardInterrupt: vehicles told to hold, links
@@ -227,6 +287,58 @@ def run(args: argparse.Namespace, env: Env) -> ExitStatus:
 
 
 def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
+    settings = _settings(args, env)
+    if isinstance(settings, ExitStatus):
+        return settings
+    planned = _planned(args, env)
+    if isinstance(planned, ExitStatus):
+        return planned
+    rrd = None if args.no_rrd else (
+        args.rrd or f"{planned.world.name}-{'flight' if args.fly else 'missions'}.rrd")
+    if rrd:
+        from gcs import recording
+
+        recording.preload()  # a stop on a signal then only has to write it
+    ids = [m.id for m in planned.missions.missions]  # = map order: urls[i] is vehicle i+1
+    uploads = Uploads(vehicles=[])
+    flown = Flown()
+    status = ExitStatus.OK
+    vehicles = _Vehicles()
+    try:
+        vehicles.connect(settings, ids, args)
+        uploads = _upload(vehicles, planned, settings, ids)
+        if not args.quiet:
+            print(f"uploaded and verified {uploads.verified} of {len(ids)} missions in"
+                  f" {uploads.seconds:.2f} s", file=env.stdout)
+        if args.fly and not uploads.failed:
+            flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr)
+            status = _flight_verdict(flown, env, quiet=args.quiet)
+        elif args.fly:
+            env.error("not flying: not every vehicle has its mission")
+    except SimError as e:
+        env.error(str(e))
+        status = ExitStatus.ERROR
+    except KeyboardInterrupt:
+        signals.stopping()
+        vehicles.cancel()
+        env.error("interrupted")
+        status = ExitStatus.INTERRUPTED
+    finally:
+        signals.stopping()
+        vehicles.close()
+        uploads = _with_connection_errors(uploads, vehicles.errors, ids)
+        if rrd:
+            _record(rrd, planned, uploads, flown, env, quiet=args.quiet)
+    failed = uploads.failed
+    for vid, why in sorted(failed.items()):
+        env.error(why if why.startswith("vehicle") else f"vehicle {vid}: {why}")
+    if failed:
+        env.error(f"failed vehicles: {', '.join(map(str, sorted(failed)))}")
+        return ExitStatus.ERROR
+    return status
+
+
+def _settings(args, env: Env) -> Settings | ExitStatus:
     try:
         timeouts = timeouts_from(args)
         key = signing_key_from(args)
@@ -235,134 +347,112 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be > 0")
         sim_extra = shlex.split(args.sim_args)
+        urls = _urls(args, len(load_map(args.map).vehicles))  # MapError is a ValueError
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    try:  # addresses first: a mistake there should not cost a planning run
-        urls = _urls(args, len(load_map(args.map).vehicles))
-    except ValueError as e:  # includes MapError
-        env.error(str(e))
-        return ExitStatus.BAD_INPUT
+    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls)
+
+
+def _planned(args, env: Env) -> Planned | ExitStatus:
+    """Plan, write the plan file, build the missions and check them as they will be flown;
+    an exit status when there is nothing to upload."""
     # point vehicles (radius 0 maps) are planned with the clearance the mission check asks
     # for, plus the few thousandths by which a circle's embedded prism is wider
     result = make_plan(args, env, min_radius=POINT_RADIUS + FLY_MARGIN)
     if isinstance(result, ExitStatus):
         return result
     world, plan = result
-    out = env.stdout
-    quiet = args.quiet
     if args.out:
         try:
             save_plan(plan, args.out)
         except OSError as e:
             env.error(f"cannot write {args.out}: {e.strerror}")
             return ExitStatus.BAD_INPUT
-        if not quiet:
-            print(f"plan file {args.out}", file=out)
+        if not args.quiet:
+            print(f"plan file {args.out}", file=env.stdout)
     if not plan.ok:
         for line in failures(plan, world):
             print(f"gcs: WARNING: {line}", file=env.stderr)
         print("gcs: WARNING: the planner reports an unsafe plan (collision or separation)",
               file=env.stderr)
     ms = build_missions(world, plan, tolerance=args.tolerance)
-    if not quiet:
-        print(_summary(plan, ms), file=out)
+    if not args.quiet:
+        print(_summary(plan, ms), file=env.stdout)
     if not warn_unsafe(ms, env, args.force):
         env.error("refusing to upload unsafe missions: nothing was uploaded (use --force to"
                   " override)")
         return ExitStatus.ERROR
-    rrd = None if args.no_rrd else (
-        args.rrd or f"{world.name}-{'flight' if args.fly else 'missions'}.rrd")
-    if rrd:
-        from gcs import recording
+    return Planned(world=world, plan=plan, missions=ms)
 
-        recording.preload()  # a stop on a signal then only has to write it
-    ids = [m.id for m in ms.missions]  # = map order: urls[i] is vehicle i+1
-    failed: dict[int, str] = {}
-    links: list = []
-    sim = None
-    flight = report = None
-    outcomes: list[UploadOutcome] = []
-    clients: list[MissionClient] = []
-    helpers: list[threading.Thread] = []
-    status = ExitStatus.OK
+
+def _upload(vehicles: _Vehicles, planned: Planned, settings: Settings,
+            ids: list[int]) -> Uploads:
+    """Upload every reachable vehicle's mission concurrently, verified by download."""
+    missions = {m.id: m for m in planned.missions.missions}
+    live = [vid for vid in ids if vid in vehicles.links]
+    t0 = time.monotonic()
+    vehicles.clients = [MissionClient(vehicles.links[vid], settings.timeouts) for vid in live]
+    outcomes = _interruptible(
+        upload_all, vehicles.clients,
+        [vehicles.links[vid].dialect.mission(missions[vid].items) for vid in live],
+        started=vehicles.helpers)
+    return Uploads(vehicles=[VehicleUpload(id=vid, ok=o.ok, items=o.items,
+                                           error=None if o.ok else str(o.error))
+                             for vid, o in zip(live, outcomes)],
+                   seconds=time.monotonic() - t0)
+
+
+def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[int]) -> Uploads:
+    """Every vehicle's upload in map order, with the unreachable ones and why (a run stopped
+    before the upload has only those)."""
+    done = {u.id: u for u in uploads.vehicles}
+    unreachable = {vid: VehicleUpload(id=vid, ok=False, error=why) for vid, why in errors.items()}
+    return Uploads(vehicles=[unreachable.get(vid) or done[vid] for vid in ids
+                             if vid in unreachable or vid in done],
+                   seconds=uploads.seconds)
+
+
+def _fly(vehicles: _Vehicles, planned: Planned, *, progress) -> Flown:
+    """Fly every mission from one synchronised start and report planned against flown."""
+    order = [m for m in planned.missions.missions if m.id in vehicles.links]
     try:
-        if urls is None:
-            links, errors = _connect(["udpin:127.0.0.1:0"] * len(ids), ids, key)
-            sim = EmbeddedSim(args.map, [lk.local_port for lk in links], speedup=args.speedup,
-                              signing_key=args.signing_key, log_path=args.sim_log,
-                              extra=sim_extra)
-            sim.start()
-        else:
-            links, errors = _connect(urls, ids, key)
-        errors += _wait_heartbeats(links, args.timeout)
-        for vid, lk in zip(ids, links):
-            if lk is None:
-                failed[vid] = next((e for e in errors if e.startswith(f"vehicle {vid}:")),
-                                   "no connection")
-        live = [(lk, m) for lk, m in zip(links, ms.missions) if lk is not None]
-        t0 = time.monotonic()
-        clients = [MissionClient(lk, timeouts) for lk, _ in live]
-        outcomes = _interruptible(upload_all, clients,
-                                  [lk.dialect.mission(m.items) for lk, m in live],
-                                  started=helpers)
-        for (_, m), o in zip(live, outcomes):
-            if not o.ok:
-                failed[m.id] = str(o.error)
-        if not quiet:
-            ok = sum(o.ok for o in outcomes)
-            print(f"uploaded and verified {ok} of {len(plan.vehicles)} missions in"
-                  f" {time.monotonic() - t0:.2f} s", file=out)
-        if args.fly and not failed:
-            try:
-                flight = fly([lk for lk, _ in live], [m for _, m in live], world.embedded(),
-                             progress=None if quiet else env.stderr)
-            except FlightError as e:
-                env.error(str(e))
-                status = ExitStatus.ERROR
-            if flight is not None:
-                report = analyse(flight, ms, plan, world)
-                if not quiet:
-                    print(flight_table(report), file=out)
-                if flight.aborted:
-                    status = ExitStatus.INTERRUPTED
-                elif not report.ok:
-                    bad = [v.id for v in report.vehicles if not v.reached_goal or v.crashed
-                           or v.min_clearance < report.radius]
-                    env.error("the flight did not go as planned"
-                              + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
-                              + ("" if report.separated else "; separation violated"))
-                    status = ExitStatus.ERROR
-        elif args.fly:
-            env.error("not flying: not every vehicle has its mission")
-    except SimError as e:
-        env.error(str(e))
-        status = ExitStatus.ERROR
-    except KeyboardInterrupt:
-        signals.stopping()
-        for c in clients:  # cancel transfers in flight
-            c.cancel()
-        for t in helpers:
-            t.join(2.0)
-        env.error("interrupted")
-        status = ExitStatus.INTERRUPTED
-    finally:
-        signals.stopping()
-        for lk in links:
-            if lk is not None:
-                lk.close()
-        if sim is not None:
-            sim.stop()
-        if rrd:
-            try:
-                _record(rrd, world, plan, ms, outcomes, flight, report)
-                if not quiet:
-                    print(f"recording {rrd} (open with: rerun {rrd})", file=out)
-            except OSError as e:
-                env.error(f"cannot write the recording {rrd}: {e.strerror or e}")
-    for vid, why in sorted(failed.items()):
-        env.error(why if why.startswith("vehicle") else f"vehicle {vid}: {why}")
-    if failed:
-        env.error(f"failed vehicles: {', '.join(map(str, sorted(failed)))}")
+        flight = fly([vehicles.links[m.id] for m in order], order, planned.world.embedded(),
+                     progress=progress)
+    except FlightError as e:
+        return Flown(error=str(e))
+    return Flown(flight=flight,
+                 report=analyse(flight, planned.missions, planned.plan, planned.world))
+
+
+def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
+    """Print the flight table; the exit status the flight earns."""
+    if flown.error is not None:
+        env.error(flown.error)
         return ExitStatus.ERROR
-    return status
+    report = flown.report
+    if not quiet:
+        print(flight_table(report), file=env.stdout)
+    if flown.flight.aborted:
+        return ExitStatus.INTERRUPTED
+    if not report.ok:
+        bad = [v.id for v in report.vehicles if not v.reached_goal or v.crashed
+               or v.min_clearance < report.radius]
+        env.error("the flight did not go as planned"
+                  + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
+                  + ("" if report.separated else "; separation violated"))
+        return ExitStatus.ERROR
+    return ExitStatus.OK
+
+
+def _record(path: str, planned: Planned, uploads: Uploads, flown: Flown, env: Env, *,
+            quiet: bool) -> None:
+    from gcs import recording
+
+    try:
+        recording.write_flight_recording(path, planned.world, planned.plan, planned.missions,
+                                         uploads.vehicles, flown.flight, flown.report)
+        if not quiet:
+            print(f"recording {path} (open with: rerun {path})", file=env.stdout)
+    except OSError as e:
+        env.error(f"cannot write the recording {path}: {e.strerror or e}")

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.fly import Flight
+from gcs.flight_telemetry import Flight
 from gcs.mission_build import MissionSet, lift
 from missions import World
 from planner.checks import (
@@ -58,6 +58,7 @@ class FlightReport:
     separation: Separation  # flown, over every pair and instant
     required_separation: float
     radius: float
+    t0: float  # [s] vehicle clock taken as the synchronised start (see `departure_clock`)
     aborted: bool = False
     timed_out: bool = False
     # time series for the recording: t relative to the synchronised start [s]
@@ -96,18 +97,19 @@ def departure_clock(flight: Flight, missions: MissionSet) -> float | None:
 
 
 def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> FlightReport:
-    """`world` is the map; the embedded 3D world is what was flown. Times are refined to the
-    departure clock (see `departure_clock`) when the telemetry allows."""
+    """`world` is the map; the embedded 3D world is what was flown. Times are from the
+    departure clock (see `departure_clock`) when the telemetry allows, else from `flight.t0`
+    (the report's `t0`); `flight` is not changed."""
     w3 = world.embedded()
     obstacles = ObstacleSet(w3)
     reports, tracks, clear = [], {}, {}
     planned = {v.id: v for v in plan.vehicles}
     t0 = departure_clock(flight, missions)
-    if t0 is not None and abs(t0 - flight.t0) < 1.0:
-        flight.t0 = t0
+    if t0 is None or abs(t0 - flight.t0) >= 1.0:
+        t0 = flight.t0
     for vf, vm in zip(flight.vehicles, missions.missions):
         t, xyz = vf.track
-        t = t - flight.t0
+        t = t - t0
         tracks[vf.id] = (t, xyz)
         vp = planned[vf.id]
         goal = np.asarray(lift(w3, np.asarray([vp.goal]))[0])
@@ -127,10 +129,10 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
         arrival = vf.goal_time
         if arrival is None and reached:  # MISSION_ITEM_REACHED lost: first sample at the goal
             near = np.flatnonzero(np.linalg.norm(xyz - goal, axis=1) <= GOAL_TOLERANCE / 5)
-            arrival = float(t[near[0]] + flight.t0) if len(near) else None
+            arrival = float(t[near[0]] + t0) if len(near) else None
         reports.append(VehicleReport(
             id=vf.id, reached_goal=reached, crashed=vf.crashed,
-            flight_time=(arrival - flight.t0) if arrival is not None else None,
+            flight_time=(arrival - t0) if arrival is not None else None,
             flown_length=flown, planned_length=float(vp.length), mission_length=vm.length,
             max_deviation=dev, max_timed_deviation=lag,
             min_clearance=float(min(min_c, c.min() if len(c) else np.inf)),
@@ -144,7 +146,8 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
         sep, series = Separation(distance=np.inf, t=0.0, i=0, j=0), None
     return FlightReport(
         vehicles=reports, separation=sep, required_separation=missions.required_separation,
-        radius=missions.radius, aborted=flight.aborted, timed_out=flight.timed_out, tracks=tracks,
+        radius=missions.radius, t0=t0, aborted=flight.aborted, timed_out=flight.timed_out,
+        tracks=tracks,
         clearance_series=clear, separation_series=series,
     )
 

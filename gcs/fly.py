@@ -1,11 +1,10 @@
-"""Fly uploaded missions: arm, then each vehicle's dialect's start commands (ArduPilot: AUTO,
-MISSION_START; PX4: AUTO.MISSION; generic: MISSION_START), the last of them one synchronised
-burst; then follow every vehicle (HEARTBEAT, GLOBAL_POSITION_INT, MISSION_CURRENT,
-MISSION_ITEM_REACHED, STATUSTEXT) to the end of its mission, with live progress. Ctrl-C tells
-every vehicle to hold (its dialect's hold mode).
+"""Fly uploaded missions (the commanding side): arm, then each vehicle's dialect's start
+commands (ArduPilot: AUTO, MISSION_START; PX4: AUTO.MISSION; generic: MISSION_START), the
+last of them one synchronised burst; then follow every vehicle to the end of its mission.
+Ctrl-C tells every vehicle to hold (its dialect's hold mode).
 
-Times are the vehicles' own clocks (GLOBAL_POSITION_INT.time_boot_ms): for our simulator that
-is simulation time, shared by all vehicles of one `sim serve`.
+What the vehicles say is gathered by gcs.flight_telemetry, the progress line printed by
+gcs.flight_progress; this module sends the commands and decides when the flight is over.
 """
 
 from __future__ import annotations
@@ -13,21 +12,26 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import TextIO
 
-import numpy as np
-
 from gcs.dialect import Command
-from gcs.link import VehicleLink, is_armed, wait_readable
+from gcs.flight_progress import Progress
+from gcs.flight_telemetry import Flight, VehicleFlight, observe
+from gcs.link import VehicleLink, wait_readable
 from gcs.mission_build import VehicleMission
-from missions import World, from_geodetic
-from missions.mavlink import Cmd, MissionState, Result, Severity
+from missions import World
+from missions.mavlink import Cmd, Result
 
 log = logging.getLogger(__name__)
 
 ARM = Command(what="arm", command=Cmd.COMPONENT_ARM_DISARM, params=(1,))
 DISARM = Command(what="disarm", command=Cmd.COMPONENT_ARM_DISARM, params=(0,))
+SETTLE = 0.2  # [s wall] telemetry still read after the last goal (the hold at the goal)
+
+Observer = Callable[[VehicleLink, object], None]  # one received message of one link
+
+__all__ = ["ARM", "DISARM", "Flight", "FlightError", "VehicleFlight", "disarm", "fly", "hold",
+           "result_name"]
 
 
 def result_name(code: int) -> str:
@@ -42,57 +46,12 @@ class FlightError(Exception):
     """A vehicle that refused to arm, change mode or start."""
 
 
-@dataclass(kw_only=True, eq=False)
-class VehicleFlight:
-    """What one vehicle did, as its telemetry said."""
-
-    id: int
-    name: str
-    last_seq: int
-    t: list[float] = field(default_factory=list)  # [s] vehicle clock
-    xyz: list[np.ndarray] = field(default_factory=list)  # [map units]
-    mode: str = "?"
-    armed: bool = False
-    current: int = 0
-    reached: list[int] = field(default_factory=list)
-    goal_time: float | None = None  # [s] vehicle clock when the last item was reached
-    complete: bool = False
-    crashed: bool = False
-    events: list[tuple[float, str]] = field(default_factory=list)  # (t [s], text)
-
-    @property
-    def track(self) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(self.t, float)
-        x = np.asarray(self.xyz, float).reshape(-1, 3)
-        # strictly increasing times (duplicated or reordered telemetry dropped)
-        keep = np.r_[True, np.diff(t) > 0] if len(t) else np.zeros(0, bool)
-        return t[keep], x[keep]
-
-    @property
-    def now(self) -> float:
-        return self.t[-1] if self.t else 0.0
-
-
-@dataclass(kw_only=True, eq=False)
-class Flight:
-    vehicles: list[VehicleFlight]
-    t0: float  # [s] vehicle clock of the synchronised start
-    aborted: bool = False
-    timed_out: bool = False
-    wall_time: float = 0.0  # [s]
-
-    @property
-    def events(self) -> list[tuple[float, int, str]]:
-        out = [(t, v.id, text) for v in self.vehicles for t, text in v.events]
-        return sorted(out, key=lambda e: e[0])
-
-
 def _ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Command],
-             timeout: float, flights: dict[int, VehicleFlight] | None = None,
-             world: World | None = None) -> None:
+             timeout: float, observer: Observer | None = None) -> None:
     """Send each link its COMMAND_LONG (`command_for(link)`), re-sending to those that have
-    not acknowledged; raises FlightError naming the vehicles that refused (with MAV_RESULT
-    by name) or never answered."""
+    not acknowledged; every message received meanwhile goes to `observer`. Raises
+    FlightError naming the vehicles that refused (with MAV_RESULT by name) or never
+    answered."""
     pending = {lk.sysid: lk for lk in links}
     cmds = {lk.sysid: command_for(lk) for lk in links}
     refused: dict[int, str] = {}
@@ -106,8 +65,8 @@ def _ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Comm
         wait_readable(list(pending.values()), 0.05)
         for sid, lk in list(pending.items()):
             while (m := lk.poll()) is not None:
-                if flights is not None:
-                    _observe(flights[sid], m, world, lk)
+                if observer is not None:
+                    observer(lk, m)
                 if m.get_type() != "COMMAND_ACK" or m.command != cmds[sid].command:
                     continue
                 if m.result == Result.ACCEPTED:
@@ -125,48 +84,60 @@ def _ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Comm
         raise FlightError("; ".join(problems))
 
 
-def _observe(v: VehicleFlight, m, world: World | None, link: VehicleLink) -> None:
-    t = m.get_type()
-    if t == "GLOBAL_POSITION_INT" and world is not None:
-        v.t.append(m.time_boot_ms / 1000.0)
-        v.xyz.append(from_geodetic(world.geo, m.lat / 1e7, m.lon / 1e7, m.alt / 1000.0))
-    elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
-        mode, armed = link.dialect.mode_name(m.custom_mode), is_armed(m)
-        if v.t and (mode != v.mode or armed != v.armed):
-            v.events.append((v.now, f"{'armed' if armed else 'disarmed'}, mode {mode}"))
-        if v.armed and not armed and v.goal_time is None and v.t:
-            v.crashed = True
-        v.mode, v.armed = mode, armed
-    elif t == "MISSION_CURRENT":
-        v.current = m.seq
-        if getattr(m, "mission_state", 0) == MissionState.COMPLETE and v.current == v.last_seq:
-            if not v.complete:  # (its MISSION_ITEM_REACHED may have been lost)
-                v.events.append((v.now, "mission complete"))
-            v.complete = True
-    elif t == "MISSION_ITEM_REACHED":
-        if m.seq not in v.reached:
-            v.reached.append(m.seq)
-            v.events.append((v.now, f"item {m.seq} reached"))
-        if m.seq == v.last_seq and v.goal_time is None:
-            v.goal_time = v.now
-            v.complete = True
-            v.events.append((v.now, "goal reached"))
-    elif t == "STATUSTEXT":
-        text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
-        text = text.rstrip("\x00")
-        v.events.append((v.now, f"STATUSTEXT: {text}"))
-        low = text.lower()
-        if m.severity <= Severity.CRITICAL and ("crash" in low or "collision" in low):
-            v.crashed = True
+def _drain(links: list[VehicleLink], observer: Observer) -> list[VehicleLink]:
+    """Hand every message waiting on `links` to `observer`; the links that sent a position
+    (a heartbeat alone is no news)."""
+    news = []
+    for lk in links:
+        while (m := lk.poll()) is not None:
+            observer(lk, m)
+            if m.get_type() == "GLOBAL_POSITION_INT":
+                news.append(lk)
+    return news
 
 
-def _progress_line(flights: list[VehicleFlight], t0: float) -> str:
-    parts = []
-    for v in flights:
-        state = "GOAL" if v.complete else ("CRASH" if v.crashed else f"{v.current}/{v.last_seq}")
-        parts.append(f"uav{v.id} {state}")
-    now = max((v.now for v in flights), default=t0)
-    return f"t={max(0.0, now - t0):6.1f}s  " + "  ".join(parts)
+def start(links: list[VehicleLink], flight: Flight, observer: Observer,
+          command_timeout: float) -> None:
+    """Arm, the dialects' preparing commands, then the start command to all at once;
+    `flight.t0` is the vehicles' clock just before that burst."""
+    _ack_all(links, lambda lk: ARM, command_timeout, observer)
+    for k in range(max(len(lk.dialect.prepare) for lk in links)):
+        _ack_all([lk for lk in links if len(lk.dialect.prepare) > k],
+                 lambda lk, k=k: lk.dialect.prepare[k], command_timeout, observer)
+    _drain(links, observer)  # the clock at the start: the latest telemetry before the burst
+    flight.t0 = max((v.now for v in flight.vehicles), default=0.0)
+    _ack_all(links, lambda lk: lk.dialect.go, command_timeout, observer)
+    for v in flight.vehicles:
+        v.events.append((flight.t0, "mission start"))
+
+
+def follow(links: list[VehicleLink], flight: Flight, observer: Observer, *, duration: float,
+           stall_timeout: float, progress: Progress) -> None:
+    """Read telemetry until every vehicle is done (goal or crash), the flight runs far past
+    its planned `duration` [s], or a vehicle falls silent (`flight.timed_out`)."""
+    last_news = {lk.sysid: time.monotonic() for lk in links}
+    names = {lk.sysid: lk.name for lk in links}
+    while True:
+        wait_readable(links, 0.05)
+        for lk in _drain(links, observer):
+            last_news[lk.sysid] = time.monotonic()
+        if all(v.done for v in flight.vehicles):
+            break
+        now = flight.now
+        if now - flight.t0 > 1.5 * duration + 10.0:
+            flight.timed_out = True
+            log.warning("vehicles still flying %.0f s after the planned end", now - duration)
+            break
+        silent = [names[s] for s, t in last_news.items() if time.monotonic() - t > stall_timeout]
+        if silent:
+            flight.timed_out = True
+            log.warning("no position from %s for %g s", ", ".join(silent), stall_timeout)
+            break
+        progress.update(flight)
+    end = time.monotonic() + SETTLE  # the last telemetry after the goal (the hold at the goal)
+    while time.monotonic() < end:
+        wait_readable(links, 0.05)
+        _drain(links, observer)
 
 
 def fly(
@@ -180,77 +151,33 @@ def fly(
 ) -> Flight:
     """Arm, AUTO, synchronised start, follow to the end. `world` is the embedded 3D world.
     Raises FlightError if a vehicle refuses; returns with `aborted` set after Ctrl-C."""
-    flights = {lk.sysid: VehicleFlight(id=m.id, name=lk.name,
-                                       last_seq=len(lk.dialect.mission(m.items)) - 1)
-               for lk, m in zip(links, missions)}
-    order = [flights[lk.sysid] for lk in links]
+    by_sysid = {lk.sysid: VehicleFlight(id=m.id, name=lk.name,
+                                        last_seq=len(lk.dialect.mission(m.items)) - 1)
+                for lk, m in zip(links, missions)}
+    flight = Flight(vehicles=[by_sysid[lk.sysid] for lk in links], t0=0.0)
+
+    def observer(lk: VehicleLink, m) -> None:
+        observe(by_sysid[lk.sysid], m, world, lk)
+
+    shown = Progress(progress)
     wall0 = time.monotonic()
-    flight = Flight(vehicles=order, t0=0.0)
-    tty = progress is not None and getattr(progress, "isatty", lambda: False)()
     try:
-        _ack_all(links, lambda lk: ARM, command_timeout, flights, world)
-        for k in range(max(len(lk.dialect.prepare) for lk in links)):
-            _ack_all([lk for lk in links if len(lk.dialect.prepare) > k],
-                     lambda lk, k=k: lk.dialect.prepare[k], command_timeout, flights, world)
-        # the clock at the start: the latest telemetry time before the burst
-        for lk in links:
-            while (m := lk.poll()) is not None:
-                _observe(flights[lk.sysid], m, world, lk)
-        flight.t0 = max((v.now for v in order), default=0.0)
-        _ack_all(links, lambda lk: lk.dialect.go, command_timeout, flights, world)
-        for v in order:
-            v.events.append((flight.t0, "mission start"))
-        duration = max(m.duration for m in missions)
-        last_news = {lk.sysid: time.monotonic() for lk in links}
-        next_print = 0.0
-        while True:
-            wait_readable(links, 0.05)
-            for lk in links:
-                while (m := lk.poll()) is not None:
-                    _observe(flights[lk.sysid], m, world, lk)
-                    if m.get_type() == "GLOBAL_POSITION_INT":  # a heartbeat alone is no news
-                        last_news[lk.sysid] = time.monotonic()
-            if all(v.complete or v.crashed for v in order):
-                break
-            now = max(v.now for v in order)
-            if now - flight.t0 > 1.5 * duration + 10.0:
-                flight.timed_out = True
-                log.warning("vehicles still flying %.0f s after the planned end", now - duration)
-                break
-            silent = [flights[s].name for s, t in last_news.items()
-                      if time.monotonic() - t > stall_timeout]
-            if silent:
-                flight.timed_out = True
-                log.warning("no position from %s for %g s", ", ".join(silent), stall_timeout)
-                break
-            if progress is not None and time.monotonic() >= next_print:
-                line = _progress_line(order, flight.t0)
-                print(("\r" + line) if tty else line, end="" if tty else "\n", file=progress,
-                      flush=True)
-                next_print = time.monotonic() + (0.2 if tty else 1.0)
-        # the last telemetry after the goal (the hold at the goal)
-        end = time.monotonic() + 0.2
-        while time.monotonic() < end:
-            wait_readable(links, 0.05)
-            for lk in links:
-                while (m := lk.poll()) is not None:
-                    _observe(flights[lk.sysid], m, world, lk)
+        start(links, flight, observer, command_timeout)
+        follow(links, flight, observer, duration=max(m.duration for m in missions),
+               stall_timeout=stall_timeout, progress=shown)
         if flight.timed_out:
             hold(links)
     except KeyboardInterrupt:
         flight.aborted = True
         hold(links)
-        for v in order:
+        for v in flight.vehicles:
             v.events.append((v.now, "aborted by the operator: hold"))
     except FlightError:
         disarm(links)  # some may be armed on their pads already
         raise
     finally:
         flight.wall_time = time.monotonic() - wall0
-        if progress is not None:
-            line = _progress_line(order, flight.t0)
-            print(("\r" + line + "\n") if tty else line, end="" if tty else "\n", file=progress,
-                  flush=True)
+        shown.finish(flight)
     return flight
 
 

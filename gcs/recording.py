@@ -194,6 +194,17 @@ def write_plan_recording(path: str | os.PathLike, world: World, plan: Plan) -> N
         log_plan(rec, world, plan)
 
 
+def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, missions,
+                           uploads, flight=None, report=None) -> None:
+    """`gcs plan-and-upload`'s recording: the plan, the missions and uploads, the flight."""
+    with recording(path, series=("checks", "flight")) as rec:
+        log_world(rec, world)
+        log_plan(rec, world, plan)
+        log_missions(rec, world, missions, uploads)
+        if flight is not None and report is not None:
+            log_flight(rec, world, flight, report)
+
+
 def record_convergence(path: str | os.PathLike, curves: dict[str, dict[str, np.ndarray]]) -> None:
     """`gcs compare`'s convergence curves: `convergence/<map>/<algorithm>` (mean best cost
     per iteration over seeds) on the `iteration` timeline, one plot per map."""
@@ -218,9 +229,9 @@ def record_convergence(path: str | os.PathLike, curves: dict[str, dict[str, np.n
 # sim_time is seconds from the synchronised start (negative: before it).
 
 
-def log_missions(rec, world: World, missions, outcomes=()) -> None:
+def log_missions(rec, world: World, missions, uploads=()) -> None:
     """Each vehicle's mission polyline as it will be flown (after the 1e-7 deg rounding) and
-    one event per upload outcome."""
+    one event per vehicle's upload (`uploads`: gcs.cmd_plan_and_upload.VehicleUpload)."""
     import rerun as rr
 
     for m in missions.missions:
@@ -229,12 +240,11 @@ def log_missions(rec, world: World, missions, outcomes=()) -> None:
                                                    colors=[[80, 160, 255]]), static=True)
         rec.log(f"{base}/mission_points", rr.Points3D(m.points, radii=0.04,
                                                       colors=[[80, 160, 255]]), static=True)
-    for o in outcomes:
-        vid = o.vehicle.split()[-1] if o.vehicle.startswith("vehicle ") else o.vehicle
-        text = (f"{o.vehicle}: uploaded and verified {o.items} items" if o.ok
-                else f"upload failed: {o.error}")
-        rec.log(f"events/upload/uav{vid}", rr.TextLog(
-            text, level=rr.TextLogLevel.INFO if o.ok else rr.TextLogLevel.ERROR), static=True)
+    for u in uploads:
+        text = (f"vehicle {u.id}: uploaded and verified {u.items} items" if u.ok
+                else f"upload failed: {u.error}")
+        rec.log(f"events/upload/uav{u.id}", rr.TextLog(
+            text, level=rr.TextLogLevel.INFO if u.ok else rr.TextLogLevel.ERROR), static=True)
 
 
 def _series(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
@@ -288,7 +298,7 @@ def log_flight(rec, world: World, flight, report) -> None:
     for v in flight.vehicles:
         if not v.events:
             continue
-        t = np.array([e[0] for e in v.events]) - flight.t0
+        t = np.array([e[0] for e in v.events]) - report.t0
         texts = [e[1] for e in v.events]
         levels = ["ERROR" if ("crash" in x.lower() or "collision" in x.lower()) else "INFO"
                   for x in texts]

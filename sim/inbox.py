@@ -4,10 +4,13 @@ hand-off of mission and parameter messages. The vehicle's actions live in sim.ve
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any, Protocol
 
 from . import limits
-from .mission import item_from_message
+from .mission import MissionProtocol, item_from_message
+from .params import Parameters
+from .personality import PX4, ArduPilot, ModeRequest
 from .protocol import (
     FORCE_ARM_MAGIC,
     POSITION_FRAMES,
@@ -18,9 +21,34 @@ from .protocol import (
     MissionType,
     Result,
 )
+from .telemetry import Telemetry
 
-if TYPE_CHECKING:
-    from .vehicle import Vehicle
+
+class Commandable(Protocol):
+    """What incoming messages may ask of a vehicle (sim.vehicle.Vehicle is one); actions
+    return the COMMAND_ACK result, bad numbers raise limits.Refused."""
+
+    id: int
+    mode: CopterMode
+    armed: bool
+    personality: ArduPilot | PX4
+    protocol: MissionProtocol
+    params: Parameters
+    telemetry: Telemetry
+    send: Callable[..., None]
+
+    def refused(self, text: str) -> None: ...
+    def arm(self, on: bool, *, force: bool = False) -> Result: ...
+    def request_mode(self, req: ModeRequest | None) -> Result: ...
+    def set_mode(self, custom: int) -> Result: ...
+    def takeoff(self, alt: float, frame: int) -> Result: ...
+    def mission_start(self, first: int, last: int) -> Result: ...
+    def set_current(self, seq: int) -> bool: ...
+    def set_home(self, p: list[float], frame: int) -> Result: ...
+    def target(self, lat: float, lon: float, alt: float, frame: int) -> Any: ...
+    def goto(self, point: Any) -> Result: ...
+    def throttle_up(self) -> None: ...
+
 
 REQUESTS = (Cmd.REQUEST_MESSAGE, Cmd.REQUEST_AUTOPILOT_CAPABILITIES, Cmd.GET_HOME_POSITION,
             Cmd.GET_MESSAGE_INTERVAL)
@@ -30,7 +58,7 @@ FTP_SESSION_OPS = {1, 2}  # TerminateSession, ResetSessions: ACKed (nothing to c
 MAV_CMD_SET_MODE_MSG = 11  # COMMAND_ACK.command ArduPilot uses to answer a SET_MODE message
 
 
-def accepts(v: Vehicle, msg: Any) -> bool:
+def accepts(v: Commandable, msg: Any) -> bool:
     """Is this message for vehicle v (target system 0 or its own, component 0 or 1)?"""
     ts = getattr(msg, "target_system", None)
     if ts is not None and ts not in (0, v.id):
@@ -39,7 +67,7 @@ def accepts(v: Vehicle, msg: Any) -> bool:
     return tc is None or tc in (0, 1)
 
 
-def handle(v: Vehicle, msg: Any, now: float) -> None:
+def handle(v: Commandable, msg: Any, now: float) -> None:
     """Act on one decoded message; `now` is wall-clock seconds (protocol timeouts)."""
     if not accepts(v, msg):
         return
@@ -75,7 +103,7 @@ def handle(v: Vehicle, msg: Any, now: float) -> None:
 THROTTLE_UP, THROTTLE_MAX = 1100, 2200  # [us PWM] RC 3 raised above idle, and a sane top
 
 
-def _ftp(v: Vehicle, msg: Any) -> None:
+def _ftp(v: Commandable, msg: Any) -> None:
     """MAVFTP: no file system here. Every request gets a NAK (FileNotFound) at once, so
     clients such as MAVProxy fall back to PARAM_REQUEST_LIST without waiting for a timeout."""
     if getattr(msg, "target_network", 0) != 0:
@@ -94,7 +122,7 @@ def _ftp(v: Vehicle, msg: Any) -> None:
            target_component=msg.get_srcComponent(), payload=list(reply))
 
 
-def _command_message(v: Vehicle, msg: Any) -> None:
+def _command_message(v: Commandable, msg: Any) -> None:
     p = [msg.param1, msg.param2, msg.param3, msg.param4]
     if msg.get_type() == "COMMAND_INT":
         frame = msg.frame
@@ -125,7 +153,7 @@ def _cmd_name(cmd: int) -> str:
         return f"command {cmd}"
 
 
-def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
+def command(v: Commandable, cmd: int, p: list[float], frame: int) -> Result:
     """Execute command `cmd` with params p[0..6] (lat/lon in degrees); the ACK result.
     Every parameter the command uses is checked first (sim.limits; limits.Refused)."""
     if cmd == Cmd.COMPONENT_ARM_DISARM:
@@ -175,7 +203,7 @@ def command(v: Vehicle, cmd: int, p: list[float], frame: int) -> Result:
     return Result.UNSUPPORTED
 
 
-def _guided_item(v: Vehicle, msg: Any) -> None:
+def _guided_item(v: Commandable, msg: Any) -> None:
     item = item_from_message(msg)
     try:
         limits.need(not isinstance(item, MissionResult) and item.frame in POSITION_FRAMES,
@@ -190,7 +218,7 @@ def _guided_item(v: Vehicle, msg: Any) -> None:
            mission_type=0)
 
 
-def _position_target(v: Vehicle, msg: Any) -> None:
+def _position_target(v: Commandable, msg: Any) -> None:
     if msg.type_mask & 0b111 or msg.coordinate_frame not in POSITION_FRAMES:
         return  # velocity / acceleration targets are not simulated
     try:

@@ -32,7 +32,7 @@ from .protocol import (
 )
 
 if TYPE_CHECKING:
-    from .vehicle import Vehicle
+    from .state import VehicleState
 
 COPTER_GUIDED_FLAG = {CopterMode.GUIDED, CopterMode.AUTO, CopterMode.RTL, CopterMode.LOITER,
                       CopterMode.BRAKE}  # ArduCopter's base_mode() sets GUIDED_ENABLED in these
@@ -58,10 +58,10 @@ class ArduPilot:
     auto_takeoff = False  # AUTO on the ground needs a NAV_TAKEOFF first (ArduCopter)
     uses_sub_mode = False  # DO_SET_MODE param3 is ignored
 
-    def custom_mode(self, v: Vehicle) -> int:
+    def custom_mode(self, v: VehicleState) -> int:
         return int(v.mode)
 
-    def base_mode(self, v: Vehicle) -> int:
+    def base_mode(self, v: VehicleState) -> int:
         base = ModeFlag.CUSTOM_MODE_ENABLED | ModeFlag.MANUAL_INPUT_ENABLED \
             | ModeFlag.STABILIZE_ENABLED
         if v.mode in COPTER_GUIDED_FLAG:
@@ -105,12 +105,12 @@ class PX4:
             CopterMode.RTL: (Px4MainMode.AUTO, Px4AutoMode.RTL),
             CopterMode.LAND: (Px4MainMode.AUTO, Px4AutoMode.LAND)}
 
-    def custom_mode(self, v: Vehicle) -> int:
+    def custom_mode(self, v: VehicleState) -> int:
         if v.mode == CopterMode.GUIDED and v.landed_state == LandedState.TAKEOFF:
             return px4_custom_mode(Px4MainMode.AUTO, Px4AutoMode.TAKEOFF)
         return px4_custom_mode(*self._OUT.get(v.mode, (Px4MainMode.AUTO, Px4AutoMode.LOITER)))
 
-    def base_mode(self, v: Vehicle) -> int:
+    def base_mode(self, v: VehicleState) -> int:
         base = ModeFlag.CUSTOM_MODE_ENABLED | ModeFlag.STABILIZE_ENABLED
         if v.mode in PX4_AUTO_MODES:
             base |= ModeFlag.GUIDED_ENABLED | ModeFlag.AUTO_ENABLED

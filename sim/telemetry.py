@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,9 +24,7 @@ from .protocol import (
     Result,
     Sensor,
 )
-
-if TYPE_CHECKING:
-    from .vehicle import Vehicle
+from .state import VehicleState
 
 SENSORS = (Sensor.GYRO | Sensor.ACCEL | Sensor.MAG | Sensor.PRESSURE | Sensor.GPS
            | Sensor.MOTOR_OUTPUTS | Sensor.AHRS | Sensor.PREARM_CHECK)
@@ -39,9 +36,10 @@ NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
 class Telemetry:
-    """Streams of one vehicle, each with an interval [s sim] (0 = off)."""
+    """Streams of one vehicle (read from its sim.state.VehicleState), each with an interval
+    [s sim] (0 = off)."""
 
-    def __init__(self, vehicle: Vehicle, *, rate: float):
+    def __init__(self, vehicle: VehicleState, *, rate: float):
         self.v = vehicle
         self.defaults = {
             "HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0,

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from missions import World, from_geodetic, to_geodetic, to_int
+from missions import World, from_geodetic, to_int
 
 from . import executor, inbox, limits
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
@@ -35,6 +35,7 @@ from .protocol import (
     Result,
     Severity,
 )
+from .state import VehicleState
 from .telemetry import Telemetry
 
 log = logging.getLogger(__name__)
@@ -60,44 +61,24 @@ class Task:
     landed: bool = False  # touching down when done (DESCEND, RTL)
 
 
-class Vehicle:
-    """State and behaviour of vehicle `vid` (1-based = system id) of `world` (3D)."""
+class Vehicle(VehicleState):
+    """State (sim.state) and behaviour of vehicle `vid` (1-based = system id) of `world`
+    (3D)."""
 
     def __init__(self, *, vid: int, world: World, send: Callable[..., None],
                  event: Callable[[Vehicle, str], None], rate: float,
                  personality: ArduPilot | PX4 | None = None, speedup: float = 1.0):
-        self.id = vid
-        self.world = world
-        self.send = send
+        super().__init__(vid=vid, world=world, send=send, personality=personality or ArduPilot())
         self._event = event
-        self.scale = world.geo.scale  # [m per map unit]
-        start = np.array(world.vehicles[vid - 1].start, float)
-        self.pos = start.copy()
-        self.prev = start.copy()
-        self.vel = np.zeros(3)  # [map units/s]
-        self.origin = start.copy()  # LOCAL_POSITION_NED origin (EKF origin at boot)
-        self.home = start.copy()
-        self.mode = CopterMode.STABILIZE
-        self.armed = False
-        self.crashed = False
-        self.landed_state = LandedState.ON_GROUND
-        self.heading = 0.0  # [deg]
-        self.time = 0.0  # [s sim] at the start of the current step
-        self.dt = 0.02  # [s sim] physics step (set by the server)
-        self.armed_time = 0.0  # [s sim] spent armed (the battery model)
         self.substep = 0.0  # [s] into the step being flown (for event times)
         self.params = Parameters(sysid=vid, radius_m=world.radius * self.scale, send=send,
                                  speedup=speedup)
         self.tasks: deque[Task] = deque()
-        self.current = 0  # mission item being executed (MISSION_CURRENT.seq)
-        self.mission_state = MissionState.NO_MISSION
         self.last_seq: int | None = None  # MISSION_START's last item
         self.jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
         self.do_cursor: int | None = None  # next DO/CONDITION item to run (sim.executor)
         self.condition: tuple[int, float] | None = None  # (seq, sim start time) pending
         self.nav_target: np.ndarray | None = None  # the navigation item's position
-        self.personality = personality or ArduPilot()
-        self.first = self.personality.first_item  # seq of the first flown item (0 or 1)
         self.protocol = MissionProtocol(send=send,
                                         home_item=self.home_item if self.first else None,
                                         on_replaced=self._mission_replaced,
@@ -111,18 +92,6 @@ class Vehicle:
     def speed(self) -> float:
         """Cruise speed [map units/s]."""
         return self.params["CRUISE_SPEED"] / self.scale
-
-    def geodetic(self, xyz=None) -> tuple[float, float, float]:
-        return to_geodetic(self.world.geo, self.pos if xyz is None else xyz)
-
-    @property
-    def home_alt(self) -> float:
-        return self.geodetic(self.home)[2]  # [m AMSL]
-
-    @property
-    def has_mission(self) -> bool:
-        """Is there an item to fly (beyond ArduPilot's home item)?"""
-        return len(self.protocol.mission) > self.first
 
     def home_item(self) -> MissionItem:
         lat, lon, alt = self.geodetic(self.home)

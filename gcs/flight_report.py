@@ -10,9 +10,9 @@ import numpy as np
 
 from gcs.fly import Flight
 from gcs.mission_build import MissionSet, lift
+from geometry import ObstacleSet
 from missions import World
 from planner.checks import (
-    ObstacleSet,
     Separation,
     min_separation,
     positions_at,
@@ -99,7 +99,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
     """`world` is the map; the embedded 3D world is what was flown. Times are refined to the
     departure clock (see `departure_clock`) when the telemetry allows."""
     w3 = world.embedded()
-    obstacles = ObstacleSet(w3)
+    obstacles = ObstacleSet(w3.obstacles)
     reports, tracks, clear = [], {}, {}
     planned = {v.id: v for v in plan.vehicles}
     t0 = departure_clock(flight, missions)

@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcs.mission_items import MissionItem
+from geometry import ObstacleSet
 from missions import World, from_geodetic, to_geodetic, to_int
 from missions.geo import EARTH_RADIUS
 from missions.mavlink import Cmd, Frame
-from planner.checks import ObstacleSet, Separation, min_separation
+from planner.checks import Separation, min_separation
 from planner.plan import Plan, VehiclePlan
 
 log = logging.getLogger(__name__)
@@ -181,7 +182,7 @@ def build_vehicle_mission(
     """Simplify one vehicle's trajectory into a mission (world must be the embedded 3D
     world). Sub-points are added where the rounded mission passes closer to an obstacle than
     the vehicle radius, as long as the trajectory itself is clear there."""
-    obstacles = obstacles or ObstacleSet(world)
+    obstacles = obstacles or ObstacleSet(world.obstacles)
     samples = dedupe(lift(world, vp.xyz))
     start = np.asarray(lift(world, np.asarray([vp.start]))[0])
     margin = rounding_margin(world)
@@ -268,7 +269,7 @@ def build_missions(
     map (2D maps are embedded here). Missions come in vehicle-id order (= MAVLink system id).
     The result lists every problem; `safe` if none."""
     world = world.embedded()
-    obstacles = ObstacleSet(world)
+    obstacles = ObstacleSet(world.obstacles)
     missions = [
         build_vehicle_mission(world, vp, cruise_speed=plan.cruise_speed, tolerance=tolerance,
                               obstacles=obstacles, relative_alt=relative_alt)

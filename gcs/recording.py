@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from geometry import ObstacleSet
 from missions import Ball, Box, Convex, World
-from planner.checks import ObstacleSet, separation_series
+from planner.checks import separation_series
 from planner.plan import Plan
 
 MAX_SERIES = 600  # samples per time series: plenty for a plot, small files
@@ -132,7 +133,7 @@ def log_plan(rec, world: World, plan: Plan) -> None:
     """Routes, quintic trajectories, convergence curves and the plan's collision checks."""
     import rerun as rr
 
-    obstacles = ObstacleSet(world)
+    obstacles = ObstacleSet(world.obstacles)
     bad_points = []
     for v in plan.vehicles:
         base = f"world/uav{v.id}"

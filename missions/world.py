@@ -2,15 +2,17 @@
 
 Coordinates are map units with x east, y north, z up. A 2D world (the paper's Table 4) has
 points of length 2 and flies at `altitude`; `World.embedded()` turns it into a 3D world for
-the simulator and the ground station.
+the simulator and the ground station. The obstacle shapes are geometry's (`geometry.shapes`),
+re-exported here and from `missions`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import cached_property
 
 import numpy as np
+
+from geometry.shapes import Ball, Box, Convex, Obstacle
 
 # ArduPilot SITL's default location (CMAC, Canberra): users recognise it on a map.
 DEFAULT_HOME = (-35.363262, 149.165237, 584.0)  # [deg, deg, m AMSL]
@@ -24,110 +26,6 @@ def _arr(v) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     a.setflags(write=False)
     return a
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Box:
-    """Axis-aligned cuboid given by two opposite corners (the paper's Table 3)."""
-
-    lo: np.ndarray
-    hi: np.ndarray
-    name: str = ""
-
-    kind = "box"
-
-    def __post_init__(self):
-        object.__setattr__(self, "lo", _arr(self.lo))
-        object.__setattr__(self, "hi", _arr(self.hi))
-
-    @property
-    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.lo, self.hi
-
-    def distance(self, p) -> float:
-        """Euclidean distance from point p to the box; negative depth inside."""
-        p = np.asarray(p, float)
-        d = np.maximum(self.lo - p, p - self.hi)
-        outside = np.linalg.norm(np.maximum(d, 0.0))
-        return float(outside) if outside > 0 else float(d.max())
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Ball:
-    """A circle (2D) or sphere (3D)."""
-
-    center: np.ndarray
-    radius: float
-    name: str = ""
-
-    kind = "ball"
-
-    def __post_init__(self):
-        object.__setattr__(self, "center", _arr(self.center))
-
-    @property
-    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.center - self.radius, self.center + self.radius
-
-    def distance(self, p) -> float:
-        return float(np.linalg.norm(np.asarray(p, float) - self.center) - self.radius)
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Convex:
-    """A convex polyhedron (polygon in 2D) given by its vertices: the irregular obstacles."""
-
-    vertices: np.ndarray
-    name: str = ""
-
-    kind = "convex"
-
-    def __post_init__(self):
-        object.__setattr__(self, "vertices", _arr(self.vertices))
-
-    @property
-    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.vertices.min(axis=0), self.vertices.max(axis=0)
-
-    @cached_property
-    def hull(self):
-        from scipy.spatial import ConvexHull
-
-        return ConvexHull(self.vertices)
-
-    @cached_property
-    def halfspaces(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A, b) with unit normals: the solid is {x : A x <= b}."""
-        eq = self.hull.equations
-        return eq[:, :-1].copy(), -eq[:, -1].copy()
-
-    @cached_property
-    def faces(self) -> np.ndarray:
-        """Triangles (or 2D edges) as vertex indices, outward oriented."""
-        return self.hull.simplices
-
-    def distance(self, p) -> float:
-        """Exact distance to the solid (negative depth inside), via its hull facets."""
-        p = np.asarray(p, float)
-        A, b = self.halfspaces
-        s = A @ p - b
-        if s.max() <= 0:
-            return float(s.max())
-        from scipy.optimize import minimize
-
-        # Project onto the polytope: min |x - p|^2 s.t. A x <= b (small, exact enough).
-        res = minimize(
-            lambda x: float(np.sum((x - p) ** 2)),
-            self.vertices.mean(axis=0),
-            jac=lambda x: 2 * (x - p),
-            constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-            method="SLSQP",
-            options={"ftol": 1e-12, "maxiter": 200},
-        )
-        return float(np.linalg.norm(res.x - p))
-
-
-Obstacle = Box | Ball | Convex
 
 
 @dataclass(frozen=True, kw_only=True)

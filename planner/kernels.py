@@ -1,15 +1,11 @@
 """The optimizer's inner loop, compiled with numba: segment-obstacle tests and the route cost
 terms of a whole population, one pass per candidate with no temporary arrays.
 
-Obstacles (already grown by the vehicle radius) are one tuple `obs` of plain arrays:
-  box_lo, box_hi  (dim, nb)   axis-aligned boxes, transposed
-  ball_c, ball_r  (nc, dim), (nc,)
-  cvx_A, cvx_b    (nf, dim), (nf,)  the faces of every convex polytope, stacked; polytope p
-                  owns rows cvx_at[p]:cvx_at[p + 1] (A x <= b inside, unit normals)
-  fly_lo, fly_hi  (dim,)      where a segment may be: one with an end outside hits at t = 0
-                              (+-inf: anywhere)
-Traffic is other vehicles' positions on a time grid, pos (n, T, dim), valid where mask (n, T),
-with a bounding box per block of grid steps (traffic_blocks) to skip the far ones.
+Obstacles (already grown by the vehicle radius) are `obs`, a geometry.PackedObstacles (a
+NamedTuple of arrays built by geometry.pack: boxes, balls, convex faces, the flyable box).
+A route problem is a RouteSpec, the other vehicles a TrafficGrid: their positions on a time
+grid, pos (n, T, dim), valid where mask (n, T), with a bounding box per block of grid steps
+(traffic_blocks) to skip the far ones.
 
 Compiled functions are cached next to this file (numba's cache=True): the first run on a
 machine compiles them (15-20 s), later runs load them (kernels.load()).
@@ -19,11 +15,49 @@ from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from geometry import Box, pack
+
 INF = math.inf
+
+
+class RouteSpec(NamedTuple):
+    """One vehicle's route problem, as route_costs takes it (build it with `of`, which fixes
+    the field types numba compiles for)."""
+
+    start: np.ndarray  # (dim,)
+    goal: np.ndarray  # (dim,)
+    cos_turn: float  # cosine of the heading change that makes a turning point
+    weights: np.ndarray  # (5,) P1..P5 of fuel, turning points, gap, collided, shortfall
+    delay: float  # [s] waits at start before leaving
+    speed: float  # [map units / s]
+    separation: float  # [map units] required distance to the traffic
+
+    @classmethod
+    def of(cls, start, goal, cos_turn, weights, delay, speed, separation) -> RouteSpec:
+        return cls(np.ascontiguousarray(start, float), np.ascontiguousarray(goal, float), float(cos_turn),
+                   np.ascontiguousarray(weights, float), float(delay), float(speed), float(separation))
+
+
+class TrafficGrid(NamedTuple):
+    """Other vehicles' positions pos (n, T, dim) every dt [s], valid where mask (n, T), and
+    their bounding boxes blk_lo, blk_hi (n, blocks, dim) per `block` steps (traffic_blocks)."""
+
+    pos: np.ndarray
+    mask: np.ndarray
+    blk_lo: np.ndarray
+    blk_hi: np.ndarray
+    block: int
+    dt: float
+
+    @classmethod
+    def of(cls, pos, mask, block, dt) -> TrafficGrid:
+        pos, mask = np.ascontiguousarray(pos, float), np.ascontiguousarray(mask, np.bool_)
+        return cls(pos, mask, *traffic_blocks(pos, mask, int(block)), int(block), float(dt))
 
 
 # The segment tests take the segment as scalars a0 a1 a2 (start) and d0 d1 d2 (direction),
@@ -120,7 +154,7 @@ def routes_hit(R, L, obs, out, first_only):
     outside the flyable box), inf if it does not, into out (n, S). With `first_only` a
     route's later legs are skipped after its first hit (left as they were in out). Whole
     populations per call: numba passes arrays with reference counting."""
-    box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi = obs
+    fly_lo, fly_hi, ball_c, ball_r = obs.fly_lo, obs.fly_hi, obs.ball_c, obs.ball_r
     n, S, dim = L.shape
     three = dim == 3
     for p in range(n):
@@ -134,12 +168,13 @@ def routes_hit(R, L, obs, out, first_only):
                 outside = outside or a < fly_lo[k] or a > fly_hi[k] or e < fly_lo[k] or e > fly_hi[k]
             best = 0.0
             if not outside:
-                best = _boxes_hit(a0, a1, a2, d0, d1, d2, box_lo, box_hi)
+                best = _boxes_hit(a0, a1, a2, d0, d1, d2, obs.box_lo, obs.box_hi)
                 for i in range(ball_r.shape[0]):
                     t = _ball_hit(a0, a1, a2, d0, d1, d2, ball_c, i, ball_r[i])
                     best = t if t < best else best
-                for c in range(cvx_at.shape[0] - 1):
-                    t = _convex_hit(a0, a1, a2, d0, d1, d2, cvx_A, cvx_b, cvx_at[c], cvx_at[c + 1])
+                for c in range(obs.cvx_at.shape[0] - 1):
+                    t = _convex_hit(a0, a1, a2, d0, d1, d2, obs.cvx_A, obs.cvx_b, obs.cvx_at[c],
+                                    obs.cvx_at[c + 1])
                     best = t if t < best else best
             out[p, s] = best
             if first_only and best < INF:
@@ -282,17 +317,23 @@ def _at(R, L, SEG, CUM, p, j, flown, out):
 
 
 @njit(cache=True, nogil=True)
-def route_costs(x, start, goal, cos_turn, obs, pos, mask, blk_lo, blk_hi, block, dt, delay, speed,
-                separation, weights):
-    """Cost terms of candidates x (pop, K * dim), routes start -> K waypoints -> goal:
-    columns fuel, turning points, gap, collided, separation shortfall (see problem.py for
-    their meaning), and their sum weighted by `weights` (5,). The route stops at its first
-    obstacle; turning points count up to there; the separation shortfall is the worst
-    (separation - distance) over the traffic's time grid, flying at `speed` after `delay`.
-    blk_lo, blk_hi = traffic_blocks(pos, mask, block): a vehicle's block whose box is no
-    nearer to the route's box over the same steps than the worst approach so far is skipped."""
+def route_costs(x, route, obs, traffic):
+    """Cost terms of candidates x (pop, K * dim), routes route.start -> K waypoints ->
+    route.goal (a RouteSpec) through the obstacles `obs` (PackedObstacles) among `traffic`
+    (a TrafficGrid): columns fuel, turning points, gap, collided, separation shortfall (see
+    problem.py for their meaning), and their sum weighted by route.weights. The route stops
+    at its first obstacle; turning points count up to there; the separation shortfall is the
+    worst (separation - distance) over the traffic's time grid, flying at route.speed after
+    route.delay. A traffic block whose box is no nearer to the route's box over the same steps
+    than the worst approach so far is skipped."""
+    start, goal, cos_turn, weights = route.start, route.goal, route.cos_turn, route.weights
+    delay, speed, separation = route.delay, route.speed, route.separation
+    pos, mask, blk_lo, blk_hi = traffic.pos, traffic.mask, traffic.blk_lo, traffic.blk_hi
+    block, dt = traffic.block, traffic.dt
     pop = x.shape[0]
     dim = start.shape[0]
+    if x.shape[1] % dim != 0:
+        raise ValueError("route_costs: the columns of x are not whole waypoints (K * dim)")
     S = x.shape[1] // dim + 1
     out = np.zeros((pop, 6))
     R = np.empty((pop, S + 1, dim))
@@ -575,16 +616,13 @@ def load() -> float:
         return 0.0
     t0 = time.perf_counter()
     d = 3
-    box = np.ones((d, 1)), np.full((d, 1), 2.0)
-    obs = (*box, np.zeros((0, d)), np.zeros(0), np.zeros((0, d)), np.zeros(0), np.zeros(1, np.int64),
-           np.full(d, -INF), np.full(d, INF))
+    obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d)
     a, b = np.zeros((2, d)), np.full((2, d), 3.0)
     first_hits(a, b, obs)
     path = np.array([[0.0, 0.0, 0.0], [1.5, 2.5, 1.5], [3.0, 3.0, 3.0]])
     polish_path(path, 0.5, 0.25, 2, np.vstack([np.eye(d), -np.eye(d)]), True, obs)
-    pos, mask = np.zeros((1, 4, d)), np.ones((1, 4), np.bool_)
-    lo, hi = traffic_blocks(pos, mask, 2)
-    route_costs(np.ones((2, d)), a[0], b[0], 0.7, obs, pos, mask, lo, hi, 2, 0.2, 0.0, 0.5, 0.5, np.ones(5))
+    traffic = TrafficGrid.of(np.zeros((1, 4, d)), np.ones((1, 4), np.bool_), 2, 0.2)
+    route_costs(np.ones((2, d)), RouteSpec.of(a[0], b[0], 0.7, np.ones(5), 0.0, 0.5, 0.5), obs, traffic)
     grid_astar(np.ones(8, np.bool_), np.array([2, 2, 2], np.int64), 1.0, 0, 7)
     X, lb, ub = np.zeros((4, d)), np.zeros(d), np.ones(d)
     salp_chain(X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)

@@ -26,10 +26,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from geometry import ObstacleSet
 from missions import World
 
 from . import grid, kernels
-from .checks import ObstacleSet, min_separation, positions_at
+from .checks import min_separation, positions_at
 from .optimizers import ALGORITHMS, make, minimize
 from .plan import Plan, VehiclePlan
 from .problem import ObstacleArrays, RouteProblem, Traffic, Weights
@@ -144,7 +145,7 @@ class _Planner:
     def __init__(self, world: World, settings: Settings, sep: float):
         self.world, self.settings, self.sep = world, settings, sep
         self.obstacles = ObstacleArrays(world, world.radius, bounded=True)
-        self.fcl_obstacles = ObstacleSet(world)
+        self.fcl_obstacles = ObstacleSet(world.obstacles)
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         if settings.algorithm == "hssa":

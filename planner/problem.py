@@ -25,7 +25,8 @@ from functools import cached_property
 
 import numpy as np
 
-from missions import Ball, Box, Convex, World
+from geometry import PackedObstacles, pack
+from missions import World
 
 from . import kernels
 from .plan import CostBreakdown
@@ -56,8 +57,9 @@ class Traffic:
         object.__setattr__(self, "mask", np.ascontiguousarray(self.mask, bool))
 
     @cached_property
-    def blocks(self) -> tuple[np.ndarray, np.ndarray]:
-        return kernels.traffic_blocks(self.pos, self.mask, self.block)
+    def grid(self) -> kernels.TrafficGrid:
+        """As route_costs takes it, with the bounding box of each block of steps."""
+        return kernels.TrafficGrid.of(self.pos, self.mask, self.block, self.dt)
 
     @classmethod
     def none(cls, dim: int) -> Traffic:
@@ -75,48 +77,21 @@ def flyable_box(world: World, radius: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 class ObstacleArrays:
-    """The world's obstacles grown by `radius`, as arrays for the compiled segment tests.
-    `bounded`: a segment with an end outside the flyable box counts as a hit at its start
-    (so that polishing cannot move bends out of the world)."""
+    """The world's obstacles grown by `radius`, as the compiled segment tests take them
+    (`kernel`, geometry.pack). `bounded`: a segment with an end outside the flyable box
+    counts as a hit at its start (so that polishing cannot move bends out of the world)."""
 
     def __init__(self, world: World, radius: float, bounded: bool = False):
-        boxes = [o for o in world.obstacles if isinstance(o, Box)]
-        balls = [o for o in world.obstacles if isinstance(o, Ball)]
-        convex = [o for o in world.obstacles if isinstance(o, Convex)]
-        d = world.dim
-        self.box_lo = np.array([b.lo - radius for b in boxes]).reshape(-1, d)
-        self.box_hi = np.array([b.hi + radius for b in boxes]).reshape(-1, d)
-        self.ball_c = np.array([b.center for b in balls]).reshape(-1, d)
-        self.ball_r = np.array([b.radius + radius for b in balls])
-        self.convex = [(c.halfspaces[0], c.halfspaces[1] + radius) for c in convex]
-        if bounded:
-            self.lo, self.hi = flyable_box(world, radius)
-        else:
-            self.lo, self.hi = np.full(d, -np.inf), np.full(d, np.inf)
-        cvx_A = np.vstack([A for A, _ in self.convex]) if convex else np.zeros((0, d))
-        cvx_b = np.concatenate([b for _, b in self.convex]) if convex else np.zeros(0)
-        cvx_at = np.cumsum([0] + [len(b) for _, b in self.convex]).astype(np.int64)
-        # what the compiled kernels take as `obs` (boxes transposed: (dim, boxes))
-        self.kernel = tuple(
-            np.ascontiguousarray(x, dtype=np.int64 if x is cvx_at else float)
-            for x in (self.box_lo.T, self.box_hi.T, self.ball_c, self.ball_r, cvx_A, cvx_b, cvx_at,
-                      self.lo, self.hi)
-        )
+        fly = flyable_box(world, radius) if bounded else None
+        self.kernel: PackedObstacles = pack(world.obstacles, world.dim, radius, fly)
+        self.lo, self.hi = self.kernel.fly_lo, self.kernel.fly_hi
+        self.box_lo, self.box_hi = self.kernel.box_lo.T, self.kernel.box_hi.T  # (boxes, dim)
+        self.ball_r = self.kernel.ball_r
+        self.convex = self.kernel.polytopes()
 
     def contains(self, pts: np.ndarray, grow: float = 0.0) -> np.ndarray:
         """Which points (n, dim) lie inside a grown obstacle (grown by `grow` more)."""
-        inside = np.zeros(len(pts), bool)
-        if len(self.box_lo):
-            inside |= np.any(
-                np.all((pts[:, None] >= self.box_lo - grow) & (pts[:, None] <= self.box_hi + grow), axis=-1),
-                axis=1,
-            )
-        if len(self.ball_r):
-            d = np.linalg.norm(pts[:, None] - self.ball_c, axis=-1)
-            inside |= np.any(d <= self.ball_r + grow, axis=1)
-        for A, b in self.convex:
-            inside |= np.all(pts @ A.T <= b + grow, axis=1)
-        return inside
+        return self.kernel.contains(pts, grow)
 
     def first_hit(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """For segments a->b of shape (..., dim): the smallest t in [0, 1] where the segment
@@ -163,10 +138,11 @@ class RouteProblem:
         self._cos_turn = float(np.cos(np.radians(self.weights.turn_threshold)))
         w = self.weights
         tr = traffic or Traffic.none(self.dim)
-        self._kernel_args = (self.start, self.goal, self._cos_turn, self.obstacles.kernel, tr.pos,
-                             tr.mask, *tr.blocks, tr.block, tr.dt, float(delay), float(speed),
-                             float(separation),
-                             np.array([w.fuel, w.divergence, w.gap, w.collision, w.separation]))
+        self._spec = kernels.RouteSpec.of(
+            self.start, self.goal, self._cos_turn, [w.fuel, w.divergence, w.gap, w.collision, w.separation],
+            delay=delay, speed=speed, separation=separation,
+        )
+        self._traffic = tr.grid
 
     @property
     def n_var(self) -> int:
@@ -186,7 +162,7 @@ class RouteProblem:
         weighted by P1-P5 (compiled)."""
         if not (isinstance(x, np.ndarray) and x.ndim == 2 and x.dtype == float and x.flags.c_contiguous):
             x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
-        return kernels.route_costs(x, *self._kernel_args)
+        return kernels.route_costs(x, self._spec, self.obstacles.kernel, self._traffic)
 
     def terms(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Every cost term for a whole population, each of shape (pop,)."""

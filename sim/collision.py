@@ -1,9 +1,9 @@
 """Continuous collision checks with python-fcl: the vehicle is a sphere swept along each
-physics step (a capsule), tested against every obstacle (fcl.Box / fcl.Convex / fcl.Sphere);
+physics step (a capsule), tested against every obstacle's FCL object (geometry.ObstacleSet);
 vehicle against vehicle by the exact closest approach of two linear motions over the step.
 
-A cheap numpy AABB test picks the obstacles a step can touch; FCL objects are built once and
-moved with setTranslation/setRotation (creating FCL objects leaks memory, see NOTES.md).
+A cheap numpy AABB test picks the obstacles a step can touch; the probes are built once and
+moved with setTranslation/setRotation (creating FCL objects leaks memory).
 """
 
 from __future__ import annotations
@@ -13,26 +13,11 @@ from collections import OrderedDict
 import fcl
 import numpy as np
 
-from missions import Ball, Box, Convex
+from geometry import ObstacleSet
 
 MIN_RADIUS = 0.01  # [map units] FCL needs a positive radius (the 2D map's vehicle is a point)
 CAPSULE_CACHE = 256  # capsule objects kept, keyed by exact length
 BISECT_STEPS = 30  # contact-time bisection (2^-30 of a step)
-
-
-def _fcl_object(o) -> fcl.CollisionObject:
-    if isinstance(o, Box):
-        geom = fcl.Box(*(o.hi - o.lo))
-        return fcl.CollisionObject(geom, fcl.Transform(np.asarray((o.lo + o.hi) / 2, float)))
-    if isinstance(o, Ball):
-        return fcl.CollisionObject(fcl.Sphere(float(o.radius)),
-                                   fcl.Transform(np.asarray(o.center, float)))
-    if isinstance(o, Convex):
-        faces = np.asarray(o.faces, dtype=np.int64)
-        flat = np.c_[np.full(len(faces), 3), faces].ravel()
-        geom = fcl.Convex(np.asarray(o.vertices, float), len(faces), flat)
-        return fcl.CollisionObject(geom, fcl.Transform())
-    raise TypeError(f"unknown obstacle type {type(o).__name__}")
 
 
 def _rotation_z_to(d: np.ndarray) -> np.ndarray:
@@ -44,17 +29,13 @@ def _rotation_z_to(d: np.ndarray) -> np.ndarray:
     return np.column_stack([u, v, d])
 
 
-class ObstacleSet:
-    """The world's obstacles as FCL objects, queried with swept spheres."""
+class SweptSphere:
+    """A sphere of `radius` swept along moves, against the (3D) obstacles."""
 
     def __init__(self, obstacles, radius: float):
         self.radius = max(float(radius), MIN_RADIUS)
-        self.objects = [_fcl_object(o) for o in obstacles]
-        if obstacles:
-            self.lo = np.array([o.aabb[0] for o in obstacles], float)
-            self.hi = np.array([o.aabb[1] for o in obstacles], float)
-        else:
-            self.lo = self.hi = np.zeros((0, 3))
+        solids = ObstacleSet(obstacles)
+        self.objects, self.lo, self.hi = solids.objects, solids.lo, solids.hi
         self._sphere = fcl.CollisionObject(fcl.Sphere(self.radius), fcl.Transform())
         self._capsules: OrderedDict[float, fcl.CollisionObject] = OrderedDict()
         self._request = fcl.CollisionRequest()

@@ -16,7 +16,7 @@ import numpy as np
 
 from missions import World
 
-from .collision import ObstacleSet, vehicle_contacts
+from .collision import SweptSphere, vehicle_contacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
@@ -68,7 +68,7 @@ class Server:
         self.time = 0.0  # [s sim]
         self.steps = 0
         self.flightlog = FlightLog(config.log_path)
-        self.obstacles = ObstacleSet(world.obstacles, world.radius)
+        self.obstacles = SweptSphere(world.obstacles, world.radius)
         self.radius = self.obstacles.radius  # [map units] >= MIN_RADIUS, as for obstacles
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from geometry import support_height
 from missions import World, from_geodetic, to_geodetic, to_int
 
 from . import executor, inbox, limits
@@ -178,15 +179,10 @@ class Vehicle:
 
     def ground_below(self, xy) -> float:
         """Height [map units] a sphere centre rests at when landing at xy: the floor, an
-        obstacle top (by its bounding box) or the own home pad, whichever is highest below."""
+        obstacle top (geometry.support_height) or the own home pad, whichever is highest below."""
         r = max(self.world.radius, 0.0)
-        z = float(self.world.lo[2])
-        top_limit = self.pos[2] - r + 1e-9
-        for o in self.world.obstacles:
-            lo, hi = o.aabb
-            if lo[0] - r <= xy[0] <= hi[0] + r and lo[1] - r <= xy[1] <= hi[1] + r \
-                    and hi[2] <= top_limit:
-                z = max(z, float(hi[2]))
+        z = support_height(self.world.obstacles, xy, r, ceiling=self.pos[2] - r + 1e-9,
+                           floor=float(self.world.lo[2]))
         ground = z + r + LAND_CLEARANCE
         if np.hypot(*(np.asarray(xy) - self.home[:2])) <= max(r, 1e-6) \
                 and self.home[2] <= self.pos[2] + 1e-9:

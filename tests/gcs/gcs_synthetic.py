@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.checks import densify
+from geometry import densify
 from planner.plan import CostBreakdown, Plan, VehiclePlan
 
 # a small map whose two goals lie 0.3 apart with a required separation of 0.5: no plan of it

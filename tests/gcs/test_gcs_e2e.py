@@ -10,8 +10,9 @@ import pytest
 from rerun.chunk import RrdReader
 
 from gcs.cli import Env, main
+from geometry import ObstacleSet
 from missions import load_map
-from planner.checks import ObstacleSet, min_separation
+from planner.checks import min_separation
 
 SPEEDUP = 200
 
@@ -76,7 +77,7 @@ def test_recording_has_every_flown_track_and_checks_agree_with_the_log(flown):
         rows.setdefault(ch.entity_path, []).append(ch.to_record_batch())
     world = load_map("map2")
     log_tracks = _log_tracks(flown[3])
-    obstacles = ObstacleSet(world)
+    obstacles = ObstacleSet(world.obstacles)
 
     def column(path, name):
         vals = []

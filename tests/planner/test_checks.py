@@ -4,14 +4,15 @@ every sample, and the separation of timed tracks against the definition."""
 import numpy as np
 import pytest
 
+from geometry import ObstacleSet, densify
 from missions import load_map
-from planner.checks import ObstacleSet, densify, min_separation, positions_at
+from planner.checks import min_separation, positions_at
 
 
 @pytest.mark.parametrize("name", ["map1", "rocks", "map2d"])
 def test_path_clearance_is_the_least_fcl_distance_over_every_sample(name):
     w = load_map(name)
-    obstacles = ObstacleSet(w)
+    obstacles = ObstacleSet(w.obstacles)
     rng = np.random.default_rng(5)
     for _ in range(6):
         xyz = rng.uniform(w.lo, w.hi, size=(4, w.dim))

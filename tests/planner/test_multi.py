@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from geometry import ObstacleSet
 from missions import builtin_maps, load_map
 from planner import load_plan, plan_routes, save_plan
-from planner.checks import ObstacleSet, min_separation
+from planner.checks import min_separation
 
 
 @pytest.mark.parametrize("name", builtin_maps())
@@ -13,7 +14,7 @@ def test_every_shipped_map_plans_collision_free_and_separated(name):
     world = load_map(name)
     plan = plan_routes(world, seed=1)
     assert plan.collision_free and plan.separated, name
-    obstacles = ObstacleSet(world)
+    obstacles = ObstacleSet(world.obstacles)
     for v in plan.vehicles:
         # independent re-check with FCL on the trajectory as written
         clearance = obstacles.path_clearance(v.xyz, step=0.02)

@@ -1,8 +1,8 @@
 """Quintic trajectory stage (Saxena & Dewangan, Section 3.4, Eq. 13):
 S(t) = a5 t^5 + a4 t^4 + a3 t^3 + a2 t^2 + a1 t + a0 per segment between sub-points.
 
-Each segment's six coefficients per axis come from one (6, 6) system with a (6, dim)
-right-hand side: position, velocity and acceleration at both ends. At a sub-point the
+Each segment is the quintic with given position, velocity and acceleration at both ends
+(scipy's BPoly.from_derivatives, in Bernstein form: the same polynomial as Eq. 13's). At a sub-point the
 velocity is a cardinal spline's: half the Catmull-Rom one (neighbours' chord over the time
 between them), so slower through a corner, and the acceleration is zero, so
 position, velocity and acceleration are continuous. Segment durations are leg length /
@@ -14,33 +14,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import BPoly
 
 # Knot velocity as a share of the Catmull-Rom one. 1 overshoots corners (map2's trajectories
 # come out 1.7 % longer than their routes), 0.5 adds 0.6 %, 0 stops at every knot.
 KNOT_SPEED = 0.5
 
 
-def _boundary_matrix(T: float) -> np.ndarray:
-    """Rows: p(0), v(0), a(0), p(T), v(T), a(T) of sum a_k t^k, k = 0..5."""
-    t = T
-    return np.array(
-        [
-            [1, 0, 0, 0, 0, 0],
-            [0, 1, 0, 0, 0, 0],
-            [0, 0, 2, 0, 0, 0],
-            [1, t, t**2, t**3, t**4, t**5],
-            [0, 1, 2 * t, 3 * t**2, 4 * t**3, 5 * t**4],
-            [0, 0, 2, 6 * t, 12 * t**2, 20 * t**3],
-        ],
-        dtype=float,
-    )
-
-
 @dataclass(frozen=True, kw_only=True, eq=False)
 class QuinticTrajectory:
     points: np.ndarray  # (n, dim) sub-points
     times: np.ndarray  # (n,) [s] when each sub-point is passed
-    coeffs: np.ndarray  # (n-1, 6, dim) per segment, in local time
+    spline: BPoly  # piecewise quintic in time, (dim,) valued
 
     @classmethod
     def through(cls, points, speed: float, stop_at=()) -> QuinticTrajectory:
@@ -67,35 +52,19 @@ class QuinticTrajectory:
         vel[1:-1] = KNOT_SPEED * (p[2:] - p[:-2]) / (durations[:-1] + durations[1:])[:, None]
         vel[stops] = 0.0
         acc = np.zeros_like(p)
-        coeffs = np.empty((len(ln), 6, p.shape[1]))
-        for i, T in enumerate(durations):
-            rhs = np.stack([p[i], vel[i], acc[i], p[i + 1], vel[i + 1], acc[i + 1]])
-            coeffs[i] = np.linalg.solve(_boundary_matrix(T), rhs)
-        return cls(points=p, times=np.r_[0.0, np.cumsum(durations)], coeffs=coeffs)
+        times = np.r_[0.0, np.cumsum(durations)]
+        spline = BPoly.from_derivatives(times, np.stack([p, vel, acc], axis=1))  # (n, 3 derivatives, dim)
+        return cls(points=p, times=times, spline=spline)
 
     @property
     def duration(self) -> float:
         return float(self.times[-1])
 
-    def _locate(self, t):
-        t = np.clip(np.asarray(t, float), 0.0, self.duration)
-        seg = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.coeffs) - 1)
-        return seg, t - self.times[seg]
-
     def sample(self, t, derivative: int = 0) -> np.ndarray:
         """Position (0), velocity (1) or acceleration (2) at times t: shape (..., dim)."""
-        seg, tau = self._locate(t)
-        c = self.coeffs[seg]  # (..., 6, dim)
-        k = np.arange(6)
-        if derivative == 0:
-            basis = tau[..., None] ** k
-        elif derivative == 1:
-            basis = np.where(k >= 1, k * tau[..., None] ** np.maximum(k - 1, 0), 0.0)
-        elif derivative == 2:
-            basis = np.where(k >= 2, k * (k - 1) * tau[..., None] ** np.maximum(k - 2, 0), 0.0)
-        else:
+        if derivative not in (0, 1, 2):
             raise ValueError("derivative must be 0, 1 or 2")
-        return np.einsum("...k,...kd->...d", basis, c)
+        return self.spline(np.clip(np.asarray(t, float), 0.0, self.duration), nu=derivative)
 
     def dense(self, spacing: float = 0.05) -> np.ndarray:
         """Positions along the whole trajectory, consecutive ones at most `spacing` apart."""

@@ -155,3 +155,9 @@ def test_balls_and_convex_segment_tests():
     assert 0.2 < t[2] < 0.5  # up through the tetrahedron from below
     assert not np.isfinite(t[3])  # beside it
     assert t[4] == 0.0  # starts inside
+
+
+def test_route_costs_refuses_columns_that_are_not_whole_waypoints():
+    p = RouteProblem(world([]), [1, 1, 1], [9, 9, 9], k=2)
+    with pytest.raises(ValueError, match="not whole waypoints"):
+        p(np.ones((4, 5)))  # 5 columns: not K waypoints of 3 coordinates

@@ -74,6 +74,21 @@ def test_quiet_flight_prints_nothing(tmp_path):
     assert "/world/uav1/flown" in {ch.entity_path for ch in RrdReader(str(tmp_path / "f.rrd")).stream()}
 
 
+def _wait_until_catching_sigterm(p: subprocess.Popen, limit: float = 60.0) -> None:
+    """Until the process has its SIGTERM handler (Linux: SigCgt in /proc/PID/status), so a
+    loaded machine's slow imports do not let the default action kill it."""
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        assert p.poll() is None, p.communicate()[1]
+        status = Path(f"/proc/{p.pid}/status").read_text()
+        caught = int(next(ln.split()[1] for ln in status.splitlines()
+                          if ln.startswith("SigCgt:")), 16)
+        if caught >> (signal.SIGTERM - 1) & 1:
+            return
+        time.sleep(0.02)
+    raise AssertionError("gcs never installed its SIGTERM handler")
+
+
 def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
     """Not only plan-and-upload: `gcs status` waiting for a vehicle stops on SIGTERM with
     the Ctrl-C exit status and message, no traceback."""
@@ -83,8 +98,7 @@ def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          cwd=tmp_path, env=env)
     try:
-        time.sleep(1.0)  # imported and waiting for a HEARTBEAT
-        assert p.poll() is None
+        _wait_until_catching_sigterm(p)  # imported and waiting for a HEARTBEAT
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=10)
     finally:

@@ -192,3 +192,16 @@ def test_cli_end_to_end(tmp_path):
                            "--no-figures", "--no-recording")
     assert code == ExitStatus.OK
     assert "8/8 runs (100%)" in err
+
+
+def test_cli_k_auto_plans_each_vehicle_with_its_reference_bends(tmp_path):
+    out = tmp_path / "o"
+    code, _, err = run_cli("compare", "--out", str(out), "--maps", "map1", "--algorithms", "ssa",
+                           "--seeds", "1", "--workers", "1", "--k", "auto", "--no-figures",
+                           "--no-recording")
+    assert code == ExitStatus.OK, err
+    runs = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert {r["key"].split("|")[3] for r in runs} == {"k2-4-4-1-1"}
+    assert [len(v["x"]) // 3 for v in runs[0]["vehicles"]] == [2, 4, 4, 1, 1]
+    assert "K = each vehicle's reference bends (map1 [2, 4, 4, 1, 1])" in (
+        out / "report.md").read_text()

@@ -531,7 +531,8 @@ def table_ranks(groups: dict) -> tuple[Table, Table] | None:
                              if a in r.algorithms]) for a in algs}
     rows.append(["mean over settings"] + [f"{mean_over[a]:.2f}" for a in algs] + ["", "", "", ""])
     header = (["Setting"] + [a.upper() for a in algs]
-              + ["Friedman χ²", "p", "Nemenyi CD", "not worse than the best (Nemenyi, 5%)"])
+              + ["Friedman χ²", "p", "Nemenyi CD",
+                 "not significantly different from the best (Nemenyi, 5%)"])
     notes = [f"Mean rank of each algorithm's best cost (1 = best), blocks = (seed, vehicle) "
              f"pairs ({ranks[0].blocks} in the first setting); Friedman over all algorithms "
              f"per setting; post-hoc Nemenyi: two mean ranks differ at 5% when they are more "

@@ -11,6 +11,7 @@ import select
 import socket
 import struct
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -184,6 +185,24 @@ N_HOSTILE = 15_000  # benchmarks/sim_hostile.py sends 100 000
 ACK_WINDOW = 4  # [COMMAND_ACKs] outstanding at most: send fast, but not into a full buffer
 
 
+def _udp_socket(port: int) -> list[str]:
+    """The /proc/net/udp row of the loopback UDP socket bound to `port`."""
+    for ln in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        if int(ln.split()[1].split(":")[1], 16) == port:
+            return ln.split()
+    raise AssertionError(f"no UDP socket on port {port}")
+
+
+def kernel_drops_once_read(port: int, limit: float = 30.0) -> int:
+    """Once the simulator has read everything queued for its socket on `port`, how many
+    datagrams the kernel dropped there: a sender at full blast on a loaded machine overruns
+    any receive buffer, which is not the simulator losing what it received."""
+    deadline = time.monotonic() + limit
+    while int(_udp_socket(port)[4].split(":")[1], 16) and time.monotonic() < deadline:
+        time.sleep(0.05)  # rx_queue: bytes not yet read
+    return int(_udp_socket(port)[-1])
+
+
 def exit_counters(sim) -> dict[str, int]:
     """The per-vehicle counters `sim serve` logs when it stops (vehicle 1)."""
     text = sim.stderr_path.read_text()
@@ -199,8 +218,8 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     world = missions.load_map(str(arena))
     sim = sim_factory("--speedup", "10", vehicles=1, map_name=str(arena))
     conn = sim.conns[0]
+    frames = hostile_frames(N_HOSTILE, 1, seed=7)  # made before the flight starts
     fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))
-    frames = hostile_frames(N_HOSTILE, 1, seed=7)
     port = sim.listen_ports()[1]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
@@ -247,10 +266,11 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     assert span > 1.0
     assert abs(beats - span) <= 2, f"{beats} heartbeats in {span:.1f} s of sim time"
     assert complete or wait_msg(conn, "STATUSTEXT", 30, cond=lambda m: m.text == "Mission complete")
+    dropped = kernel_drops_once_read(port)
     sim.stop()
     counters = exit_counters(sim)
     assert counters["handler errors"] == 0 and counters["encode errors"] == 0
-    assert counters["datagrams in"] >= N_HOSTILE
+    assert counters["datagrams in"] + dropped >= N_HOSTILE
     recs = [json.loads(x) for x in sim.log_path.read_text().splitlines()]
     t0 = events(recs, 1, "mission_start")[0]["t"]
     t1 = events(recs, 1, "item_reached 3")[0]["t"]

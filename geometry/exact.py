@@ -2,16 +2,17 @@
 
 One builder (`fcl_object`) for every use: the checks on what will be flown, the simulator's
 continuous collisions and the shapes' own `distance`. A 2D obstacle becomes a vertical prism
-z in [-1, 1] (a circle a cylinder) and 2D points are probed at z = PROBE_Z, where the distance
-to the prism is the 2D distance. Not at z = 0: FCL 0.7's GJK returns distances up to 0.5 too
-large for a point on a polytope prism's mid-plane (tests/geometry shows it; 3D prisms, such
-as World.embedded makes, have the same trap at their mid-height). FCL objects are built once
-and reused (creating them leaks).
+z in [-1, 1] (a circle a cylinder) and 2D points are probed at z = 0, where the distance to
+the prism is the 2D distance. FCL objects are built once and reused (creating them leaks).
 
-Distances are FCL's unsigned ones (exact for balls and boxes, GJK's to ~1e-13 for
-polytopes); inside an obstacle, where FCL's signed distance (libccd's EPA) is off by up to
-4e-4 for a ball and can abort the process near a surface, the depth is the model's own,
-exact for every shape (PackedObstacles.lower_bounds).
+Distances are FCL's unsigned ones: exact for balls and boxes; for a polytope, to the
+triangle mesh of its surface (`fcl_surface`, a BVHModel), because fcl.Convex's GJK returns
+distances up to 0.5 too large from points on the mid-plane of a prism (as World.embedded
+makes of 2D obstacles, flown at exactly that height; tests/geometry shows it). Inside an
+obstacle, where FCL's signed distance (libccd's EPA) is off by up to 4e-4 for a ball and can
+abort the process near a surface, the depth is the model's own, exact for every shape
+(PackedObstacles.lower_bounds). Collisions (the simulator's swept spheres) use the solid
+fcl.Convex, which a body wholly inside still collides with.
 """
 
 from __future__ import annotations
@@ -40,26 +41,39 @@ def fcl_object(o) -> fcl.CollisionObject:
             return fcl.CollisionObject(geom, fcl.Transform(centre))
         return fcl.CollisionObject(fcl.Sphere(float(o.radius)), fcl.Transform(np.asarray(o.center, float)))
     if isinstance(o, Convex):
-        verts, faces = np.asarray(o.vertices, float), o.faces
-        if verts.shape[1] == 2:
-            from scipy.spatial import ConvexHull
-
-            ring = verts[o.hull.vertices]
-            n = len(ring)
-            verts = np.r_[np.c_[ring, -np.ones(n)], np.c_[ring, np.ones(n)]]
-            hull = ConvexHull(verts)
-            faces = outward(verts, hull.simplices, hull.equations[:, :-1])
+        verts, faces = _mesh(o)
         flat = np.c_[np.full(len(faces), 3), faces].ravel().astype(np.int64)
         return fcl.CollisionObject(fcl.Convex(verts, len(faces), flat), fcl.Transform())
     raise TypeError(f"unknown obstacle {o!r}")
 
 
-PROBE_Z = 0.5  # where 2D points are probed, inside the prisms' z range but off their mid-plane
+def fcl_surface(o: Convex) -> fcl.CollisionObject:
+    """What distances to a polytope are measured to: the mesh of its surface."""
+    verts, faces = _mesh(o)
+    mesh = fcl.BVHModel()
+    mesh.beginModel(len(verts), len(faces))
+    mesh.addSubModel(verts, faces.astype(np.int32))
+    mesh.endModel()
+    return fcl.CollisionObject(mesh, fcl.Transform())
+
+
+def _mesh(o: Convex) -> tuple[np.ndarray, np.ndarray]:
+    """A polytope's vertices and outward-wound triangles in 3D (a 2D polygon as its prism)."""
+    verts, faces = np.asarray(o.vertices, float), o.faces
+    if verts.shape[1] == 2:
+        from scipy.spatial import ConvexHull
+
+        ring = verts[o.hull.vertices]
+        n = len(ring)
+        verts = np.r_[np.c_[ring, -np.ones(n)], np.c_[ring, np.ones(n)]]
+        hull = ConvexHull(verts)
+        faces = outward(verts, hull.simplices, hull.equations[:, :-1])
+    return verts, faces
 
 
 def _lift(p) -> np.ndarray:
     p = np.asarray(p, float)
-    return np.r_[p, PROBE_Z] if p.size == 2 else p
+    return np.r_[p, 0.0] if p.size == 2 else p
 
 
 _SINGLE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -78,7 +92,9 @@ class ObstacleSet:
 
     def __init__(self, obstacles):
         self.obstacles = tuple(obstacles)
-        self.objects = [fcl_object(o) for o in self.obstacles]
+        self.objects = [fcl_object(o) for o in self.obstacles]  # solids, for collisions
+        self._surfaces = [fcl_surface(o) if isinstance(o, Convex) else obj  # for distances
+                          for o, obj in zip(self.obstacles, self.objects)]
         dim = self.obstacles[0].aabb[0].size if self.obstacles else 3
         self.lo = np.array([o.aabb[0] for o in self.obstacles], float).reshape(-1, dim)
         self.hi = np.array([o.aabb[1] for o in self.obstacles], float).reshape(-1, dim)
@@ -89,19 +105,24 @@ class ObstacleSet:
     def __len__(self) -> int:
         return len(self.objects)
 
+    def _distance(self, p, k: int, bound: float) -> float:
+        """Signed distance from p to obstacle k, given its lower bound: that is the exact
+        depth inside (bound <= 0), FCL measures outside."""
+        if bound <= 0:
+            return float(bound)
+        self._probe.setTranslation(_lift(p))
+        return float(fcl.distance(self._probe, self._surfaces[k], _REQUEST, fcl.DistanceResult()))
+
     def distance(self, p, k: int) -> float:
         """Signed distance from point p to obstacle k (negative depth inside)."""
-        self._probe.setTranslation(_lift(p))
-        d = float(fcl.distance(self._probe, self.objects[k], _REQUEST, fcl.DistanceResult()))
-        if d > 0:
-            return d
-        return float(self.lower_bounds(np.asarray(p, float)[None])[0, k])  # exact inside
+        return self._distance(p, k, self.lower_bounds(np.asarray(p, float)[None])[0, k])
 
     def point_clearance(self, p) -> tuple[float, int]:
         """Signed distance from p to the nearest obstacle surface and its index (-1: none)."""
         best, which = np.inf, -1
+        bounds = self.lower_bounds(np.asarray(p, float)[None])[0]
         for k in range(len(self.objects)):
-            d = self.distance(p, k)
+            d = self._distance(p, k, bounds[k])
             if d < best:
                 best, which = d, k
         return float(best), which
@@ -127,7 +148,7 @@ class ObstacleSet:
             if bound[flat] >= best:
                 break
             i, k = divmod(flat, m)
-            best = min(best, self.distance(pts[i], k))
+            best = min(best, self._distance(pts[i], k, bound[flat]))
             bound[flat] = np.inf
         return float(best)
 

@@ -66,6 +66,23 @@ def fcl_hits(objs, a, b, r: float = 0.0) -> bool:
     return any(fcl.collide(cap, o, fcl.CollisionRequest(), fcl.CollisionResult()) > 0 for o in objs)
 
 
+def near_surfaces(rng, obstacles, objs, n: int = 12, eps: float = 1e-7) -> np.ndarray:
+    """Points eps inside and eps outside each obstacle's surface (found along rays from an
+    inner point by bisecting FCL's inside/outside), where a fast path that is a little off
+    fails."""
+    out = []
+    for o, obj in zip(obstacles, objs):
+        c = np.mean(o.aabb, axis=0) if not isinstance(o, Convex) else o.vertices.mean(axis=0)
+        for u in rng.normal(size=(n, len(c))):
+            u /= np.linalg.norm(u)
+            lo, hi = 0.0, 20.0  # along c + s u: inside at lo, outside at hi
+            for _ in range(60):
+                mid = (lo + hi) / 2
+                lo, hi = (mid, hi) if fcl_distance(obj, c + mid * u) <= 0 else (lo, mid)
+            out += [c + (lo - eps) * u, c + (hi + eps) * u]
+    return np.array(out)
+
+
 def world(seed: int, dim: int):
     rng = np.random.default_rng(seed)
     obstacles = random_obstacles(rng, dim)
@@ -124,11 +141,11 @@ def test_membership_is_fcls_distance(seed, dim):
     """contains: exactly FCL's distance <= 0; grown by g, it holds every point within g
     (exactly those for balls, within g * sqrt(dim) for boxes)."""
     rng, obstacles, objs = world(seed, dim)
-    pts = rng.uniform(0, 10, (400, dim))
+    pts = np.r_[rng.uniform(0, 10, (400, dim)), near_surfaces(rng, obstacles, objs)]
     d = np.array([[fcl_distance(o, p) for o in objs] for p in pts])  # (n, m)
     obs = pack(obstacles, dim)
     inside = obs.contains(pts)
-    assert inside.sum() > 10 and (~inside).sum() > 100
+    assert inside.sum() > 100 and (~inside).sum() > 300
     assert np.array_equal(inside, d.min(axis=1) <= 0)
     g = 0.4
     grown = obs.contains(pts, grow=g)

@@ -1,9 +1,11 @@
 """The obstacles as FCL objects: exact (signed) distances, and the clearance of polylines.
 
-One builder (`fcl_object`) for every use: the checks on what will be flown, the simulator's
-continuous collisions and the shapes' own `distance`. A 2D obstacle becomes a vertical prism
-z in [-1, 1] (a circle a cylinder) and 2D points are probed at z = 0, where the distance to
-the prism is the 2D distance. FCL objects are built once and reused (creating them leaks).
+Built here for every use (the checks on what will be flown, the simulator's continuous
+collisions, the shapes' own `distance`): `fcl_object` the solid of each obstacle, faces wound
+outward, and `fcl_surface` a polytope's surface mesh (for distances, below). A 2D obstacle
+becomes a vertical prism z in [-1, 1] (a circle a cylinder) and 2D points are probed at
+z = 0, where the distance to the prism is the 2D distance. FCL objects are built once and
+reused (creating them leaks).
 
 Distances are FCL's unsigned ones: exact for balls and boxes; for a polytope, to the
 triangle mesh of its surface (`fcl_surface`, a BVHModel), because fcl.Convex's GJK returns
@@ -80,7 +82,7 @@ _SINGLE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def signed_distance(o, p) -> float:
-    """Distance from point p to obstacle o, negative depth inside (its FCL object, cached)."""
+    """Distance from point p to obstacle o, negative depth inside (its ObstacleSet, cached)."""
     one = _SINGLE.get(o)
     if one is None:
         one = _SINGLE[o] = ObstacleSet([o])

@@ -34,10 +34,6 @@ class PackedObstacles(NamedTuple):
     fly_lo: np.ndarray
     fly_hi: np.ndarray
 
-    @property
-    def dim(self) -> int:
-        return int(self.fly_lo.shape[0])
-
     def polytopes(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """(A, b) of each convex polytope."""
         at = self.cvx_at

@@ -35,6 +35,7 @@ from gcs.options import (
     signing_key_from,
     timeouts_from,
 )
+from gcs.recording import DEFAULT_LIVE_URL
 from missions import World, load_map
 from planner import Plan, save_plan
 
@@ -73,6 +74,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o.add_argument("--rrd", type=output_file, metavar="PATH",
                    help="Rerun recording (default MAP-missions.rrd, with --fly MAP-flight.rrd)")
     o.add_argument("--no-rrd", action="store_true", help="write no recording")
+    o.add_argument("--rerun-connect", nargs="?", const=DEFAULT_LIVE_URL, metavar="URL",
+                   help="also stream planning and the flight to a running Rerun viewer as"
+                        f" they happen (default URL {DEFAULT_LIVE_URL})")
+    o.add_argument("--rerun-serve", nargs="?", const=9090, metavar="PORT",
+                   type=number(lo=1, hi=65535, integer=True),
+                   help="also serve the live recording in Rerun's web viewer on"
+                        " http://127.0.0.1:PORT (default 9090) until Ctrl-C")
     o.add_argument("--tolerance", type=TOLERANCE, default=DEFAULT_TOLERANCE, metavar="UNITS",
                    help="largest distance of a mission from its trajectory [map units]"
                         f" (default {DEFAULT_TOLERANCE:g})")
@@ -290,9 +298,22 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
     settings = _settings(args, env)
     if isinstance(settings, ExitStatus):
         return settings
+    live = _live(args, env)
+    if isinstance(live, ExitStatus):
+        return live
+    try:
+        return _run_live(args, env, signals, settings, live)
+    finally:
+        if live is not None:
+            live.close()
+
+
+def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> ExitStatus:
     planned = _planned(args, env)
     if isinstance(planned, ExitStatus):
         return planned
+    if live is not None:
+        live.plan(planned.world, planned.plan)
     rrd = None if args.no_rrd else (
         args.rrd or f"{planned.world.name}-{'flight' if args.fly else 'missions'}.rrd")
     if rrd:
@@ -307,11 +328,17 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
     try:
         vehicles.connect(settings, ids, args)
         uploads = _upload(vehicles, planned, settings, ids)
+        if live is not None:
+            live.missions(planned.world, planned.plan, planned.missions, uploads.vehicles)
         if not args.quiet:
             print(f"uploaded and verified {uploads.verified} of {len(ids)} missions in"
                   f" {uploads.seconds:.2f} s", file=env.stdout)
         if args.fly and not uploads.failed:
-            flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr)
+            flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
+                         on_position=live.position if live is not None else None)
+            if live is not None and flown.report is not None:
+                live.flight(planned.world, planned.plan, planned.missions, uploads.vehicles,
+                            flown.flight, flown.report)
             status = _flight_verdict(flown, env, quiet=args.quiet)
         elif args.fly:
             env.error("not flying: not every vehicle has its mission")
@@ -334,8 +361,40 @@ def _run(args: argparse.Namespace, env: Env, signals: _Signals) -> ExitStatus:
         env.error(why if why.startswith("vehicle") else f"vehicle {vid}: {why}")
     if failed:
         env.error(f"failed vehicles: {', '.join(map(str, sorted(failed)))}")
-        return ExitStatus.ERROR
+        status = ExitStatus.ERROR
+    if live is not None and live.web_url and status != ExitStatus.INTERRUPTED:
+        _serve_until_stopped(live, env)
     return status
+
+
+def _live(args, env: Env):
+    """The live view (`--rerun-connect`, `--rerun-serve`), None without; an exit status if
+    it cannot be started."""
+    if args.rerun_connect is None and args.rerun_serve is None:
+        return None
+    from gcs import recording
+
+    try:
+        live = recording.Live(connect=args.rerun_connect, serve=args.rerun_serve is not None,
+                              web_port=args.rerun_serve or 9090)
+    except (OSError, RuntimeError) as e:
+        env.error(f"cannot start the live view: {getattr(e, 'strerror', None) or e}")
+        return ExitStatus.ERROR
+    if live.web_url:
+        print(f"live view: {live.web_url}", file=env.stdout, flush=True)
+    return live
+
+
+def _serve_until_stopped(live, env: Env) -> None:
+    """--rerun-serve: keep the web viewer up after the run, until Ctrl-C or SIGTERM."""
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, lambda signum, frame: stop.set())
+    print(f"serving the recording at {live.web_url} (Ctrl-C to stop)", file=env.stdout,
+          flush=True)
+    while not stop.wait(0.2):
+        pass
 
 
 def _settings(args, env: Env) -> Settings | ExitStatus:
@@ -413,12 +472,12 @@ def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[
                    seconds=uploads.seconds)
 
 
-def _fly(vehicles: _Vehicles, planned: Planned, *, progress) -> Flown:
+def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None) -> Flown:
     """Fly every mission from one synchronised start and report planned against flown."""
     order = [m for m in planned.missions.missions if m.id in vehicles.links]
     try:
         flight = fly([vehicles.links[m.id] for m in order], order, planned.world.embedded(),
-                     progress=progress)
+                     progress=progress, on_position=on_position)
     except FlightError as e:
         return Flown(error=str(e))
     return Flown(flight=flight,

@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable
 from typing import TextIO
 
+import numpy as np
+
 from gcs.dialect import Command
 from gcs.flight_progress import Progress
 from gcs.flight_telemetry import Flight, VehicleFlight, observe
@@ -148,21 +150,30 @@ def fly(
     progress: TextIO | None = None,
     command_timeout: float = 5.0,
     stall_timeout: float = 10.0,
+    on_position: Callable[[int, float, np.ndarray], None] | None = None,
 ) -> Flight:
     """Arm, AUTO, synchronised start, follow to the end. `world` is the embedded 3D world.
-    Raises FlightError if a vehicle refuses; returns with `aborted` set after Ctrl-C."""
+    `on_position(vehicle id, t [s] from the start, xyz)` hears each position after the
+    start (a live view). Raises FlightError if a vehicle refuses; returns with `aborted`
+    set after Ctrl-C."""
     by_sysid = {lk.sysid: VehicleFlight(id=m.id, name=lk.name,
                                         last_seq=len(lk.dialect.mission(m.items)) - 1)
                 for lk, m in zip(links, missions)}
     flight = Flight(vehicles=[by_sysid[lk.sysid] for lk in links], t0=0.0)
 
+    started = False
+
     def observer(lk: VehicleLink, m) -> None:
-        observe(by_sysid[lk.sysid], m, world, lk)
+        v = by_sysid[lk.sysid]
+        observe(v, m, world, lk)
+        if started and on_position is not None and m.get_type() == "GLOBAL_POSITION_INT":
+            on_position(v.id, v.t[-1] - flight.t0, v.xyz[-1])
 
     shown = Progress(progress)
     wall0 = time.monotonic()
     try:
         start(links, flight, observer, command_timeout)
+        started = True
         follow(links, flight, observer, duration=max(m.duration for m in missions),
                stall_timeout=stall_timeout, progress=shown)
         if flight.timed_out:

@@ -1,9 +1,26 @@
 """Rerun recordings: the one module that imports rerun (imported lazily: it is large).
 
-Entity layout: `world/bounds`, `world/obstacles/*`, `world/uavN/{start,goal,route,trajectory}`,
-`convergence/uavN` on the `iteration` timeline, `checks/clearance/uavN` and
-`checks/separation` on the `plan_time` (planned) timeline, `world/violations` where a check
-fails. The default blueprint opens on the 3D view with the curves beside it.
+One clock: the `flight_time` timeline is seconds from the synchronised start, for the plan (each
+vehicle's planned position, the plan's checks) and for the flight alike, from 0 to the last
+arrival plus a little; convergence is on the `iteration` timeline. One colour per vehicle
+everywhere (`vehicle_color`); planned and flown differ by style: planned is a wide pale band
+and a pale ghost marker, flown a thin full-colour line and a full-colour marker.
+
+Entity layout (N = vehicle id):
+- `world/bounds` (hidden), `world/obstacles/*`, `world/labels` (start/goal names, one label
+  per place), `world/uavN/{start,goal}`;
+- `world/uavN/trajectory` (planned band), `world/uavN/planned` (ghost marker on the clock),
+  hidden until clicked: `world/uavN/{route,route_points,mission,mission_points}`;
+- `world/uavN/flown` (marker on the clock), `world/uavN/flown_path`;
+- `world/violations` (plan), `world/flight_violations` (flight): markers where a check fails;
+- `checks/clearance/uavN`, `checks/separation` (planned), `flight/clearance/uavN`,
+  `flight/separation`, `flight/deviation/uavN` (flown against planned at the same instant),
+  with the limits `checks/radius` and `checks/separation_required`; `flight/violations/*`;
+- `convergence/uavN` (best cost per iteration; the last point is the cost after the final
+  polish, as printed), drawn for the default view in `convergence_plot/*`;
+- `summary` (markdown verdict), `events/*` and `violations` (text logs).
+
+Live: `Live` streams the same entities to a viewer (gRPC) while the command runs.
 """
 
 from __future__ import annotations
@@ -11,17 +28,38 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import signal
 import uuid
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from missions import Ball, Box, Convex, World
-from planner.checks import ObstacleSet, separation_series
+from planner.checks import ObstacleSet, positions_at, separation_series
 from planner.plan import Plan
 
 MAX_SERIES = 600  # samples per time series: plenty for a plot, small files
+TIME = "flight_time"  # [s] from the synchronised start (planned or flown)
+GHOST_STEP = 0.1  # [s] between planned-position samples
+END_PAD = 0.05  # share of the last arrival added to the end of the timeline (at least 1 s)
+PALETTE = [(70, 150, 255), (255, 150, 40), (70, 200, 90), (190, 120, 255), (40, 210, 220),
+           (255, 120, 200), (210, 210, 60), (170, 120, 90), (150, 150, 150), (120, 230, 170)]
+BAD = (255, 40, 40)  # violations
+LIMIT = (230, 230, 230)  # limit lines
+OBSTACLE = (200, 90, 60)
+DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
+def vehicle_color(vid: int) -> tuple[int, int, int]:
+    """The colour of vehicle `vid` in every view."""
+    return PALETTE[(vid - 1) % len(PALETTE)]
+
+
+def pale(c, k: float = 0.55) -> tuple[int, int, int]:
+    """`c` mixed with white: the planned (not flown) style."""
+    return tuple(int(round(x + (255 - x) * k)) for x in c)
 
 
 def _lift(world: World, xyz: np.ndarray) -> np.ndarray:
@@ -32,19 +70,113 @@ def _lift(world: World, xyz: np.ndarray) -> np.ndarray:
     return np.concatenate([xyz, np.full((*xyz.shape[:-1], 1), world.altitude)], axis=-1)
 
 
-def _blueprint(series: list[str]):
+def _decimate(t: np.ndarray, *arrays: np.ndarray, n: int = MAX_SERIES):
+    if len(t) <= n:
+        return (t, *arrays)
+    idx = np.unique(np.linspace(0, len(t) - 1, n).astype(int))
+    return (t[idx], *[a[idx] for a in arrays])
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}f}" if np.isfinite(x) else "-"
+
+
+# --- the time axis, the framing and the blueprint ------------------------------------------
+
+def plan_end(plan: Plan) -> float:
+    """[s] the last planned arrival."""
+    return max((float(v.t[-1]) for v in plan.vehicles if len(v.t)), default=1.0)
+
+
+def time_end(plan: Plan, report=None) -> float:
+    """[s] where the timeline ends: the last arrival (planned, or flown) plus a little."""
+    end = plan_end(plan)
+    if report is not None:
+        end = max([end] + [v.flight_time for v in report.vehicles if v.flight_time is not None])
+    return end + max(1.0, END_PAD * end)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Framing:
+    """Where the 3D view looks: at the routes, from the south-west above (top-down for 2D
+    maps)."""
+
+    target: np.ndarray
+    eye: np.ndarray
+    up: np.ndarray
+
+
+def framing(world: World, plan: Plan) -> Framing:
+    pts = [_lift(world, v.xyz) for v in plan.vehicles if len(v.xyz)]
+    pts = np.vstack(pts) if pts else np.vstack([world.embedded().lo, world.embedded().hi])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = (lo + hi) / 2
+    size = max(float(np.max(hi - lo)), 1.0)
+    if world.dim == 2:  # straight down, north up
+        return Framing(target=centre, eye=centre + np.array([0.0, -0.02 * size, 1.25 * size]),
+                       up=np.array([0.0, 1.0, 0.0]))
+    return Framing(target=centre, eye=centre + size * np.array([-0.35, -0.75, 0.55]),
+                   up=np.array([0.0, 0.0, 1.0]))
+
+
+def _hidden(plan: Plan) -> dict:
     import rerun.blueprint as rrb
 
+    hide = rrb.EntityBehavior(visible=False)
+    out = {"world/bounds": hide}
+    for v in plan.vehicles:
+        for leaf in ("route", "route_points", "mission", "mission_points"):
+            out[f"world/uav{v.id}/{leaf}"] = hide
+    return out
+
+
+def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: bool = False,
+              series: tuple[str, ...] = ()):
+    """The default layout: 3D view and verdict on the left; clearance, separation (and for a
+    flight the deviation) beside them, each with its limit; convergence, events and
+    violations as tabs. Without a plan: one time series view per name in `series`."""
+    import rerun.blueprint as rrb
+
+    if plan is None:
+        return rrb.Blueprint(
+            rrb.Vertical(*[rrb.TimeSeriesView(origin=f"/{s}", name=s) for s in series]),
+            collapse_panels=True)
+    f = framing(world, plan)
+    view3d = rrb.Spatial3DView(
+        origin="/world", name="3D: planned (pale band, ghost) and flown (line, marker)",
+        overrides=_hidden(plan),
+        eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
+        line_grid=rrb.LineGrid3D(visible=False))
+    plots = [
+        rrb.TimeSeriesView(
+            origin="/", name="clearance to obstacles vs vehicle radius",
+            contents=["/checks/clearance/**", "/flight/clearance/**", "/checks/radius",
+                      "/flight/violations/clearance_*"],
+            plot_legend=rrb.PlotLegend(corner="RightTop"))]
+    if len(plan.vehicles) > 1:
+        plots.append(rrb.TimeSeriesView(
+            origin="/", name="separation (closest pair) vs required",
+            contents=["/checks/separation", "/flight/separation",
+                      "/checks/separation_required", "/flight/violations/separation"],
+            plot_legend=rrb.PlotLegend(corner="RightTop")))
+    if flight:
+        plots.append(rrb.TimeSeriesView(
+            origin="/flight/deviation", name="deviation: flown from planned at the same time",
+            plot_legend=rrb.PlotLegend(corner="LeftTop")))
+    tabs = rrb.Tabs(
+        rrb.Spatial2DView(origin="/convergence_plot", name="convergence"),
+        rrb.TextLogView(origin="/violations", name="violations"),
+        rrb.TextLogView(origin="/events", name="events"),
+        active_tab=0)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="/world", name="3D"),
-            rrb.Vertical(
-                *[rrb.TimeSeriesView(origin=f"/{s}", name=s) for s in series],
-                rrb.TextLogView(origin="/events", name="events"),
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
+            rrb.Vertical(view3d, rrb.TextDocumentView(origin="/summary", name="verdict"),
+                         row_shares=[3, 2]),
+            rrb.Vertical(*plots, tabs),
+            column_shares=[3, 2]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=TIME, play_state="paused"),
     )
 
 
@@ -56,7 +188,8 @@ def preload() -> None:
 
 
 @contextlib.contextmanager
-def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence", "checks")) -> Iterator:
+def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence", "checks"),
+              default_blueprint=None) -> Iterator:
     """A RecordingStream saved to a temporary file beside `path`, closed and renamed into
     place on exit, also on errors and Ctrl-C (so a recording is never left without footer)."""
     import rerun as rr
@@ -64,8 +197,9 @@ def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence",
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
+    bp = default_blueprint if default_blueprint is not None else blueprint(series=series)
     try:
-        rec.save(str(tmp), default_blueprint=_blueprint(list(series)))
+        rec.save(str(tmp), default_blueprint=bp)
     except RuntimeError as e:  # rerun's own error for a file it cannot create
         raise OSError(errno.EIO, f"cannot create the recording ({e})".split(", path:")[0],
                       str(path)) from None
@@ -77,132 +211,245 @@ def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence",
         os.replace(tmp, path)
 
 
+# --- the world and the plan -----------------------------------------------------------------
+
+def _shown_world(world: World) -> World:
+    """The embedded world as drawn: a 2D map's prisms end just below the flight altitude
+    (seen from above the route lies on top of them)."""
+    from dataclasses import replace
+
+    w3 = world.embedded()
+    if world.dim == 3:
+        return w3
+    top = 0.9 * world.altitude
+
+    def low(o):
+        if isinstance(o, Box):
+            return Box(lo=o.lo, hi=[*o.hi[:2], top], name=o.name)
+        if isinstance(o, Convex):
+            v = np.array(o.vertices, float)
+            v[:, 2] = np.minimum(v[:, 2], top)
+            return Convex(vertices=v, name=o.name)
+        return o
+
+    return replace(w3, obstacles=tuple(low(o) for o in w3.obstacles))
+
+
+def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
+    """One label per place (a start and a goal that coincide share "S1 G5"), anchored above
+    it; places close together get their labels stacked, so that none covers another."""
+    places: dict[tuple, list[str]] = {}
+    colors: dict[tuple, tuple] = {}
+    w3 = world.embedded()
+    for v in w3.vehicles:
+        for kind, p in (("S", v.start), ("G", v.goal)):
+            key = tuple(np.round(np.asarray(p, float), 3))
+            places.setdefault(key, []).append(f"{kind}{v.id}")
+            colors.setdefault(key, vehicle_color(v.id))
+    keys = sorted(places, key=lambda k: (k[0], k[1], k[2]))
+    size = max(float(np.max(w3.hi - w3.lo)), 1.0)
+    near, step = 0.08 * size, 0.045 * size
+    anchors = []
+    for k in keys:
+        p = np.array(k, float)
+        level = sum(1 for q in anchors if np.linalg.norm(q[:2] - p[:2]) < near)
+        up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])  # on screen
+        anchors.append(p + up * (0.02 * size + level * step))
+    return (np.array(anchors, float).reshape(-1, 3), [" ".join(places[k]) for k in keys],
+            [colors[k] for k in keys])
+
+
 def log_world(rec, world: World) -> None:
     """Bounds, obstacles, starts and goals (static)."""
     import rerun as rr
 
-    w3 = world.embedded()
-    rec.log(
-        "world/bounds",
-        rr.Boxes3D(mins=[w3.lo], sizes=[w3.hi - w3.lo], colors=[[120, 120, 120]]),
-        static=True,
-    )
-    boxes = [o for o in w3.obstacles if isinstance(o, Box)]
+    shown = _shown_world(world)
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("world/bounds", rr.Boxes3D(mins=[shown.lo], sizes=[shown.hi - shown.lo],
+                                       colors=[[120, 120, 120]]), static=True)
+    boxes = [o for o in shown.obstacles if isinstance(o, Box)]
     if boxes:
-        rec.log(
-            "world/obstacles/boxes",
-            rr.Boxes3D(
-                mins=[b.lo for b in boxes], sizes=[b.hi - b.lo for b in boxes],
-                labels=[b.name for b in boxes], colors=[[200, 90, 60]] * len(boxes),
-                fill_mode=rr.components.FillMode.Solid,
-            ),
-            static=True,
-        )
-    for i, o in enumerate(w3.obstacles):
+        rec.log("world/obstacles/boxes", rr.Boxes3D(
+            mins=[b.lo for b in boxes], sizes=[b.hi - b.lo for b in boxes],
+            colors=[OBSTACLE] * len(boxes), fill_mode=rr.components.FillMode.Solid),
+            static=True)
+    for i, o in enumerate(shown.obstacles):
         if isinstance(o, Convex):
-            rec.log(
-                f"world/obstacles/convex{i + 1}",
-                rr.Mesh3D(
-                    vertex_positions=o.vertices, triangle_indices=o.faces,
-                    vertex_colors=[[170, 120, 80]] * len(o.vertices),
-                ),
-                static=True,
-            )
+            rec.log(f"world/obstacles/convex{i + 1}", rr.Mesh3D(
+                vertex_positions=o.vertices, triangle_indices=o.faces,
+                vertex_colors=[OBSTACLE] * len(o.vertices)), static=True)
         elif isinstance(o, Ball):
-            rec.log(
-                f"world/obstacles/ball{i + 1}",
-                rr.Ellipsoids3D(centers=[o.center], half_sizes=[[o.radius] * 3]),
-                static=True,
-            )
-    for v in w3.vehicles:
-        rec.log(f"world/uav{v.id}/start", rr.Points3D([v.start], radii=0.12, labels=[f"S{v.id}"]),
+            rec.log(f"world/obstacles/ball{i + 1}", rr.Ellipsoids3D(
+                centers=[o.center], half_sizes=[[o.radius] * 3], colors=[OBSTACLE],
+                fill_mode=rr.components.FillMode.Solid), static=True)
+    size = max(float(np.max(shown.hi - shown.lo)), 1.0)
+    for v in shown.vehicles:
+        c = vehicle_color(v.id)
+        rec.log(f"world/uav{v.id}/start", rr.Points3D([v.start], radii=0.004 * size,
+                                                       colors=[c]), static=True)
+        rec.log(f"world/uav{v.id}/goal", rr.Boxes3D(centers=[v.goal],
+                                                     half_sizes=[[0.005 * size] * 3],
+                                                     colors=[c],
+                                                     fill_mode=rr.components.FillMode.Solid),
                 static=True)
-        rec.log(f"world/uav{v.id}/goal", rr.Points3D([v.goal], radii=0.12, labels=[f"G{v.id}"]),
-                static=True)
+    pts, labels, colors = _place_labels(world)
+    rec.log("world/labels", rr.Points3D(pts, radii=0.001, labels=labels, colors=colors,
+                                        show_labels=True), static=True)
 
 
-def _decimate(t: np.ndarray, *arrays: np.ndarray, n: int = MAX_SERIES):
-    if len(t) <= n:
-        return (t, *arrays)
-    idx = np.unique(np.linspace(0, len(t) - 1, n).astype(int))
-    return (t[idx], *[a[idx] for a in arrays])
-
-
-def log_plan(rec, world: World, plan: Plan) -> None:
-    """Routes, quintic trajectories, convergence curves and the plan's collision checks."""
+def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray, *, name: str, color,
+             width: float, timeline: str = TIME, sequence: bool = False) -> None:
+    """A time series with its legend name, colour and width in the same rows (one chunk:
+    readers find the values in every batch of the entity)."""
     import rerun as rr
 
+    n = len(t)
+    if not n:
+        return
+    index = (rr.TimeColumn(timeline, sequence=t) if sequence
+             else rr.TimeColumn(timeline, duration=t))
+    rec.send_columns(path, indexes=[index], columns=[
+        *rr.Scalars.columns(scalars=values),
+        *rr.SeriesLines.columns(names=[name] * n, colors=[color] * n, widths=[width] * n)])
+
+
+def _limit(rec, path: str, name: str, value: float, end: float) -> None:
+    _scalars(rec, path, np.array([0.0, end]), np.array([value, value]), name=name,
+             color=LIMIT, width=1.0)
+
+
+def _positions(rec, path: str, t: np.ndarray, xyz: np.ndarray, *, radius: float,
+               color) -> None:
+    """A moving marker on the clock."""
+    import rerun as rr
+
+    n = len(t)
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=t)],
+                     columns=rr.Points3D.columns(positions=xyz, radii=[radius] * n,
+                                                 colors=[color] * n))
+
+
+def convergence_curve(v) -> np.ndarray:
+    """The best cost per iteration; the last point is the final cost (after the polish that
+    follows the last iteration), the cost the table prints."""
+    curve = np.asarray(v.convergence, float).copy()
+    if len(curve) and np.isfinite(v.cost.total):
+        curve[-1] = min(curve[-1], float(v.cost.total))
+    return curve
+
+
+def _log_convergence_plot(rec, plan: Plan) -> None:
+    """Each vehicle's convergence as a curve in a 2D view that needs no timeline: x the
+    iteration, y the share of its improvement still to come (the first iteration at the top,
+    the final cost at the bottom), with the absolute costs in the legend beside it."""
+    import rerun as rr
+
+    w, h, gap = 100.0, 50.0, 10.0
+    curves = [(v, convergence_curve(v)) for v in plan.vehicles if len(v.convergence) > 1]
+    if not curves:
+        return
+    n = len(curves[0][1])
+    grey = (120, 120, 120)
+    rec.log("convergence_plot/axes", rr.LineStrips2D([[[0, 0], [0, h], [w, h]]], colors=[grey],
+                                                     radii=0.3), static=True)
+    rec.log("convergence_plot/ticks", rr.Points2D(
+        [[0, h + 6], [w, h + 6], [-12, 0], [-12, h]], radii=0.01, colors=[grey] * 4,
+        labels=["iteration 1", f"{n} + polish", "first", "final"], show_labels=True),
+        static=True)
+    for i, (v, c) in enumerate(curves):
+        span = c[0] - c[-1]
+        y = h * (1 - (c - c[-1]) / span) if span > 0 else np.full(len(c), h)
+        col = vehicle_color(v.id)
+        rec.log(f"convergence_plot/uav{v.id}", rr.LineStrips2D(
+            [np.c_[np.linspace(0, w, len(c)), y]], colors=[col], radii=0.6), static=True)
+        rec.log(f"convergence_plot/legend/uav{v.id}", rr.Points2D(
+            [[w + 35, i * gap]], radii=0.01, colors=[col], show_labels=True,
+            labels=[f"uav{v.id} {c[0]:.3f} -> {c[-1]:.3f}"]), static=True)
+    rec.log("convergence_plot/margin", rr.Points2D([[w + 75, 0]], radii=0.01,
+                                                   colors=[(0, 0, 0, 0)]), static=True)
+
+
+def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
+    """Routes, quintic trajectories and the planned position on the clock, convergence
+    curves and the plan's checks."""
+    import rerun as rr
+
+    end = time_end(plan) if end is None else end
     obstacles = ObstacleSet(world)
-    bad_points = []
+    bad_points, bad_rows = [], []
+    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
     for v in plan.vehicles:
         base = f"world/uav{v.id}"
-        rec.log(f"{base}/route", rr.LineStrips3D([_lift(world, v.waypoints)], radii=0.02),
-                static=True)
-        rec.log(f"{base}/route_points", rr.Points3D(_lift(world, v.waypoints), radii=0.05),
-                static=True)
-        rec.log(f"{base}/trajectory", rr.LineStrips3D([_lift(world, v.xyz)], radii=0.03),
-                static=True)
-        if len(v.convergence):
-            rec.send_columns(
-                f"convergence/uav{v.id}",
-                indexes=[rr.TimeColumn("iteration", sequence=np.arange(1, len(v.convergence) + 1))],
-                columns=rr.Scalars.columns(scalars=v.convergence),
-            )
+        col = vehicle_color(v.id)
+        rec.log(f"{base}/route", rr.LineStrips3D([_lift(world, v.waypoints)], radii=0.02,
+                                                 colors=[col]), static=True)
+        rec.log(f"{base}/route_points", rr.Points3D(_lift(world, v.waypoints), radii=0.05,
+                                                    colors=[col]), static=True)
+        xyz3 = _lift(world, v.xyz)
+        rec.log(f"{base}/trajectory", rr.LineStrips3D([xyz3], radii=0.006 * size,
+                                                      colors=[pale(col)]), static=True)
+        ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
+        _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
+                   radius=0.012 * size, color=pale(col, 0.45))
+        curve = convergence_curve(v)
+        _scalars(rec, f"convergence/uav{v.id}", np.arange(1, len(curve) + 1), curve,
+                 name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
+                 sequence=True)
         t, xyz = _decimate(v.t, v.xyz)
         clearance = np.array([obstacles.point_clearance(p)[0] for p in xyz])
-        rec.send_columns(
-            f"checks/clearance/uav{v.id}",
-            indexes=[rr.TimeColumn("plan_time", duration=t)],
-            columns=rr.Scalars.columns(scalars=clearance),
-        )
-        bad_points.extend(_lift(world, xyz[clearance < world.radius]))
+        _scalars(rec, f"checks/clearance/uav{v.id}", t, clearance, name=f"uav{v.id} planned",
+                 color=pale(col), width=1.5)
+        low = clearance < world.radius
+        bad_points.extend(_lift(world, xyz[low]))
+        if low.any():
+            k = int(np.argmin(clearance))
+            bad_rows.append((float(t[k]), v.id, "planned clearance", float(clearance[k]),
+                             world.radius, _lift(world, xyz[k])))
+    _limit(rec, "checks/radius", f"vehicle radius {plan.radius:g}", plan.radius, end)
     if len(plan.vehicles) > 1:
         grid_t, sep = separation_series([v.track for v in plan.vehicles], dt=0.1)
         grid_t, sep = _decimate(grid_t, sep)
-        rec.send_columns(
-            "checks/separation",
-            indexes=[rr.TimeColumn("plan_time", duration=grid_t)],
-            columns=rr.Scalars.columns(scalars=np.minimum(sep, 1e3)),
-        )
-        rec.log("checks/separation_required", rr.SeriesLines(names="required"), static=True)
-        rec.send_columns(
-            "checks/separation_required",
-            indexes=[rr.TimeColumn("plan_time", duration=grid_t[[0, -1]])],
-            columns=rr.Scalars.columns(scalars=[plan.separation] * 2),
-        )
+        _scalars(rec, "checks/separation", grid_t, np.minimum(sep, 1e3), name="planned",
+                 color=(170, 170, 170), width=1.5)
+        _limit(rec, "checks/separation_required", f"required {plan.separation:g}",
+               plan.separation, end)
         if not plan.separated:
             t_at, i, j = plan.min_separation_at
             for vid in (i, j):
                 vp = next(v for v in plan.vehicles if v.id == vid)
-                bad_points.append(_lift(world, vp.xyz[np.argmin(np.abs(vp.t - t_at))]))
-    rec.log(
-        "world/violations",
-        rr.Points3D(np.array(bad_points).reshape(-1, 3), radii=0.15, colors=[[255, 0, 0]]),
-        static=True,
-    )
+                p = _lift(world, vp.xyz[np.argmin(np.abs(vp.t - t_at))])
+                bad_points.append(p)
+            bad_rows.append((float(t_at), i, f"planned separation to uav{j}",
+                             float(plan.min_separation), plan.separation, p))
+    rec.log("world/violations", rr.Points3D(np.array(bad_points).reshape(-1, 3),
+                                            radii=0.02 * size, colors=[BAD]), static=True)
+    _violation_rows(rec, bad_rows, "violations/plan")
+    _log_convergence_plot(rec, plan)
     status = "all checks passed" if plan.ok else "CHECKS FAILED"
-    rec.log("events", rr.TextLog(
+    rec.log("events/plan", rr.TextLog(
         f"plan {plan.map} ({plan.algorithm}, seed {plan.seed}): {status}; min separation "
         f"{plan.min_separation:.3f} (required {plan.separation:g})",
-        level=rr.TextLogLevel.INFO if plan.ok else rr.TextLogLevel.ERROR,
-    ), static=True)
+        level=rr.TextLogLevel.INFO if plan.ok else rr.TextLogLevel.ERROR), static=True)
+
+
+def _violation_rows(rec, rows, path: str) -> None:
+    """Violations as rows of a `violations` log, at their time: what, value, limit, where."""
+    import rerun as rr
+
+    if not rows:
+        return
+    texts = [f"t={t:.2f} s uav{vid} {what} {value:.3f} < {limit:g} at"
+             f" ({', '.join(f'{c:.2f}' for c in where)})"
+             for t, vid, what, value, limit, where in rows]
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=[max(0.0, r[0]) for r in rows])],
+                     columns=rr.TextLog.columns(text=texts, level=["ERROR"] * len(rows)))
 
 
 def write_plan_recording(path: str | os.PathLike, world: World, plan: Plan) -> None:
-    with recording(path) as rec:
+    with recording(path, default_blueprint=blueprint(world, plan)) as rec:
         log_world(rec, world)
         log_plan(rec, world, plan)
-
-
-def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, missions,
-                           uploads, flight=None, report=None) -> None:
-    """`gcs plan-and-upload`'s recording: the plan, the missions and uploads, the flight."""
-    with recording(path, series=("checks", "flight")) as rec:
-        log_world(rec, world)
-        log_plan(rec, world, plan)
-        log_missions(rec, world, missions, uploads)
-        if flight is not None and report is not None:
-            log_flight(rec, world, flight, report)
+        log_summary(rec, summary_markdown(world, plan))
 
 
 def record_convergence(path: str | os.PathLike, curves: dict[str, dict[str, np.ndarray]]) -> None:
@@ -223,11 +470,6 @@ def record_convergence(path: str | os.PathLike, curves: dict[str, dict[str, np.n
 
 
 # --- ground station: missions as uploaded and the flight (gcs plan-and-upload) ------------
-# `world/uavN/mission` (+ `mission_points`), `world/uavN/flown` (the position on `sim_time`)
-# and `flown_path`, `flight/clearance/uavN`, `flight/separation` (+ `separation_required`),
-# `flight/violations/*` markers where a check fails, `events/uavN` text on `sim_time`.
-# sim_time is seconds from the synchronised start (negative: before it).
-
 
 def log_missions(rec, world: World, missions, uploads=()) -> None:
     """Each vehicle's mission polyline as it will be flown (after the 1e-7 deg rounding) and
@@ -236,10 +478,11 @@ def log_missions(rec, world: World, missions, uploads=()) -> None:
 
     for m in missions.missions:
         base = f"world/uav{m.id}"
-        rec.log(f"{base}/mission", rr.LineStrips3D([m.points], radii=0.015,
-                                                   colors=[[80, 160, 255]]), static=True)
-        rec.log(f"{base}/mission_points", rr.Points3D(m.points, radii=0.04,
-                                                      colors=[[80, 160, 255]]), static=True)
+        col = vehicle_color(m.id)
+        rec.log(f"{base}/mission", rr.LineStrips3D([m.points], radii=0.015, colors=[col]),
+                static=True)
+        rec.log(f"{base}/mission_points", rr.Points3D(m.points, radii=0.04, colors=[col]),
+                static=True)
     for u in uploads:
         text = (f"vehicle {u.id}: uploaded and verified {u.items} items" if u.ok
                 else f"upload failed: {u.error}")
@@ -247,62 +490,86 @@ def log_missions(rec, world: World, missions, uploads=()) -> None:
             text, level=rr.TextLogLevel.INFO if u.ok else rr.TextLogLevel.ERROR), static=True)
 
 
-def _series(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
+def _markers(rec, path: str, t: np.ndarray, values: np.ndarray, name: str) -> None:
+    """Crosses on a plot where a check fails."""
     import rerun as rr
 
-    if len(t):
-        rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=t)],
-                         columns=rr.Scalars.columns(scalars=values))
+    n = len(t)
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=t)], columns=[
+        *rr.Scalars.columns(scalars=values),
+        *rr.SeriesPoints.columns(markers=["cross"] * n, colors=[BAD] * n,
+                                 marker_sizes=[6.0] * n, names=[name] * n)])
 
 
-def _markers(rec, path: str, t: np.ndarray, values: np.ndarray) -> None:
+def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
+               end: float | None = None, markers: bool = True) -> None:
+    """Flown tracks on the clock (0 to `end`), the checks as time series with markers at
+    violations, the deviation from the plan at the same instant, and the flight's events
+    (armed, mode, items reached, goal, STATUSTEXT) as text log."""
     import rerun as rr
 
-    rec.log(path, rr.SeriesPoints(markers="cross", colors=[[255, 0, 0]], marker_sizes=6),
-            static=True)
-    _series(rec, path, t, values)
-
-
-def log_flight(rec, world: World, flight, report) -> None:
-    """Flown tracks on `sim_time`, the checks as time series with markers at violations, and
-    the flight's events (armed, mode, items reached, goal, STATUSTEXT) as text log."""
-    import rerun as rr
-
-    bad_points = []
+    end = np.inf if end is None else end
+    planned = {v.id: v for v in plan.vehicles} if plan is not None else {}
+    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+    bad_points, bad_rows = [], []
     for vid, (t, xyz) in report.tracks.items():
-        if not len(t):
+        keep = (t >= 0) & (t <= end)
+        if not keep.any():
             continue
+        before = np.flatnonzero(t < 0)  # on the pad at the start: shown from 0
+        if len(before):
+            keep[before[-1]] = True
+        tk, xk = np.maximum(t[keep], 0.0), xyz[keep]
         base = f"world/uav{vid}"
-        rec.send_columns(f"{base}/flown", indexes=[rr.TimeColumn("sim_time", duration=t)],
-                         columns=rr.Points3D.columns(positions=xyz))
-        rec.log(f"{base}/flown_path", rr.LineStrips3D([xyz], radii=0.01,
-                                                      colors=[[255, 200, 0]]), static=True)
+        col = vehicle_color(vid)
+        if markers:  # (a live view has them already)
+            _positions(rec, f"{base}/flown", tk, xk, radius=0.008 * size, color=col)
+        rec.log(f"{base}/flown_path", rr.LineStrips3D([xk], radii=0.0022 * size,
+                                                      colors=[col]), static=True)
         tc, c = report.clearance_series[vid]
-        _series(rec, f"flight/clearance/uav{vid}", tc, c)
+        ck = (tc >= 0) & (tc <= end)
+        _scalars(rec, f"flight/clearance/uav{vid}", tc[ck], c[ck], name=f"uav{vid} flown",
+                 color=col, width=2.5)
         bad = c < report.radius
         if bad.any():
-            _markers(rec, f"flight/violations/clearance_uav{vid}", tc[bad], c[bad])
+            _markers(rec, f"flight/violations/clearance_uav{vid}", tc[bad], c[bad],
+                     f"uav{vid} too close")
             bad_points.extend(xyz[bad])
+            k = int(np.argmin(c))
+            bad_rows.append((float(tc[k]), vid, "flown clearance", float(c[k]), report.radius,
+                             xyz[k]))
+        vp = planned.get(vid)
+        if vp is not None:
+            dev = np.linalg.norm(xk - positions_at(tk, vp.t, _lift(world, vp.xyz)), axis=1)
+            _scalars(rec, f"flight/deviation/uav{vid}", *_decimate(tk, dev), name=f"uav{vid}",
+                     color=col, width=2.0)
     if report.separation_series is not None:
         ts, d = report.separation_series
         d = np.minimum(d, 1e3)
-        _series(rec, "flight/separation", ts, d)
-        rec.log("flight/separation_required", rr.SeriesLines(names="required"), static=True)
-        _series(rec, "flight/separation_required", ts[[0, -1]],
-                np.full(2, report.required_separation))
+        sk = (ts >= 0) & (ts <= end)
+        _scalars(rec, "flight/separation", ts[sk], d[sk], name="flown", color=(255, 255, 255),
+                 width=2.5)
         bad = d < report.required_separation - 1e-9
         if bad.any():
-            _markers(rec, "flight/violations/separation", ts[bad], d[bad])
+            _markers(rec, "flight/violations/separation", ts[bad], d[bad], "too close")
+            s = report.separation
+            where = report.tracks[s.i][1][np.argmin(np.abs(report.tracks[s.i][0] - s.t))]
+            bad_points.append(where)
+            bad_rows.append((s.t, s.i, f"flown separation to uav{s.j}", s.distance,
+                             report.required_separation, where))
     rec.log("world/flight_violations", rr.Points3D(np.array(bad_points).reshape(-1, 3),
-                                                   radii=0.15, colors=[[255, 0, 0]]), static=True)
+                                                   radii=0.02 * size, colors=[BAD]),
+            static=True)
+    _violation_rows(rec, bad_rows, "violations/flight")
     for v in flight.vehicles:
         if not v.events:
             continue
         t = np.array([e[0] for e in v.events]) - report.t0
-        texts = [e[1] for e in v.events]
+        texts = [e[1] if t_ >= 0 else f"{e[1]} (at {t_:.1f} s)" for e, t_ in zip(v.events, t)]
         levels = ["ERROR" if ("crash" in x.lower() or "collision" in x.lower()) else "INFO"
                   for x in texts]
-        rec.send_columns(f"events/uav{v.id}", indexes=[rr.TimeColumn("sim_time", duration=t)],
+        rec.send_columns(f"events/uav{v.id}",
+                         indexes=[rr.TimeColumn(TIME, duration=np.clip(t, 0.0, end))],
                          columns=rr.TextLog.columns(text=texts, level=levels))
     status = "all vehicles reached their goals, checks passed" if report.ok else "CHECKS FAILED"
     s = report.separation
@@ -310,3 +577,235 @@ def log_flight(rec, world: World, flight, report) -> None:
         f"flight: {status}; min separation flown {s.distance:.3f} (required"
         f" {report.required_separation:g})",
         level=rr.TextLogLevel.INFO if report.ok else rr.TextLogLevel.ERROR), static=True)
+
+
+def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, missions,
+                           uploads, flight=None, report=None) -> None:
+    """`gcs plan-and-upload`'s recording: the plan, the missions and uploads, the flight,
+    and the verdict."""
+    flown = flight is not None and report is not None
+    end = time_end(plan, report if flown else None)
+    bp = blueprint(world, plan, flight=flown)
+    with recording(path, default_blueprint=bp) as rec:
+        log_world(rec, world)
+        log_plan(rec, world, plan, end=end)
+        log_missions(rec, world, missions, uploads)
+        if flown:
+            log_flight(rec, world, flight, report, plan, end=end)
+        log_summary(rec, summary_markdown(world, plan, missions, uploads,
+                                          report if flown else None))
+
+
+# --- the verdict ---------------------------------------------------------------------------
+
+def _check(name: str, value: str, limit: str, ok: bool) -> str:
+    return f"| {name} | {value} | {limit} | {'pass' if ok else '**FAIL**'} |"
+
+
+def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
+                     report=None) -> str:
+    """The verdict: every check with pass/fail, then the plan, upload and flight tables."""
+    checks = []
+    n = len(plan.vehicles)
+    free = sum(v.collision_free for v in plan.vehicles)
+    checks.append(_check("plan: collision-free", f"{free} of {n}", "all", free == n))
+    vc = min(plan.vehicles, key=lambda v: v.clearance)
+    checks.append(_check("plan: min clearance", f"{_fmt(vc.clearance)} (uav{vc.id})",
+                         f">= radius {plan.radius:g}", vc.clearance >= plan.radius - 1e-9))
+    if n > 1:
+        t, i, j = plan.min_separation_at
+        checks.append(_check("plan: min separation",
+                             f"{_fmt(plan.min_separation)} (uav{i}-uav{j} at {t:.1f} s)",
+                             f">= {plan.separation:g}", plan.separated))
+    if missions is not None:
+        ms = missions
+        dev = max(m.deviation for m in ms.missions)
+        mc = min(ms.missions, key=lambda m: m.clearance)
+        checks.append(_check("missions: deviation from trajectory", _fmt(dev, 4),
+                             f"<= tolerance {ms.tolerance:g}", dev <= ms.tolerance + 1e-9))
+        checks.append(_check("missions: min clearance", f"{_fmt(mc.clearance)} (uav{mc.id})",
+                             f">= radius {ms.radius:g}", mc.clearance >= ms.radius - 1e-9))
+        if n > 1:
+            s = ms.separation
+            checks.append(_check("missions: min separation",
+                                 f"{_fmt(s.distance)} (uav{s.i}-uav{s.j} at {s.t:.1f} s)",
+                                 f">= {ms.required_separation:g}",
+                                 s.distance >= ms.required_separation - 1e-9))
+    if uploads is not None:
+        ok = sum(u.ok for u in uploads)
+        checks.append(_check("upload: verified by download", f"{ok} of {n}", "all", ok == n))
+    if report is not None:
+        reached = sum(v.reached_goal and not v.crashed for v in report.vehicles)
+        checks.append(_check("flight: goals reached", f"{reached} of {n}", "all",
+                             reached == n and not report.aborted))
+        fc = min(report.vehicles, key=lambda v: v.min_clearance)
+        checks.append(_check("flight: min clearance", f"{_fmt(fc.min_clearance)} (uav{fc.id})",
+                             f">= radius {report.radius:g}",
+                             fc.min_clearance >= report.radius))
+        if n > 1:
+            s = report.separation
+            checks.append(_check("flight: min separation",
+                                 f"{_fmt(s.distance)} (uav{s.i}-uav{s.j} at {s.t:.1f} s)",
+                                 f">= {report.required_separation:g}", report.separated))
+        dv = max(report.vehicles, key=lambda v: v.max_timed_deviation)
+        checks.append(f"| flight: max deviation from planned position | "
+                      f"{_fmt(dv.max_timed_deviation)} (uav{dv.id}) | - | info |")
+    failed = sum("**FAIL**" in c for c in checks)
+    what = "flight" if report is not None else ("upload" if uploads is not None else "plan")
+    head = (f"# {plan.map} {what}: all {len(checks)} checks passed" if not failed else
+            f"# {plan.map} {what}: {failed} of {len(checks)} checks FAILED")
+    lines = [head, "", "| check | value | limit | result |", "|---|---|---|---|", *checks, ""]
+    lines += [f"## Plan ({plan.algorithm}, seed {plan.seed}, {plan.planning_time:.1f} s)", "",
+              "| uav | cost | length | clear | delay s | arrives s | free |",
+              "|---|---|---|---|---|---|---|"]
+    for v in plan.vehicles:
+        lines.append(f"| uav{v.id} | {v.cost.total:.3f} | {v.length:.3f} | {_fmt(v.clearance)}"
+                     f" | {v.departure_delay:.1f} | {float(v.t[-1]):.1f} |"
+                     f" {'yes' if v.collision_free else '**NO**'} |")
+    if uploads is not None:
+        lines += ["", "## Upload", "", "| uav | result | items |", "|---|---|---|"]
+        for u in uploads:
+            lines.append(f"| uav{u.id} | {'verified' if u.ok else '**' + str(u.error) + '**'}"
+                         f" | {u.items} |")
+    if report is not None:
+        lines += ["", "## Flight", "",
+                  "| uav | goal | time s | flown | planned | dev | dev@t | clear |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for v in report.vehicles:
+            goal = "**CRASH**" if v.crashed else ("yes" if v.reached_goal else "**NO**")
+            ft = f"{v.flight_time:.2f}" if v.flight_time is not None else "-"
+            lines.append(f"| uav{v.id} | {goal} | {ft} | {v.flown_length:.3f} |"
+                         f" {v.planned_length:.3f} | {_fmt(v.max_deviation)} |"
+                         f" {_fmt(v.max_timed_deviation)} | {_fmt(v.min_clearance)} |")
+        if report.aborted:
+            lines.append("\nflight **ABORTED** by the operator: vehicles told to hold")
+        if report.timed_out:
+            lines.append("\nflight **TIMED OUT**: not every vehicle finished")
+    lines += ["", "map units, times in s from the synchronised start; dev@t: distance from the"
+              " planned position at that moment"]
+    return "\n".join(lines)
+
+
+def log_summary(rec, text: str) -> None:
+    import rerun as rr
+
+    rec.log("summary", rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+# --- live: the same entities to a running viewer while the command runs --------------------
+
+class Live:
+    """A recording stream to a Rerun viewer as things happen, besides the file: `connect`
+    is a viewer's gRPC URL (rerun-sdk's gRPC sink); `serve` starts `rerun --serve-web` on
+    127.0.0.1 (the web viewer for someone without a desktop) and streams to it. `close()`
+    disconnects and stops what was started."""
+
+    def __init__(self, *, connect: str | None = None, serve: bool = False,
+                 web_port: int = 9090):
+        import rerun as rr
+
+        self.proc = None
+        self.web_url = None
+        self.rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
+        self.marker = 0.1
+        try:
+            if serve:
+                grpc_port = _free_port()
+                self.proc = _serve_web(grpc_port, web_port)
+                connect = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+                self.web_url = (f"http://127.0.0.1:{web_port}/?url="
+                                f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy")
+            self.rec.connect_grpc(connect or DEFAULT_LIVE_URL)
+        except BaseException:
+            self.close()
+            raise
+
+    def plan(self, world: World, plan: Plan) -> None:
+        self.marker = 0.008 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+        self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
+        log_world(self.rec, world)
+        log_plan(self.rec, world, plan)
+        log_summary(self.rec, summary_markdown(world, plan))
+
+    def missions(self, world: World, plan: Plan, missions, uploads) -> None:
+        log_missions(self.rec, world, missions, uploads)
+        log_summary(self.rec, summary_markdown(world, plan, missions, uploads))
+
+    def position(self, vid: int, t: float, xyz) -> None:
+        """One flown position [map units] at t [s] from the synchronised start."""
+        if t >= 0:
+            _positions(self.rec, f"world/uav{vid}/flown", np.array([t]), np.array([xyz]),
+                       radius=self.marker, color=vehicle_color(vid))
+
+    def flight(self, world: World, plan: Plan, missions, uploads, flight, report) -> None:
+        end = time_end(plan, report)
+        log_flight(self.rec, world, flight, report, plan, end=end, markers=False)
+        log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report))
+
+    def close(self) -> None:
+        import subprocess
+
+        self.rec.flush()
+        self.rec.disconnect()
+        if self.proc is not None:
+            p, self.proc = self.proc, None
+            _stop_group(p, signal.SIGTERM)
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                _stop_group(p, signal.SIGKILL)
+                p.wait()
+
+
+def _stop_group(p, sig) -> None:
+    """Signal the process group `p` leads (it was started in its own session)."""
+    try:
+        os.killpg(p.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _serve_web(grpc_port: int, web_port: int):
+    """`rerun --serve-web` on 127.0.0.1 (the CLI that comes with rerun-sdk), ready when its
+    gRPC port accepts connections; OSError if it does not start."""
+    import shutil
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    try:  # the viewer binary itself (the `rerun` on PATH may be a wrapper that forks it)
+        import rerun_cli
+
+        exe = str(Path(rerun_cli.__file__).parent / "rerun")
+    except ImportError:
+        exe = None
+    if exe is None or not os.access(exe, os.X_OK):
+        exe = shutil.which("rerun") or shutil.which("rerun", path=str(Path(sys.executable).parent))
+    if exe is None:
+        raise OSError(errno.ENOENT, "the rerun command (from rerun-sdk) is not on PATH")
+    p = subprocess.Popen([exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
+                          "--web-viewer-port", str(web_port)], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, BROWSER="true"), start_new_session=True)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        if p.poll() is not None:
+            err = (p.stderr.read() or "").strip().splitlines()
+            raise OSError(errno.EADDRINUSE, "rerun --serve-web stopped: "
+                          + (err[-1] if err else f"exit {p.returncode}"))
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", grpc_port)) == 0:
+                return p
+        time.sleep(0.1)
+    _stop_group(p, signal.SIGKILL)
+    p.wait()
+    raise OSError(errno.ETIMEDOUT, "rerun --serve-web did not start within 20 s")

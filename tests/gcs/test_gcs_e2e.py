@@ -7,9 +7,12 @@ import json
 
 import numpy as np
 import pytest
+import rerun_peer
 from rerun.chunk import RrdReader
+from rerun_peer import Receiver
 
 from gcs.cli import Env, main
+from gcs.recording import pale, vehicle_color
 from missions import load_map
 from planner.checks import ObstacleSet, min_separation
 
@@ -23,7 +26,8 @@ def flown(tmp_path_factory):
     argv = ["plan-and-upload", "--map", "map2", "--fly", "--speedup", str(SPEEDUP),
             "--rrd", str(d / "flight.rrd"), "--sim-log", str(d / "flight.jsonl"),
             "--out", str(d / "plan.json")]
-    code = main(argv, Env(stdout=out, stderr=err))
+    with Receiver(d / "live.rrd") as viewer:  # a Rerun viewer watching live
+        code = main([*argv, "--rerun-connect", viewer.url], Env(stdout=out, stderr=err))
     log = [json.loads(line) for line in (d / "flight.jsonl").read_text().splitlines()]
     return code, out.getvalue(), err.getvalue(), log, d
 
@@ -101,3 +105,78 @@ def test_recording_has_every_flown_track_and_checks_agree_with_the_log(flown):
     assert abs(rec_sep - log_sep) < 0.01
     assert "/flight/violations/separation" not in rows
     assert any(p.startswith("/events/uav") for p in rows)
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
+def test_recording_reads_at_a_glance(flown):
+    """One clock from 0 to the last arrival plus a little, one colour per vehicle in 3D and
+    in every plot, the verdict and the checks' panels in the default blueprint."""
+    d = flown[4]
+    rec = rerun_peer.read(d / "flight.rrd")
+    plan = json.loads((d / "plan.json").read_text())
+    times = [t / 1e9 for chunks in rec.values() for t in rerun_peer.timeline(chunks, "flight_time")]
+    arrivals = [float(ln.split()[2]) for ln in flown[1].splitlines()
+                if ln[:3].strip().isdigit() and ln.split()[1] == "yes"]
+    assert min(times) == 0.0
+    assert max(arrivals) <= max(times) <= 1.05 * max(arrivals) + 1.0 + 1e-6
+    timelines = {k for chunks in rec.values() for c in chunks for k in c
+                 if k in ("sim_time", "plan_time", "log_time", "log_tick")}
+    assert not timelines  # no second clock beside flight_time (and iteration)
+    colors = set()
+    for v in plan["vehicles"]:
+        vid, col = v["id"], vehicle_color(v["id"])
+        colors.add(col)
+        assert {_rgb(c) for c in rerun_peer.values(rec[f"/world/uav{vid}/flown"],
+                                                   "Points3D:colors")} == {col}
+        assert {_rgb(c) for c in rerun_peer.values(rec[f"/world/uav{vid}/planned"],
+                                                   "Points3D:colors")} == {pale(col, 0.45)}
+        for path, style, name in ((f"/flight/clearance/uav{vid}", col, f"uav{vid} flown"),
+                                  (f"/flight/deviation/uav{vid}", col, f"uav{vid}"),
+                                  (f"/checks/clearance/uav{vid}", pale(col), f"uav{vid} planned"),
+                                  (f"/convergence/uav{vid}", col, f"uav{vid}")):
+            assert {_rgb(c) for c in rerun_peer.values(rec[path], "SeriesLines:colors")} == {style}
+            assert set(rerun_peer.values(rec[path], "SeriesLines:names")) == {name}
+        conv = rerun_peer.values(rec[f"/convergence/uav{vid}"], "Scalars:scalars")
+        assert conv[-1] == pytest.approx(v["cost"]["total"])  # after the final polish
+        dev = rerun_peer.values(rec[f"/flight/deviation/uav{vid}"], "Scalars:scalars")
+        row = next(r.split() for r in flown[1].splitlines() if r[:3].strip() == str(vid)
+                   and r.split()[1] == "yes")
+        assert max(dev) == pytest.approx(float(row[6]), abs=2e-3)  # dev@t of the table
+    assert len(colors) == len(plan["vehicles"])
+    summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
+    assert summary.startswith("# map2 flight: all 11 checks passed")
+    assert "| upload: verified by download | 5 of 5 | all | pass |" in summary
+    assert "| flight: goals reached | 5 of 5 | all | pass |" in summary
+    assert summary.count("| uav3 |") == 3  # plan, upload and flight tables
+    assert not rerun_peer.values(rec["/world/flight_violations"], "Points3D:positions")
+    assert "/violations/flight" not in rec
+
+    bp = rerun_peer.read(d / "flight.rrd", blueprint=True)
+    views = {rerun_peer.values(c, "ViewBlueprint:display_name")[0]:
+             rerun_peer.values(c, "ViewBlueprint:class_identifier")[0]
+             for path, c in bp.items() if rerun_peer.values(c, "ViewBlueprint:display_name")}
+    assert views["verdict"] == "TextDocument"
+    assert views["clearance to obstacles vs vehicle radius"] == "TimeSeries"
+    assert views["separation (closest pair) vs required"] == "TimeSeries"
+    assert views["deviation: flown from planned at the same time"] == "TimeSeries"
+    assert views["convergence"] == "2D"
+    assert rerun_peer.values(bp["/time_panel"], "TimePanelBlueprint:timeline") == ["flight_time"]
+    queries = [q for p, c in bp.items() if p.endswith("ViewContents")
+               for q in rerun_peer.values(c, "ViewContents:query")]
+    assert "/checks/radius" in queries and "/checks/separation_required" in queries
+    hidden = {p.split("/overrides/")[1].removesuffix("/visualizers")
+              for p, c in bp.items() if rerun_peer.values(c, "EntityBehavior:visible") == [False]}
+    assert {"world/uav3/route", "world/uav3/mission", "world/bounds"} <= hidden
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a viewer's --save stream
+def test_a_live_viewer_saw_the_plan_and_the_flight(flown):
+    live = rerun_peer.read(flown[4] / "live.rrd")
+    for vid in range(1, 6):
+        assert len(rerun_peer.values(live[f"/world/uav{vid}/flown"], "Points3D:positions")) > 100
+        assert f"/world/uav{vid}/trajectory" in live and f"/flight/clearance/uav{vid}" in live
+    texts = rerun_peer.values(live["/summary"], "TextDocument:text")
+    assert texts[-1].startswith("# map2 flight: all 11 checks passed")

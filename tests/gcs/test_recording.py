@@ -1,0 +1,87 @@
+"""The plan-only recording of a 2D map (`gcs plan --map map2d`), read back as a reviewer's
+viewer would: its clock, framing, verdict and convergence; and one picture of it rendered
+in Rerun's web viewer (headless Chromium, where it is installed)."""
+
+import io
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun_peer
+
+from gcs.cli import Env, ExitStatus, main
+from gcs.recording import pale, vehicle_color
+
+SCREENSHOT = Path(__file__).resolve().parents[3] / "shared" / "tools" / "rrd-screenshot"
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    out, err = io.StringIO(), io.StringIO()
+    code = main(["plan", "--map", "map2d", "--out", str(d / "p.json"), "--rrd",
+                 str(d / "p.rrd")], Env(stdout=out, stderr=err))
+    assert code == ExitStatus.OK, err.getvalue()
+    return d, out.getvalue(), json.loads((d / "p.json").read_text())
+
+
+def test_plan_recording_has_one_clock_the_verdict_and_the_final_cost(planned):
+    d, out, plan = planned
+    rec = rerun_peer.read(d / "p.rrd")
+    v = plan["vehicles"][0]
+    arrival = v["trajectory"]["t"][-1]
+    ghost = [t / 1e9 for t in rerun_peer.timeline(rec["/world/uav1/planned"], "flight_time")]
+    assert ghost[0] == 0.0 and arrival <= ghost[-1] <= 1.05 * arrival + 1.0
+    xyz = np.array(rerun_peer.values(rec["/world/uav1/planned"], "Points3D:positions"))
+    assert np.linalg.norm(xyz[0, :2] - v["start"]) < 1e-6
+    assert np.linalg.norm(xyz[-1, :2] - v["goal"]) < 1e-3
+    for chunks in rec.values():
+        for c in chunks:
+            assert not {"plan_time", "sim_time", "log_time"} & set(c)
+    conv = rerun_peer.values(rec["/convergence/uav1"], "Scalars:scalars")
+    table_cost = float(next(ln.split()[1] for ln in out.splitlines() if ln.split()[:1] == ["1"]))
+    assert conv[-1] == pytest.approx(table_cost, abs=5e-4)  # the printed cost, after polish
+    assert "/convergence_plot/uav1" in rec
+    summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
+    assert summary.startswith("# map2d plan: all 2 checks passed")
+    assert "| plan: collision-free | 1 of 1 | all | pass |" in summary
+    band = rerun_peer.values(rec["/world/uav1/trajectory"], "LineStrips3D:colors")[0]
+    assert ((band >> 24) & 255, (band >> 16) & 255, (band >> 8) & 255) == pale(vehicle_color(1))
+    labels = rerun_peer.values(rec["/world/labels"], "Points3D:labels")
+    assert sorted(labels) == ["G1", "S1"]
+
+
+def test_2d_map_opens_top_down_on_the_route_without_a_separation_panel(planned):
+    d, _, plan = planned
+    bp = rerun_peer.read(d / "p.rrd", blueprint=True)
+    eye = next(c for p, c in bp.items() if p.endswith("/EyeControls3D"))
+    pos = np.array(rerun_peer.values(eye, "EyeControls3D:position")[0])
+    target = np.array(rerun_peer.values(eye, "EyeControls3D:look_target")[0])
+    look = (target - pos) / np.linalg.norm(target - pos)
+    assert look[2] < -0.99  # straight down
+    route = np.array(plan["vehicles"][0]["trajectory"]["xyz"])
+    assert np.all(np.abs(target[:2] - (route.min(axis=0) + route.max(axis=0)) / 2) < 1e-6)
+    names = [n for c in bp.values() for n in rerun_peer.values(c, "ViewBlueprint:display_name")]
+    assert "verdict" in names and "clearance to obstacles vs vehicle radius" in names
+    assert not any(n.startswith("separation") for n in names)  # one vehicle
+    rec = rerun_peer.read(d / "p.rrd")
+    tops = [max(p[2] for p in rerun_peer.values(c, "Mesh3D:vertex_positions"))
+            for p, c in rec.items() if p.startswith("/world/obstacles/")]
+    assert tops and max(tops) < 1.0  # below the flight altitude of map2d
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None or not SCREENSHOT.exists(),
+                    reason="needs Chromium and ../shared/tools/rrd-screenshot")
+def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path):
+    image = pytest.importorskip("PIL.Image")
+    png = tmp_path / "shot.png"
+    run = subprocess.run([str(SCREENSHOT), str(planned[0] / "p.rrd"), str(png), "40"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    px = np.asarray(image.open(png).convert("RGB"), int).reshape(-1, 3)
+    assert len(np.unique(px, axis=0)) > 500  # not one flat colour
+    band = np.array(pale(vehicle_color(1)))
+    assert (np.abs(px - band).sum(axis=1) < 40).sum() > 2000  # the planned route is drawn

@@ -10,9 +10,9 @@ import numpy as np
 
 from gcs.flight_telemetry import Flight
 from gcs.mission_build import MissionSet, lift
+from geometry import ObstacleSet
 from missions import World
 from planner.checks import (
-    ObstacleSet,
     Separation,
     min_separation,
     positions_at,
@@ -101,7 +101,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
     departure clock (see `departure_clock`) when the telemetry allows, else from `flight.t0`
     (the report's `t0`); `flight` is not changed."""
     w3 = world.embedded()
-    obstacles = ObstacleSet(w3)
+    obstacles = ObstacleSet(w3.obstacles)
     reports, tracks, clear = [], {}, {}
     planned = {v.id: v for v in plan.vehicles}
     t0 = departure_clock(flight, missions)

@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
+from geometry import ObstacleSet
 from missions import Ball, Box, Convex, World
-from planner.checks import ObstacleSet, positions_at, separation_series
+from planner.checks import positions_at, separation_series
 from planner.plan import Plan
 
 MAX_SERIES = 600  # samples per time series: plenty for a plot, small files
@@ -375,7 +376,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
     import rerun as rr
 
     end = time_end(plan) if end is None else end
-    obstacles = ObstacleSet(world)
+    obstacles = ObstacleSet(world.obstacles)
     bad_points, bad_rows = [], []
     size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
     for v in plan.vehicles:

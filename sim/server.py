@@ -16,10 +16,11 @@ import numpy as np
 
 from missions import World
 
-from .collision import ObstacleSet, vehicle_contacts
+from .collision import SweptSphere, vehicle_contacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
+from .mission import IDLE_CANCEL
 from .personality import personality
 from .signing_state import STORE_INTERVAL, SigningState
 from .vehicle import Vehicle
@@ -52,6 +53,9 @@ class ServeConfig:
     signing_state: str | None = None  # file of stored signing timestamps (sim.signing_state)
     dt: float = PHYSICS_DT
     autopilot: str = "ardupilot"  # the vehicles' personality (sim.personality)
+    idle_cancel: float = IDLE_CANCEL  # [s wall] an upload idle this long is cancelled
+    sockets: tuple | None = None  # one connected datagram socket per vehicle (an in-memory
+    # ground station in this process) instead of UDP sockets bound on `host`
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -68,7 +72,7 @@ class Server:
         self.time = 0.0  # [s sim]
         self.steps = 0
         self.flightlog = FlightLog(config.log_path)
-        self.obstacles = ObstacleSet(world.obstacles, world.radius)
+        self.obstacles = SweptSphere(world.obstacles, world.radius)
         self.radius = self.obstacles.radius  # [map units] >= MIN_RADIUS, as for obstacles
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
@@ -82,13 +86,15 @@ class Server:
                         tx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i])),
                         rx=FaultyChannel(config.faults, np.random.default_rng(seeds[2 * i + 1])),
                         signing_key=config.signing_key, signing_timestamp_min=stored,
-                        streams=self.signing.streams.get(i + 1) if self.signing else None)
+                        streams=self.signing.streams.get(i + 1) if self.signing else None,
+                        sock=config.sockets[i] if config.sockets else None)
             self.links.append(link)
             v = Vehicle(vid=i + 1, world=world, send=link.send, event=self._on_event,
                         rate=config.rate, personality=personality(config.autopilot),
                         speedup=config.speedup)
             v.telemetry.link = link.stats
             v.dt = self.dt
+            v.protocol.idle_cancel = config.idle_cancel
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)
         self._log_due = 0.0

@@ -1,12 +1,13 @@
 """Deterministic reference shortest paths, one per vehicle: route quality is reported as
-length / reference (../shared/NOTES.md, "The paper's data": the paper's costs use unstated
-weights, so lengths are compared with a shortest-path reference instead).
+length / reference (the paper's costs use unstated weights, so lengths are compared with a
+shortest-path reference instead).
 
 - 2D worlds whose obstacles are all circles (the paper's Table 4): the exact optimum by a
   tangent visibility graph (start/goal tangents, bitangents between circles, arcs along the
-  circles; Dijkstra). A shortest path among discs is made of such tangent segments and arcs
-  (Chen & Wang, "Computing shortest paths among curved obstacles in the plane", ACM Trans.
-  Algorithms 11(4), 2015; LaValle, "Planning Algorithms", 2006, Sec. 6.2.4 for polygons).
+  circles; scipy.sparse.csgraph.dijkstra). A shortest path among discs is made of such
+  tangent segments and arcs (Chen & Wang, "Computing shortest paths among curved obstacles
+  in the plane", ACM Trans. Algorithms 11(4), 2015; LaValle, "Planning Algorithms", 2006,
+  Sec. 6.2.4 for polygons).
 - Otherwise: the voxel grid path of grid.shortest_path (A*, taut, tighten, polish)
   and, where there are boxes, a visibility graph over points along the grown boxes' edges
   (3D shortest paths among polyhedra bend on edges: Sharir & Schorr, SIAM J. Comput. 15(1),
@@ -18,7 +19,6 @@ returned path is collision-free under ObstacleArrays(world, world.radius).first_
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -27,9 +27,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from missions import Ball, World
-
-from . import grid
-from .problem import ObstacleArrays, flyable_box
+from planner import grid
+from planner.problem import ObstacleArrays, flyable_box
 
 ARC_STEP = 1e-3  # [rad] angular spacing of the arc samples in a returned 2D path
 GRID_CELLS = 150_000  # voxel budget of the grid reference
@@ -45,9 +44,13 @@ class Reference:
 
     path: np.ndarray
     length: float
+    bends: int  # interior points a collision-free polyline along this route needs
+    corners: np.ndarray | None = None  # that polyline, start to goal (None for circle worlds)
 
     def __post_init__(self):
         self.path.setflags(write=False)  # shared through the cache
+        if self.corners is not None:
+            self.corners.setflags(write=False)
 
 
 _CACHE: dict[tuple[str, int, float], Reference] = {}
@@ -91,7 +94,8 @@ def circle_reference(world: World, start: np.ndarray, goal: np.ndarray) -> Refer
     poly = _tangent_graph_path(c, inflated, start, goal, lo, hi, sample=True)
     if exact is None or poly is None:
         raise ValueError(f"{world.name}: no path from {tuple(start)} to {tuple(goal)} among the circles")
-    return Reference(path=poly[0], length=exact[1])
+    # each arc (all are under half a turn) becomes the corner where its two tangents meet
+    return Reference(path=poly[0], length=exact[1], bends=exact[2])
 
 
 def _tangents_from_point(p: np.ndarray, c: np.ndarray, r: float) -> list[np.ndarray]:
@@ -134,7 +138,7 @@ def _in_box(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _tangent_graph_path(c, r, start, goal, lo, hi, *, sample: bool):
-    """Dijkstra over the tangent graph -> (polyline, length) or None. With `sample` the
+    """Dijkstra over the tangent graph -> (polyline, length, arcs) or None. With `sample` the
     arcs are sampled every ARC_STEP rad, else the polyline has the tangent points only."""
     nodes: list[np.ndarray] = [start, goal]
     owner: list[int] = [-1, -1]  # circle a node lies on, -1 for start and goal
@@ -167,7 +171,9 @@ def _tangent_graph_path(c, r, start, goal, lo, hi, *, sample: bool):
     if found is None:
         return None
     chain, length = found
-    return _polyline(chain, pts, adj, c, r, sample), length
+    arcs = sum(min(adj[u], key=lambda e: e[1] if e[0] == v else math.inf)[2] is not None
+               for u, v in zip(chain[:-1], chain[1:]))
+    return _polyline(chain, pts, adj, c, r, sample), length, arcs
 
 
 def _add_arcs(adj, pts, owner, k, c, r, lo, hi) -> None:
@@ -192,25 +198,23 @@ def _add_arcs(adj, pts, owner, k, c, r, lo, hi) -> None:
 
 
 def _dijkstra(adj, source: int, target: int) -> tuple[list[int], float] | None:
-    dist = {source: 0.0}
-    pred: dict[int, int] = {}
-    heap = [(0.0, source)]
-    done = set()
-    while heap:
-        d, u = heapq.heappop(heap)
-        if u in done:
-            continue
-        done.add(u)
-        if u == target:
-            chain = [u]
-            while chain[-1] != source:
-                chain.append(pred[chain[-1]])
-            return chain[::-1], d
-        for v, w, _ in adj[u]:
-            if d + w < dist.get(v, math.inf):
-                dist[v], pred[v] = d + w, u
-                heapq.heappush(heap, (d + w, v))
-    return None
+    """Shortest chain source -> target over `adj` (scipy.sparse.csgraph.dijkstra on the
+    lightest of any parallel edges) and its length; None if the target is unreachable."""
+    best: dict[tuple[int, int], float] = {}
+    for u, edges in adj.items():
+        for v, w, _ in edges:
+            if w < best.get((u, v), math.inf):
+                best[(u, v)] = w
+    n = len(adj)
+    ij = np.array(list(best), dtype=np.int64).reshape(-1, 2)
+    g = coo_matrix((list(best.values()), (ij[:, 0], ij[:, 1])), shape=(n, n)).tocsr()
+    dist, pred = dijkstra(g, directed=True, indices=source, return_predecessors=True)
+    if not np.isfinite(dist[target]):
+        return None
+    chain = [target]
+    while chain[-1] != source:
+        chain.append(int(pred[chain[-1]]))
+    return chain[::-1], float(dist[target])
 
 
 def _polyline(chain, pts, adj, c, r, sample: bool) -> np.ndarray:
@@ -239,7 +243,27 @@ def general_reference(world: World, start: np.ndarray, goal: np.ndarray) -> Refe
             best = edge
     if best is None:
         raise ValueError(f"{world.name}: no path from {tuple(start)} to {tuple(goal)}")
-    return Reference(path=best, length=grid.length(best))
+    corners = shortcut(best, ObstacleArrays(world, world.radius))
+    return Reference(path=best, length=grid.length(best), bends=len(corners) - 2,
+                     corners=corners)
+
+
+def shortcut(path: np.ndarray, obstacles: ObstacleArrays) -> np.ndarray:
+    """The polyline pulled straight greedily: from each kept point to the farthest later
+    point it sees (its interior points are the bends this route needs)."""
+    i, kept = 0, [0]
+    while i < len(path) - 1:
+        later = path[i + 1:]
+        clear = ~np.isfinite(obstacles.first_hit(np.repeat(path[i][None], len(later), 0), later))
+        i = i + 1 + (int(np.flatnonzero(clear)[-1]) if clear.any() else 0)
+        kept.append(i)
+    return path[kept]
+
+
+def reference_bends(world: World, index: int) -> int:
+    """Bends of vehicle `index`'s reference route: the K (free waypoints) that route needs
+    (`gcs compare --k auto`)."""
+    return reference(world, index).bends
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -348,4 +372,5 @@ def edge_graph_path(world: World, start: np.ndarray, goal: np.ndarray) -> np.nda
     return grid.polish(path, eg.obstacles, step=eg.spacing / 2, min_step=1e-5)
 
 
-__all__ = ["Reference", "flyable_box", "reference", "reference_length", "reference_path"]
+__all__ = ["Reference", "flyable_box", "reference", "reference_bends", "reference_length",
+           "reference_path", "shortcut"]

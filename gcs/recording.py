@@ -3,13 +3,13 @@
 One clock: the `flight_time` timeline is seconds from the synchronised start, for the plan (each
 vehicle's planned position, the plan's checks) and for the flight alike, from 0 to the last
 arrival plus a little; convergence is on the `iteration` timeline. One colour per vehicle
-everywhere (`vehicle_color`); planned and flown differ by style: planned is a wide pale band
-and a pale ghost marker, flown a thin full-colour line and a full-colour marker.
+everywhere (`vehicle_color`); planned and flown differ by style: planned is a pale dotted
+trajectory and a pale ghost marker, flown a solid full-colour line and a full-colour marker.
 
 Entity layout (N = vehicle id):
 - `world/bounds` (hidden), `world/obstacles/*`, `world/labels` (start/goal names, one label
   per place), `world/uavN/{start,goal}`;
-- `world/uavN/trajectory` (planned band), `world/uavN/planned` (ghost marker on the clock),
+- `world/uavN/trajectory` (planned: pale dots), `world/uavN/planned` (ghost marker),
   hidden until clicked: `world/uavN/{route,route_points,mission,mission_points}`;
 - `world/uavN/flown` (marker on the clock), `world/uavN/flown_path`;
 - `world/violations` (plan), `world/flight_violations` (flight): markers where a check fails;
@@ -69,6 +69,15 @@ def _lift(world: World, xyz: np.ndarray) -> np.ndarray:
     if xyz.shape[-1] == 3:
         return xyz
     return np.concatenate([xyz, np.full((*xyz.shape[:-1], 1), world.altitude)], axis=-1)
+
+
+def _dots(xyz: np.ndarray, spacing: float) -> np.ndarray:
+    """Points `spacing` apart along a polyline (the planned trajectory's dotted style)."""
+    if len(xyz) < 2:
+        return xyz
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xyz, axis=0), axis=1))]
+    at = np.linspace(0.0, s[-1], max(2, int(s[-1] / spacing) + 1))
+    return np.stack([np.interp(at, s, xyz[:, k]) for k in range(xyz.shape[1])], axis=-1)
 
 
 def _decimate(t: np.ndarray, *arrays: np.ndarray, n: int = MAX_SERIES):
@@ -144,7 +153,7 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             collapse_panels=True)
     f = framing(world, plan)
     view3d = rrb.Spatial3DView(
-        origin="/world", name="3D: planned (pale band, ghost) and flown (line, marker)",
+        origin="/world", name="3D: planned (pale dots, ghost) and flown (line, marker)",
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
@@ -153,12 +162,14 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             origin="/", name="clearance to obstacles vs vehicle radius",
             contents=["/checks/clearance/**", "/flight/clearance/**", "/checks/radius",
                       "/flight/violations/clearance_*"],
+            axis_y=rrb.ScalarAxis(range=(0.0, max(6 * plan.radius, 0.5)), zoom_lock=False),
             plot_legend=rrb.PlotLegend(corner="RightTop"))]
     if len(plan.vehicles) > 1:
         plots.append(rrb.TimeSeriesView(
             origin="/", name="separation (closest pair) vs required",
             contents=["/checks/separation", "/flight/separation",
                       "/checks/separation_required", "/flight/violations/separation"],
+            axis_y=rrb.ScalarAxis(range=(0.0, 3 * plan.separation), zoom_lock=False),
             plot_legend=rrb.PlotLegend(corner="RightTop")))
     if flight:
         plots.append(rrb.TimeSeriesView(
@@ -387,8 +398,9 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
         rec.log(f"{base}/route_points", rr.Points3D(_lift(world, v.waypoints), radii=0.05,
                                                     colors=[col]), static=True)
         xyz3 = _lift(world, v.xyz)
-        rec.log(f"{base}/trajectory", rr.LineStrips3D([xyz3], radii=0.006 * size,
-                                                      colors=[pale(col)]), static=True)
+        rec.log(f"{base}/trajectory", rr.Points3D(_dots(xyz3, 0.012 * size),
+                                                  radii=0.0035 * size, colors=[pale(col)]),
+                static=True)
         ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
         _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
                    radius=0.012 * size, color=pale(col, 0.45))
@@ -411,7 +423,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
         grid_t, sep = separation_series([v.track for v in plan.vehicles], dt=0.1)
         grid_t, sep = _decimate(grid_t, sep)
         _scalars(rec, "checks/separation", grid_t, np.minimum(sep, 1e3), name="planned",
-                 color=(170, 170, 170), width=1.5)
+                 color=(150, 150, 150), width=1.5)
         _limit(rec, "checks/separation_required", f"required {plan.separation:g}",
                plan.separation, end)
         if not plan.separated:
@@ -531,7 +543,7 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         ck = (tc >= 0) & (tc <= end)
         _scalars(rec, f"flight/clearance/uav{vid}", tc[ck], c[ck], name=f"uav{vid} flown",
                  color=col, width=2.5)
-        bad = c < report.radius
+        bad = ck & (c < report.radius)
         if bad.any():
             _markers(rec, f"flight/violations/clearance_uav{vid}", tc[bad], c[bad],
                      f"uav{vid} too close")
@@ -548,9 +560,9 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         ts, d = report.separation_series
         d = np.minimum(d, 1e3)
         sk = (ts >= 0) & (ts <= end)
-        _scalars(rec, "flight/separation", ts[sk], d[sk], name="flown", color=(255, 255, 255),
+        _scalars(rec, "flight/separation", ts[sk], d[sk], name="flown", color=(255, 230, 120),
                  width=2.5)
-        bad = d < report.required_separation - 1e-9
+        bad = sk & (d < report.required_separation - 1e-9)
         if bad.any():
             _markers(rec, "flight/violations/separation", ts[bad], d[bad], "too close")
             s = report.separation
@@ -716,7 +728,9 @@ class Live:
                 connect = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
                 self.web_url = (f"http://127.0.0.1:{web_port}/?url="
                                 f"rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc_port}%2Fproxy")
-            self.rec.connect_grpc(connect or DEFAULT_LIVE_URL)
+            url = connect or DEFAULT_LIVE_URL
+            _reachable(url)
+            self.rec.connect_grpc(url)
         except BaseException:
             self.close()
             raise
@@ -746,8 +760,13 @@ class Live:
     def close(self) -> None:
         import subprocess
 
-        self.rec.flush()
-        self.rec.disconnect()
+        try:
+            self.rec.flush(timeout_sec=10.0)
+            self.rec.disconnect()
+        except RuntimeError as e:  # the viewer went away: the file is written all the same
+            import logging
+
+            logging.getLogger(__name__).warning("live view: %s", e)
         if self.proc is not None:
             p, self.proc = self.proc, None
             _stop_group(p, signal.SIGTERM)
@@ -764,6 +783,26 @@ def _stop_group(p, sig) -> None:
         os.killpg(p.pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
+
+
+def _reachable(url: str) -> None:
+    """OSError naming `url` unless something listens there (a viewer's gRPC port)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    u = urlsplit(url)
+    try:
+        host, port = u.hostname, u.port
+    except ValueError:
+        host = port = None
+    if not u.scheme.startswith("rerun") or not host or not port:
+        raise OSError(errno.EINVAL, f"{url}: not a Rerun gRPC URL (rerun+http://HOST:PORT/proxy)")
+    try:
+        with socket.create_connection((host, port), timeout=2.0):
+            pass
+    except OSError as e:
+        raise OSError(e.errno, f"no Rerun viewer at {url} ({e.strerror or e}); start one with"
+                      f" `rerun --port {port}`") from None
 
 
 def _free_port() -> int:

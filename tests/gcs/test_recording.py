@@ -48,8 +48,8 @@ def test_plan_recording_has_one_clock_the_verdict_and_the_final_cost(planned):
     summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
     assert summary.startswith("# map2d plan: all 2 checks passed")
     assert "| plan: collision-free | 1 of 1 | all | pass |" in summary
-    band = rerun_peer.values(rec["/world/uav1/trajectory"], "LineStrips3D:colors")[0]
-    assert ((band >> 24) & 255, (band >> 16) & 255, (band >> 8) & 255) == pale(vehicle_color(1))
+    dots = rerun_peer.values(rec["/world/uav1/trajectory"], "Points3D:colors")[0]
+    assert ((dots >> 24) & 255, (dots >> 16) & 255, (dots >> 8) & 255) == pale(vehicle_color(1))
     labels = rerun_peer.values(rec["/world/labels"], "Points3D:labels")
     assert sorted(labels) == ["G1", "S1"]
 
@@ -83,5 +83,56 @@ def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path)
     assert run.returncode == 0, run.stderr
     px = np.asarray(image.open(png).convert("RGB"), int).reshape(-1, 3)
     assert len(np.unique(px, axis=0)) > 500  # not one flat colour
-    band = np.array(pale(vehicle_color(1)))
-    assert (np.abs(px - band).sum(axis=1) < 40).sum() > 2000  # the planned route is drawn
+    dots = np.array(pale(vehicle_color(1)))
+    assert (np.abs(px - dots).sum(axis=1) < 40).sum() > 1000  # the planned route is drawn
+
+
+def test_live_view_without_a_viewer_is_one_line_before_planning(tmp_path):
+    from ports import free_tcp_port
+
+    url = f"rerun+http://127.0.0.1:{free_tcp_port()}/proxy"
+    out, err = io.StringIO(), io.StringIO()
+    code = main(["plan-and-upload", "--map", "map2d", "--rerun-connect", url, "--rrd",
+                 str(tmp_path / "f.rrd")], Env(stdout=out, stderr=err))
+    assert code == ExitStatus.ERROR
+    assert err.getvalue().splitlines() == [
+        f"gcs: error: cannot start the live view: no Rerun viewer at {url} (Connection"
+        f" refused); start one with `rerun --port {url.split(':')[-1].split('/')[0]}`"]
+    assert "planning" not in out.getvalue() and not (tmp_path / "f.rrd").exists()
+
+
+def test_rerun_serve_serves_the_web_viewer_until_ctrl_c(tmp_path):
+    import os
+    import signal
+    import socket
+    import sys
+    import urllib.request
+
+    from ports import free_tcp_port
+
+    port = free_tcp_port()
+    root = Path(__file__).resolve().parents[2]
+    p = subprocess.Popen([sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2d",
+                          "--quiet", "--rrd", str(tmp_path / "f.rrd"), "--rerun-serve",
+                          str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         cwd=tmp_path, env=dict(os.environ, PYTHONPATH=str(root)))
+    try:
+        lines = []
+        while not any(ln.startswith("serving the recording at") for ln in lines):
+            line = p.stdout.readline()
+            assert line, p.stderr.read()
+            lines.append(line)
+        url = lines[0].split()[-1]
+        assert url.startswith(f"http://127.0.0.1:{port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A")
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read(2000).lower()
+        assert (tmp_path / "f.rrd").exists()  # the file is written before serving
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 0, err
+    with socket.socket() as s:  # the web viewer stopped with the command
+        assert s.connect_ex(("127.0.0.1", port)) != 0

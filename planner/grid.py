@@ -1,8 +1,17 @@
-"""Deterministic any-angle paths on a voxel grid: the seed of the hybrid planner and the
-reference shortest path of the benchmarks.
+"""Deterministic any-angle paths: the seed of the hybrid planner (on an adaptive grid) and
+the reference shortest path of the benchmarks (on a uniform voxel grid).
 
-1. Voxelise free space (cell centres at least the vehicle radius from every obstacle),
-   26-connected (8 in 2D), A* with the octile distance (compiled: kernels.grid_astar).
+1. Search a graph of free cells:
+   - AdaptiveGraph (the seed): a coarse grid of about SEED_CELLS cells whose cells that lie
+     between two obstacles (a gap: two grown obstacles near the cell on opposite sides) are
+     split in halves, again and again, down to cells of SEED_CLEARANCE / 2 / sqrt(dim). A
+     cell is a node only if it lies wholly outside every grown obstacle; neighbouring cells
+     of any sizes are joined. So every passage whose free width beyond 2 * radius exceeds
+     SEED_CLEARANCE is in the graph whatever the map's size (README, "How planning works").
+     A* with the straight-line distance (compiled: seed_kernels.graph_astar).
+   - VoxelGraph (the references): cell centres at least the vehicle radius plus half a cell
+     from every obstacle, 26-connected (8 in 2D), A* with the octile distance
+     (kernels.grid_astar).
 2. Pull the voxel path taut: from each vertex jump to the farthest visible later vertex.
 3. Tighten: move each bend toward the straight line between its neighbours while both new
    legs stay collision-free (exact segment tests, compiled), until nothing moves. The
@@ -17,8 +26,12 @@ import numpy as np
 
 from missions import World
 
-from . import kernels
-from .problem import ObstacleArrays
+from . import kernels, seed_kernels
+from .problem import ObstacleArrays, flyable_box
+
+SEED_CLEARANCE = 0.05  # [map units] every passage wider than 2 * radius + this is found
+NEAR = 1.25  # [cells] a cell is between two obstacles if both come this close to it
+COS_GAP = -0.3  # ... and their directions from the cell make an angle above 107 deg
 
 
 class VoxelGraph:
@@ -71,6 +84,165 @@ def voxel_graph(world: World, radius: float, h: float | None = None) -> VoxelGra
     return VoxelGraph(world, radius, cell_size(world) if h is None else h)
 
 
+class AdaptiveGraph:
+    """Free cells of a world at several sizes, refined where the cell lies in a gap between
+    two obstacles (or near a start or goal), built once per world.
+
+    Levels l = 0, 1, ...: cells of size s0 / 2**l tiling the flyable box from its lower
+    corner. Each cell of a level is classified (seed_kernels.classify): FREE cells (no
+    grown obstacle within the cell's circumradius of its centre) are nodes; SOLID cells are
+    dropped; a cell near obstacles is split into 2**dim cells of the next level if it lies in
+    a gap, touches a split gap cell, or lies within two cells of a start or goal, else
+    dropped. Edges join touching nodes: two free cells of one size need no test (the segment
+    between their centres stays inside them), cells of two sizes are tested exactly."""
+
+    def __init__(self, world: World, radius: float, h0: float | None = None,
+                 clearance: float = SEED_CLEARANCE):
+        self.world, self.radius, self.clearance = world, radius, clearance
+        dim = world.dim
+        self.lo, hi = flyable_box(world, radius)
+        self.h0 = cell_size(world) if h0 is None else h0
+        self.n0 = n0 = np.maximum(1, np.ceil((hi - self.lo) / self.h0 - 1e-9)).astype(np.int64)
+        # a point of clearance c (beyond the radius) lies in a cell whose centre has
+        # clearance c - half; that cell is FREE once half <= c - half, i.e. s sqrt(dim) <= c
+        s_min = 0.5 * clearance / np.sqrt(dim)
+        self.levels = max(0, int(np.ceil(np.log2(self.h0 / s_min))))
+        obs = ObstacleArrays(world, radius)
+        cvx_A = np.vstack([A for A, _ in obs.convex]) if obs.convex else np.zeros((0, dim))
+        cvx_b = np.concatenate([b for _, b in obs.convex]) if obs.convex else np.zeros(0)
+        cvx_at = np.cumsum([0] + [len(b) for _, b in obs.convex]).astype(np.int64)
+        arrays = (np.ascontiguousarray(obs.box_lo, float), np.ascontiguousarray(obs.box_hi, float),
+                  np.ascontiguousarray(obs.ball_c, float), np.ascontiguousarray(obs.ball_r, float),
+                  np.ascontiguousarray(cvx_A, float), np.ascontiguousarray(cvx_b, float), cvx_at,
+                  np.asarray(self.lo, float), np.asarray(hi, float))
+        ends = np.array([p for v in world.vehicles for p in (v.start, v.goal)], float).reshape(-1, dim)
+        # an end sees a free cell of size s near it once s sqrt(dim) is below its clearance
+        end_clear = seed_kernels.classify(np.ascontiguousarray(ends), 0.0, 0.0, -1.0, 0.0, *arrays)[1]
+        children = np.array(np.meshgrid(*[[0, 1]] * dim, indexing="ij")).reshape(dim, -1).T
+        coords = np.array(np.meshgrid(*[np.arange(n) for n in n0], indexing="ij")).reshape(dim, -1).T
+        self.cells: list[np.ndarray] = []  # per level: integer coordinates of the nodes
+        self.refined = 0  # cells split, all levels
+        self.stats = []  # per level: cells, gap cells, mixed cells, split cells
+        for level in range(self.levels + 1):
+            s = self.h0 / 2**level
+            centres = self.lo + (coords + 0.5) * s
+            state, _ = seed_kernels.classify(np.ascontiguousarray(centres), 0.5 * s * np.sqrt(dim),
+                                             NEAR * s, COS_GAP, 0.5 * clearance, *arrays)
+            self.cells.append(coords[state == seed_kernels.FREE])
+            if level == self.levels:
+                break
+            gap = state == seed_kernels.NARROW
+            split = gap.copy()
+            mixed = state == seed_kernels.MIXED
+            if mixed.any() and gap.any():
+                split[mixed] = self._touches(coords[mixed], coords[gap], n0 * 2**level)
+            close = ends[end_clear < s * np.sqrt(dim)]  # too close to an obstacle for this s
+            if mixed.any() and len(close):
+                near_end = np.zeros(mixed.sum(), bool)
+                for p in close:
+                    near_end |= np.abs(centres[mixed] - p).max(axis=1) <= 1.5 * s
+                split[np.flatnonzero(mixed)[near_end]] = True
+            self.refined += int(split.sum())
+            self.stats.append((len(state), int(gap.sum()), int(mixed.sum()), int(split.sum())))
+            coords = (coords[split][:, None, :] * 2 + children[None]).reshape(-1, dim)
+            if len(coords) == 0:
+                break
+        self._build_edges(obs)
+
+    @staticmethod
+    def _keys(coords: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Integer key of each cell (coordinates shifted by one, so neighbours of edge cells
+        have keys too)."""
+        key = np.zeros(len(coords), np.int64)
+        for k in range(coords.shape[1]):
+            key = key * (int(n[k]) + 2) + (coords[:, k] + 1)
+        return key
+
+    def _lookup(self, coords, table_keys, order, n):
+        """Index into the (sorted by `order`) table of each cell, -1 where absent."""
+        key = self._keys(coords, n)
+        pos = np.searchsorted(table_keys, key)
+        pos = np.minimum(pos, len(table_keys) - 1)
+        hit = table_keys[pos] == key if len(table_keys) else np.zeros(len(key), bool)
+        return np.where(hit, order[pos] if len(order) else -1, -1)
+
+    def _touches(self, cells: np.ndarray, others: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Which cells have one of `others` (same level) among their 3**dim - 1 neighbours."""
+        keys = self._keys(others, n)
+        order = np.argsort(keys)
+        table = keys[order]
+        out = np.zeros(len(cells), bool)
+        for off in _offsets(cells.shape[1]):
+            out |= self._lookup(cells + off, table, order, n) >= 0
+        return out
+
+    def _build_edges(self, obs: ObstacleArrays) -> None:
+        dim = self.world.dim
+        self.xyz = np.vstack([self.lo + (c + 0.5) * (self.h0 / 2**lvl)
+                              for lvl, c in enumerate(self.cells)]).reshape(-1, dim)
+        coords = np.vstack(self.cells).reshape(-1, dim).astype(np.int64)
+        level = np.repeat(np.arange(len(self.cells)), [len(c) for c in self.cells]).astype(np.int64)
+        a, b, cross = seed_kernels.link_cells(coords, level, self.n0, _offsets(dim))
+        # cells of two sizes: the segment between their centres is tested exactly
+        hit = np.isfinite(obs.first_hit(self.xyz[a[cross]], self.xyz[b[cross]]))
+        keep = np.ones(len(a), bool)
+        keep[np.flatnonzero(cross)[hit]] = False
+        a, b = a[keep], b[keep]
+        r = np.concatenate([a, b])
+        c = np.concatenate([b, a])
+        order = np.argsort(r, kind="stable")
+        self.indices = np.ascontiguousarray(c[order])
+        self.indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=len(self.xyz)))].astype(np.int64)
+        self.weights = np.linalg.norm(self.xyz[r[order]] - self.xyz[self.indices], axis=1)
+        self.edges = len(a)
+
+    @property
+    def nodes(self) -> int:
+        return len(self.xyz)
+
+    def _joins(self, p: np.ndarray, obstacles: ObstacleArrays) -> tuple[np.ndarray, np.ndarray]:
+        """Nodes the point p sees among its nearest ones, with their distances."""
+        d = np.linalg.norm(self.xyz - p, axis=1)
+        for k in (64, 1024):
+            near = np.argpartition(d, k)[:k] if len(d) > k else np.arange(len(d))
+            hit = obstacles.first_hit(np.broadcast_to(p, (len(near), p.size)), self.xyz[near])
+            vis = near[~np.isfinite(hit)]
+            if len(vis) or len(near) == len(d):
+                return vis.astype(np.int64), d[vis]
+        return np.zeros(0, np.int64), np.zeros(0)
+
+    def path(self, start, goal, obstacles: ObstacleArrays) -> np.ndarray | None:
+        """Graph path start -> goal as points (incl. start and goal), or None if cut off."""
+        start, goal = np.asarray(start, float), np.asarray(goal, float)
+        if self.nodes == 0:
+            return None
+        if not np.isfinite(obstacles.first_hit(start[None], goal[None])[0]):
+            return np.vstack([start, goal])
+        src, src_w = self._joins(start, obstacles)
+        dst, dst_w = self._joins(goal, obstacles)
+        if len(src) == 0 or len(dst) == 0:
+            return None
+        nodes = seed_kernels.graph_astar(self.indptr, self.indices, self.weights, self.xyz,
+                                         src, src_w, dst, dst_w, goal)
+        if len(nodes) == 0:
+            return None
+        return np.vstack([start, self.xyz[nodes], goal])
+
+
+def _offsets(dim: int) -> np.ndarray:
+    """The 3**dim - 1 neighbour offsets, ordered so that the second half negates the first."""
+    offs = np.array(np.meshgrid(*[[-1, 0, 1]] * dim, indexing="ij")).reshape(dim, -1).T
+    offs = offs[np.any(offs != 0, axis=1)]
+    half = len(offs) // 2
+    return np.vstack([offs[half:], offs[:half][::-1]])
+
+
+@lru_cache(maxsize=16)
+def adaptive_graph(world: World, radius: float) -> AdaptiveGraph:
+    """The seed search's graph of a world (worlds hash by identity), built once and reused."""
+    return AdaptiveGraph(world, radius)
+
+
 def visible(obstacles: ObstacleArrays, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return ~np.isfinite(obstacles.first_hit(a, b))
 
@@ -93,6 +265,25 @@ def tighten(path: np.ndarray, obstacles: ObstacleArrays, rounds: int = 200, drop
     """Move bends toward the chord of their neighbours while both legs stay free; drop bends
     whose neighbours see each other. Deterministic; stops when nothing improves."""
     return kernels.tighten_path(np.array(path, float), rounds, drop, obstacles.kernel)
+
+
+def shorten(path: np.ndarray, obstacles: ObstacleArrays, rounds: int = 6, rel: float = 1e-4) -> np.ndarray:
+    """Tighten, then split every leg at its middle and tighten again, until the length gains
+    less than `rel`: the split points let a bend that wraps two obstacle edges become two
+    bends (tightening alone only moves the bends it has)."""
+    path = tighten(path, obstacles)
+    for _ in range(rounds):
+        mid = (path[:-1] + path[1:]) / 2
+        split = kernels.tighten_path(np.insert(path, np.arange(1, len(path)), mid, axis=0), 200,
+                                     False, obstacles.kernel)
+        cand = tighten(split, obstacles)
+        gain = length(path) - length(cand)
+        if gain <= 0:
+            break
+        path = cand
+        if gain < rel * length(path):
+            break
+    return path
 
 
 def polish(path: np.ndarray, obstacles: ObstacleArrays, step: float, min_step: float = 1e-4,
@@ -135,20 +326,22 @@ def resample(path: np.ndarray, k: int) -> np.ndarray:
 def shortest_path(
     world: World, start, goal, radius: float, h: float | None = None, refine: bool = False
 ) -> np.ndarray | None:
-    """Grid search, then taut, then tighten (and `refine`: pattern-search polish): a
-    near-shortest collision-free polyline."""
+    """Graph search (the adaptive graph, or with `h` a voxel grid of cells of size h), then
+    taut, then tighten (and `refine`: pattern-search polish): a near-shortest collision-free
+    polyline."""
     obstacles = ObstacleArrays(world, radius)
-    g = voxel_graph(world, radius, h)
+    g = adaptive_graph(world, radius) if h is None else voxel_graph(world, radius, h)
     raw = g.path(start, goal, obstacles)
     if raw is None:
         return None
-    path = tighten(taut(raw, obstacles), obstacles)
+    path = tighten(taut(raw, obstacles), obstacles) if h is not None else shorten(taut(raw, obstacles), obstacles)
     if not refine:
         return path
-    path = polish(path, obstacles, step=g.h / 2)
+    step = g.h if h is not None else g.h0 / 4
+    path = polish(path, obstacles, step=step / 2)
     if any(o.kind == "ball" for o in world.obstacles):
         for _ in range(3):  # arcs around round obstacles: subdivide, polish keeping vertices
             mid = (path[:-1] + path[1:]) / 2
             path = np.insert(path, np.arange(1, len(path)), mid, axis=0)
-            path = polish(path, obstacles, step=g.h / 4, drop=False)
+            path = polish(path, obstacles, step=step / 4, drop=False)
     return path

@@ -150,7 +150,7 @@ class _Planner:
         if settings.algorithm == "hssa":
             # the hybrid's deterministic any-angle paths (None: cut off); the grid search
             # releases the GIL, so the vehicles' searches share the cores
-            grid.voxel_graph(world, world.radius)
+            grid.adaptive_graph(world, world.radius)
 
             def search(v):
                 return grid.shortest_path(world, v.start, v.goal, world.radius)
@@ -182,8 +182,9 @@ class _Planner:
         x0 = [problem.straight_line()]
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
+        per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
         opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
-                   iters=settings.iters, rng=rng, x0=np.array(x0))
+                   iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
         res = minimize(problem, opt)
         best = res.x
         if settings.algorithm == "hssa":

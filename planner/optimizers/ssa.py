@@ -67,9 +67,11 @@ class HybridSSA(SSA):
     sized block of coordinates. The paper proposes such a hybrid as future work; the
     evaluation budget is unchanged (pop * iters)."""
 
-    block: int = 3  # coordinates moved together (one waypoint in 3D)
+    block: int = 3  # coordinates moved together: one waypoint, the map's dimension
 
     def __init__(self, *, block: int = 3, **kw):
+        """`block`: the map's dimension (2 or 3), so that a one-waypoint move moves exactly
+        one waypoint's coordinates (planner.multi passes world.dim)."""
         kw.setdefault("name", "hssa")
         super().__init__(**kw)
         self.block = block

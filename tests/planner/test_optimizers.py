@@ -110,3 +110,20 @@ def test_glowworm_moves_a_step_towards_a_brighter_neighbour_only():
     np.testing.assert_allclose(new[0], [0.25, 0.0])  # Eq. 3: a step s towards worm 1
     np.testing.assert_array_equal(new[1:], X[1:])  # no brighter neighbour: stays
     np.testing.assert_allclose(r_new, np.minimum(5.0, r_d + 0.08 * (5 - np.array([1, 0, 0]))))
+
+
+def test_hybrid_moves_one_whole_waypoint_of_a_2d_route():
+    """On a 2D map a one-waypoint local move changes exactly the 2 coordinates of one
+    waypoint (block follows the map's dimension, as planner.multi passes it)."""
+    from planner.optimizers import HybridSSA
+
+    dim = 20  # K = 10 waypoints in 2D
+    opt = HybridSSA(lb=np.zeros(dim), ub=np.ones(dim), pop=8, iters=5,
+                    rng=np.random.default_rng(0), block=2)
+    opt.tell(np.arange(8.0) * 0 + np.sum(opt.ask(), axis=1))
+    food = opt.best_x.copy()
+    X = opt.ask()
+    n_local = max(1, opt.pop // 4)
+    moved = X[-n_local:][0] != food  # the even rows of the local search move one block
+    idx = np.flatnonzero(moved)
+    assert len(idx) == 2 and idx[0] % 2 == 0 and idx[1] == idx[0] + 1

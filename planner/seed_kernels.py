@@ -1,0 +1,334 @@
+"""Compiled kernels of the adaptive seed search (planner/grid.py, AdaptiveGraph): classify
+cells against the grown obstacles, and A* over a graph in CSR form.
+
+Obstacles are given as plain arrays (already grown by the vehicle radius):
+  box_lo, box_hi (nb, dim); ball_c (nc, dim), ball_r (nc,); cvx_A (nf, dim), cvx_b (nf,)
+  with polytope p owning faces cvx_at[p]:cvx_at[p + 1]; fly_lo, fly_hi (dim,) the flyable
+  box, whose 2 * dim faces count as obstacles too (half-spaces outside it).
+Per obstacle a point gets a signed distance (negative inside) that never exceeds the true
+one (exact for boxes, balls and the flyable box; for a polytope the largest face distance,
+a lower bound outside it and the exact depth inside), and the unit direction from the
+obstacle towards the point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+INF = math.inf
+
+SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box(p, lo, hi, i, n):
+    """Signed distance from p to box i and the direction into n."""
+    dim = p.shape[0]
+    out2 = 0.0
+    for k in range(dim):
+        q = min(max(p[k], lo[i, k]), hi[i, k])
+        n[k] = p[k] - q
+        out2 += n[k] * n[k]
+    if out2 > 0.0:
+        d = math.sqrt(out2)
+        for k in range(dim):
+            n[k] /= d
+        return d
+    best, axis, sign = INF, 0, 1.0
+    for k in range(dim):
+        a, b = p[k] - lo[i, k], hi[i, k] - p[k]
+        if a < best:
+            best, axis, sign = a, k, -1.0
+        if b < best:
+            best, axis, sign = b, k, 1.0
+    for k in range(dim):
+        n[k] = 0.0
+    n[axis] = sign
+    return -best
+
+
+@njit(cache=True, nogil=True)
+def classify(centres, half, near, cos_narrow, min_gap, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b,
+             cvx_at, fly_lo, fly_hi):
+    """State of each cell (centre, circumradius `half`): FREE if no grown obstacle comes
+    within `half` of its centre (the whole cell is free), SOLID if the centre lies deeper than
+    `half` inside one, else NARROW if two obstacles lie within `half + near` of the centre on
+    roughly opposite sides (their directions' cosine below `cos_narrow`) with room between
+    them (the sum of their distances above `min_gap`): a gap, else MIXED (near one obstacle only). Returns (state (N,) int8, least signed distance)."""
+    N, dim = centres.shape
+    nb, nc = box_lo.shape[0], ball_r.shape[0]
+    npoly = cvx_at.shape[0] - 1
+    m = nb + nc + npoly + 2 * dim
+    state = np.empty(N, np.int8)
+    dmin = np.empty(N)
+    dist = np.empty(m)
+    dirs = np.empty((m, dim))
+    p = np.empty(dim)
+    for j in range(N):
+        for k in range(dim):
+            p[k] = centres[j, k]
+        o = 0
+        for i in range(nb):
+            dist[o] = _box(p, box_lo, box_hi, i, dirs[o])
+            o += 1
+        for i in range(nc):
+            q2 = 0.0
+            for k in range(dim):
+                dirs[o, k] = p[k] - ball_c[i, k]
+                q2 += dirs[o, k] ** 2
+            q = math.sqrt(q2)
+            for k in range(dim):
+                dirs[o, k] = dirs[o, k] / q if q > 0 else (1.0 if k == 0 else 0.0)
+            dist[o] = q - ball_r[i]
+            o += 1
+        for c in range(npoly):
+            best, face = -INF, cvx_at[c]
+            for f in range(cvx_at[c], cvx_at[c + 1]):
+                s = -cvx_b[f]
+                for k in range(dim):
+                    s += cvx_A[f, k] * p[k]
+                if s > best:
+                    best, face = s, f
+            dist[o] = best
+            for k in range(dim):
+                dirs[o, k] = cvx_A[face, k]
+            o += 1
+        for k in range(dim):
+            for side in range(2):
+                dist[o] = p[k] - fly_lo[k] if side == 0 else fly_hi[k] - p[k]
+                for kk in range(dim):
+                    dirs[o, kk] = 0.0
+                dirs[o, k] = 1.0 if side == 0 else -1.0
+                o += 1
+        least = INF
+        for i in range(m):
+            least = min(least, dist[i])
+        dmin[j] = least
+        if least >= half:
+            state[j] = FREE
+        elif least <= -half:
+            state[j] = SOLID
+        else:
+            state[j] = MIXED
+            reach = half + near
+            for a in range(m):
+                if dist[a] >= reach:
+                    continue
+                for b in range(a + 1, m):
+                    if dist[b] >= reach:
+                        continue
+                    dot = 0.0
+                    for k in range(dim):
+                        dot += dirs[a, k] * dirs[b, k]
+                    if dot < cos_narrow and dist[a] + dist[b] > min_gap:
+                        state[j] = NARROW
+                        break
+                if state[j] == NARROW:
+                    break
+    return state, dmin
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _push(keys, vals, n, key, val):
+    i = n
+    keys[i], vals[i] = key, val
+    while i > 0:
+        up = (i - 1) >> 1
+        if keys[up] <= keys[i]:
+            break
+        keys[up], keys[i] = keys[i], keys[up]
+        vals[up], vals[i] = vals[i], vals[up]
+        i = up
+    return n + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pop(keys, vals, n):
+    val = vals[0]
+    n -= 1
+    keys[0], vals[0] = keys[n], vals[n]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= n:
+            break
+        if c + 1 < n and keys[c + 1] < keys[c]:
+            c += 1
+        if keys[i] <= keys[c]:
+            break
+        keys[c], keys[i] = keys[i], keys[c]
+        vals[c], vals[i] = vals[i], vals[c]
+        i = c
+    return val, n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _dist(xyz, u, goal):
+    q = 0.0
+    for k in range(goal.shape[0]):
+        q += (xyz[u, k] - goal[k]) ** 2
+    return math.sqrt(q)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _room(keys, vals, n):
+    """The heap's arrays with room for one more entry."""
+    if n < keys.shape[0]:
+        return keys, vals
+    k2, v2 = np.empty(2 * n), np.empty(2 * n, np.int64)
+    k2[:n], v2[:n] = keys[:n], vals[:n]
+    return k2, v2
+
+
+@njit(cache=True, nogil=True)
+def graph_astar(indptr, indices, weights, xyz, src, src_w, dst, dst_w, goal):
+    """Shortest path on a graph in CSR form (nodes at xyz, edge lengths `weights`) from a
+    virtual start joined to nodes src (at distances src_w) to a virtual goal at `goal`
+    joined to nodes dst (distances dst_w). A* with the straight-line distance (admissible,
+    consistent). Returns the graph nodes of the path in order (empty if there is none)."""
+    N, dim = xyz.shape
+    g = np.full(N + 1, INF)
+    parent = np.full(N + 1, -1, np.int64)
+    done = np.zeros(N + 1, np.bool_)
+    to_goal = np.full(N, INF)
+    for i in range(dst.shape[0]):
+        to_goal[dst[i]] = min(to_goal[dst[i]], dst_w[i])
+    keys, vals = np.empty(4096), np.empty(4096, np.int64)
+    n = 0
+
+    for i in range(src.shape[0]):
+        u = src[i]
+        if src_w[i] < g[u]:
+            g[u] = src_w[i]
+            parent[u] = -2  # joined to the start
+            keys, vals = _room(keys, vals, n)
+            n = _push(keys, vals, n, g[u] + _dist(xyz, u, goal), u)
+    while n > 0:
+        cur, n = _pop(keys, vals, n)
+        if done[cur]:
+            continue
+        done[cur] = True
+        if cur == N:
+            break
+        if to_goal[cur] < INF and g[cur] + to_goal[cur] < g[N]:
+            g[N], parent[N] = g[cur] + to_goal[cur], cur
+            keys, vals = _room(keys, vals, n)
+            n = _push(keys, vals, n, g[N], N)
+        for e in range(indptr[cur], indptr[cur + 1]):
+            nxt = indices[e]
+            if done[nxt]:
+                continue
+            cand = g[cur] + weights[e]
+            if cand < g[nxt]:
+                g[nxt], parent[nxt] = cand, cur
+                keys, vals = _room(keys, vals, n)
+                n = _push(keys, vals, n, cand + _dist(xyz, nxt, goal), nxt)
+    if not done[N]:
+        return np.empty(0, np.int64)
+    count, c = 0, parent[N]
+    while c >= 0:
+        count += 1
+        c = parent[c]
+    out = np.empty(count, np.int64)
+    c = parent[N]
+    for i in range(count - 1, -1, -1):
+        out[i] = c
+        c = parent[c]
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _find(keys, lo, hi, key):
+    """Index of `key` in the sorted keys[lo:hi], or -1."""
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, nogil=True)
+def link_cells(coords, level, n0, offsets):
+    """Edges between touching cells of a multi-level grid. Cell u is the box
+    [coords[u], coords[u] + 1] * s0 / 2**level[u] (coords in its level's units, nodes sorted
+    by level); offsets: the 3**dim - 1 neighbour offsets, the second half negating the first.
+    Returns (a, b, cross): pairs of touching cells, each once, and whether the two differ in
+    level."""
+    N, dim = coords.shape
+    levels = level[N - 1] + 1 if N else 0
+    start = np.zeros(levels + 1, np.int64)
+    for u in range(N):
+        start[level[u] + 1] += 1
+    for lv in range(levels):
+        start[lv + 1] += start[lv]
+    keys = np.empty(N, np.int64)
+    order = np.empty(N, np.int64)
+    for u in range(N):
+        keys[u] = _key(coords[u], n0, level[u])
+    for lv in range(levels):
+        idx = np.argsort(keys[start[lv]:start[lv + 1]]) + start[lv]
+        order[start[lv]:start[lv + 1]] = idx
+    skeys = keys[order]
+    cap = 16 * N + 16
+    a = np.empty(cap, np.int64)
+    b = np.empty(cap, np.int64)
+    cross = np.empty(cap, np.bool_)
+    m = 0
+    half = offsets.shape[0] // 2
+    cand = np.empty(dim, np.int64)
+    for u in range(N):
+        lv = level[u]
+        for o in range(offsets.shape[0]):
+            for coarse in range(lv + 1):
+                if coarse == lv and o >= half:
+                    continue  # each same-level pair once
+                f = 1 << (lv - coarse)
+                ok = True
+                for k in range(dim):
+                    anc = coords[u, k] // f
+                    off = offsets[o, k]
+                    if off == 1 and coords[u, k] + 1 != (anc + 1) * f:
+                        ok = False
+                    if off == -1 and coords[u, k] != anc * f:
+                        ok = False
+                    cand[k] = anc + off
+                if not ok:
+                    continue
+                key = _key(cand, n0, coarse)
+                j = _find(skeys, start[coarse], start[coarse + 1], key)
+                if j < start[coarse + 1] and skeys[j] == key:
+                    if m == cap:
+                        cap *= 2
+                        a2, b2, c2 = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.bool_)
+                        a2[:m], b2[:m], c2[:m] = a[:m], b[:m], cross[:m]
+                        a, b, cross = a2, b2, c2
+                    a[m], b[m], cross[m] = u, order[j], coarse != lv
+                    m += 1
+    return a[:m], b[:m], cross[:m]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _key(c, n0, lv):
+    """Key of a cell of level lv (coordinates shifted by one: neighbours of edge cells too)."""
+    key = 0
+    for k in range(c.shape[0]):
+        key = key * ((n0[k] << lv) + 2) + (c[k] + 1)
+    return key
+
+
+def load() -> None:
+    """Call each kernel once on tiny inputs (loads them from numba's cache)."""
+    d = 3
+    z = np.zeros((0, d))
+    classify(np.zeros((2, d)), 0.5, 0.5, -0.3, 0.0, np.ones((1, d)), np.full((1, d), 2.0), z,
+             np.zeros(0), z, np.zeros(0), np.zeros(1, np.int64), np.full(d, -1.0), np.full(d, 3.0))
+    one = np.zeros(1, np.int64)
+    graph_astar(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),
+                np.zeros((2, d)), one, np.ones(1), one + 1, np.ones(1), np.zeros(d))
+    offs = np.array([[1, 0, 0], [-1, 0, 0]], np.int64)
+    link_cells(np.zeros((2, d), np.int64), np.array([0, 1], np.int64), np.ones(d, np.int64), offs)

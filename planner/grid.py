@@ -24,14 +24,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from missions import World
+from missions import Convex, World
 
 from . import kernels, seed_kernels
 from .problem import ObstacleArrays, flyable_box
 
 SEED_CLEARANCE = 0.05  # [map units] every passage wider than 2 * radius + this is found
-NEAR = 1.25  # [cells] a cell is between two obstacles if both come this close to it
-COS_GAP = -0.3  # ... and their directions from the cell make an angle above 107 deg
+NEAR = 1.25  # [cells] a cell is in a gap if both obstacles come this close to it ...
+SEED_BUDGET = 400_000  # cells classified at most (all levels): about 0.3 s here
+RESOLVED = 1.3 + np.sqrt([0, 1, 2, 3])  # ... and the gap is narrower than this many cells
 
 
 class VoxelGraph:
@@ -93,12 +94,13 @@ class AdaptiveGraph:
     grown obstacle within the cell's circumradius of its centre) are nodes; SOLID cells are
     dropped; a cell near obstacles is split into 2**dim cells of the next level if it lies in
     a gap, touches a split gap cell, or lies within two cells of a start or goal, else
-    dropped. Edges join touching nodes: two free cells of one size need no test (the segment
-    between their centres stays inside them), cells of two sizes are tested exactly."""
+    dropped. Edges join touching nodes, with no test: the segment between the centres of two
+    touching cells stays inside them."""
 
     def __init__(self, world: World, radius: float, h0: float | None = None,
-                 clearance: float = SEED_CLEARANCE):
+                 clearance: float = SEED_CLEARANCE, max_cells: int | None = None):
         self.world, self.radius, self.clearance = world, radius, clearance
+        max_cells = SEED_BUDGET if max_cells is None else max_cells
         dim = world.dim
         self.lo, hi = flyable_box(world, radius)
         self.h0 = cell_size(world) if h0 is None else h0
@@ -115,20 +117,31 @@ class AdaptiveGraph:
                   np.ascontiguousarray(obs.ball_c, float), np.ascontiguousarray(obs.ball_r, float),
                   np.ascontiguousarray(cvx_A, float), np.ascontiguousarray(cvx_b, float), cvx_at,
                   np.asarray(self.lo, float), np.asarray(hi, float))
+        inner = [o.vertices.mean(axis=0) for o in world.obstacles if isinstance(o, Convex)]
+        gap_w = _gaps(obs, inner, self.lo, hi, clearance)
         ends = np.array([p for v in world.vehicles for p in (v.start, v.goal)], float).reshape(-1, dim)
         # an end sees a free cell of size s near it once s sqrt(dim) is below its clearance
-        end_clear = seed_kernels.classify(np.ascontiguousarray(ends), 0.0, 0.0, -1.0, 0.0, *arrays)[1]
+        m = len(gap_w)
+        every = (np.zeros(len(ends), np.int64), np.array([0, m], np.int64), np.arange(m, dtype=np.int64))
+        end_clear = seed_kernels.classify(np.ascontiguousarray(ends), *every, 0.0, 0.0, gap_w, 0.0,
+                                          *arrays)[1]
         children = np.array(np.meshgrid(*[[0, 1]] * dim, indexing="ij")).reshape(dim, -1).T
         coords = np.array(np.meshgrid(*[np.arange(n) for n in n0], indexing="ij")).reshape(dim, -1).T
         self.cells: list[np.ndarray] = []  # per level: integer coordinates of the nodes
         self.refined = 0  # cells split, all levels
         self.stats = []  # per level: cells, gap cells, mixed cells, split cells
+        parent = np.zeros(len(coords), np.int64)
+        cand_ptr, cand = np.array([0, m], np.int64), np.arange(m, dtype=np.int64)
+        total = 0
+        self.complete_to = clearance  # the passage width beyond 2 * radius always found
         for level in range(self.levels + 1):
             s = self.h0 / 2**level
             centres = self.lo + (coords + 0.5) * s
-            state, _ = seed_kernels.classify(np.ascontiguousarray(centres), 0.5 * s * np.sqrt(dim),
-                                             NEAR * s, COS_GAP, 0.5 * clearance, *arrays)
+            state, _, near_ptr, near = seed_kernels.classify(
+                np.ascontiguousarray(centres), parent, cand_ptr, cand, 0.5 * s * np.sqrt(dim),
+                NEAR * s, gap_w, RESOLVED[dim] * s, *arrays)
             self.cells.append(coords[state == seed_kernels.FREE])
+            total += len(coords)
             if level == self.levels:
                 break
             gap = state == seed_kernels.NARROW
@@ -142,12 +155,19 @@ class AdaptiveGraph:
                 for p in close:
                     near_end |= np.abs(centres[mixed] - p).max(axis=1) <= 1.5 * s
                 split[np.flatnonzero(mixed)[near_end]] = True
-            self.refined += int(split.sum())
             self.stats.append((len(state), int(gap.sum()), int(mixed.sum()), int(split.sum())))
+            if total + len(children) * split.sum() > max_cells:
+                # out of budget: passages this level's free cells cross are still all found
+                self.complete_to = max(clearance, 2 * s * np.sqrt(dim))
+                break
+            self.refined += int(split.sum())
+            which = np.flatnonzero(split)
+            parent = np.repeat(np.arange(len(which)), len(children))
+            cand_ptr, cand = _take(near_ptr, near, which)
             coords = (coords[split][:, None, :] * 2 + children[None]).reshape(-1, dim)
             if len(coords) == 0:
                 break
-        self._build_edges(obs)
+        self._build_edges()
 
     @staticmethod
     def _keys(coords: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -176,18 +196,15 @@ class AdaptiveGraph:
             out |= self._lookup(cells + off, table, order, n) >= 0
         return out
 
-    def _build_edges(self, obs: ObstacleArrays) -> None:
+    def _build_edges(self) -> None:
         dim = self.world.dim
         self.xyz = np.vstack([self.lo + (c + 0.5) * (self.h0 / 2**lvl)
                               for lvl, c in enumerate(self.cells)]).reshape(-1, dim)
         coords = np.vstack(self.cells).reshape(-1, dim).astype(np.int64)
         level = np.repeat(np.arange(len(self.cells)), [len(c) for c in self.cells]).astype(np.int64)
-        a, b, cross = seed_kernels.link_cells(coords, level, self.n0, _offsets(dim))
-        # cells of two sizes: the segment between their centres is tested exactly
-        hit = np.isfinite(obs.first_hit(self.xyz[a[cross]], self.xyz[b[cross]]))
-        keep = np.ones(len(a), bool)
-        keep[np.flatnonzero(cross)[hit]] = False
-        a, b = a[keep], b[keep]
+        # the segment between the centres of two touching cells stays inside the two (checked
+        # for every placement of a cell of half, quarter ... the size): free cells need no test
+        a, b, _ = seed_kernels.link_cells(coords, level, self.n0, _offsets(dim))
         r = np.concatenate([a, b])
         c = np.concatenate([b, a])
         order = np.argsort(r, kind="stable")
@@ -227,6 +244,72 @@ class AdaptiveGraph:
         if len(nodes) == 0:
             return None
         return np.vstack([start, self.xyz[nodes], goal])
+
+
+def _gaps(obs: ObstacleArrays, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray, margin: float) -> np.ndarray:
+    """(m, m) widths of the gaps between grown obstacles (boxes, balls, polytopes, then the
+    flyable box's faces: axis k low 2k, high 2k + 1), -1 where they touch or the gap is at
+    most `margin` (no passage to find there). Exact for boxes, balls and faces; a pair with
+    a polytope gets the distance of their bounding boxes (a lower bound) unless a vertex of
+    one lies in the other (touching)."""
+    dim = len(fly_lo)
+    nb, nc, npoly = len(obs.box_lo), len(obs.ball_r), len(obs.convex)
+    verts = []
+    for (A, b), p in zip(obs.convex, inner):  # the grown polytopes' vertices (face offsets)
+        from scipy.spatial import HalfspaceIntersection
+
+        verts.append(HalfspaceIntersection(np.c_[A, -b], p).intersections)
+    lo = np.vstack([obs.box_lo, obs.ball_c - obs.ball_r[:, None],
+                    *[v.min(axis=0)[None] for v in verts]]).reshape(-1, dim)
+    hi = np.vstack([obs.box_hi, obs.ball_c + obs.ball_r[:, None],
+                    *[v.max(axis=0)[None] for v in verts]]).reshape(-1, dim)
+    n = nb + nc + npoly
+    corners = np.stack(np.meshgrid(*[[0, 1]] * dim, indexing="ij"), -1).reshape(-1, dim)
+    corners = np.where(corners[None], obs.box_hi[:, None], obs.box_lo[:, None])  # (nb, 2**dim, dim)
+    apart = np.maximum(0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
+    w = np.linalg.norm(apart, axis=-1)  # bounding boxes: exact for two boxes
+    if nc:
+        c, r = obs.ball_c, obs.ball_r
+        bb = np.linalg.norm(c[:, None] - c[None], axis=-1) - r[:, None] - r[None]
+        w[nb:nb + nc, nb:nb + nc] = np.maximum(bb, 0)
+        if nb:
+            q = np.clip(c[None], obs.box_lo[:, None], obs.box_hi[:, None])  # (nb, nc, dim)
+            xb = np.maximum(np.linalg.norm(q - c[None], axis=-1) - r[None], 0)
+            w[:nb, nb:nb + nc], w[nb:nb + nc, :nb] = xb, xb.T
+    for p, V in enumerate(verts):  # a vertex inside another obstacle: they touch
+        i = nb + nc + p
+        inside = np.zeros(n, bool)
+        if nb:
+            inside[:nb] = np.any(np.all((V[:, None] >= obs.box_lo - 1e-9) & (V[:, None] <= obs.box_hi + 1e-9), axis=-1), axis=0)
+        if nc:
+            inside[nb:nb + nc] = np.any(np.linalg.norm(V[:, None] - obs.ball_c, axis=-1) <= obs.ball_r + 1e-9, axis=0)
+        for q, (A, b) in enumerate(obs.convex):
+            if q != p:
+                inside[nb + nc + q] |= np.any(np.all(V @ A.T <= b + 1e-9, axis=1))
+                inside[nb + nc + q] |= np.any(np.all(verts[q] @ obs.convex[p][0].T <= obs.convex[p][1] + 1e-9, axis=1))
+        if nb:  # a box's corner inside the polytope
+            A, b = obs.convex[p]
+            inside[:nb] |= np.any(np.all(corners @ A.T <= b + 1e-9, axis=-1), axis=1)
+        w[i, inside] = w[inside, i] = 0.0
+    out = np.full((n + 2 * dim, n + 2 * dim), -1.0)
+    out[:n, :n] = w
+    for k in range(dim):
+        for side in range(2):
+            f = n + 2 * k + side
+            d = lo[:, k] - fly_lo[k] if side == 0 else fly_hi[k] - hi[:, k]
+            out[f, :n] = out[:n, f] = np.maximum(d, 0)
+            out[f, n + 2 * k + 1 - side] = fly_hi[k] - fly_lo[k]
+    out[out <= margin] = -1.0
+    np.fill_diagonal(out, -1.0)
+    return np.ascontiguousarray(out)
+
+
+def _take(ptr: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The CSR rows `rows` of (ptr, idx), as a CSR of their own."""
+    lens = ptr[rows + 1] - ptr[rows]
+    new_ptr = np.r_[0, np.cumsum(lens)].astype(np.int64)
+    at = np.repeat(ptr[rows] - new_ptr[:-1], lens) + np.arange(new_ptr[-1])
+    return new_ptr, np.ascontiguousarray(idx[at])
 
 
 def _offsets(dim: int) -> np.ndarray:

@@ -7,8 +7,7 @@ Obstacles are given as plain arrays (already grown by the vehicle radius):
   box, whose 2 * dim faces count as obstacles too (half-spaces outside it).
 Per obstacle a point gets a signed distance (negative inside) that never exceeds the true
 one (exact for boxes, balls and the flyable box; for a polytope the largest face distance,
-a lower bound outside it and the exact depth inside), and the unit direction from the
-obstacle towards the point.
+a lower bound outside it and the exact depth inside).
 """
 
 from __future__ import annotations
@@ -24,111 +23,102 @@ SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _box(p, lo, hi, i, n):
-    """Signed distance from p to box i and the direction into n."""
+def _signed(p, o, nb, nc, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
+    """Signed distance (a lower bound; exact for boxes, balls and faces) from p to obstacle o
+    (boxes, balls, polytopes, then the flyable box's faces: axis k low 2k, high 2k + 1)."""
     dim = p.shape[0]
-    out2 = 0.0
-    for k in range(dim):
-        q = min(max(p[k], lo[i, k]), hi[i, k])
-        n[k] = p[k] - q
-        out2 += n[k] * n[k]
-    if out2 > 0.0:
-        d = math.sqrt(out2)
+    if o < nb:
+        out2, depth = 0.0, INF
         for k in range(dim):
-            n[k] /= d
-        return d
-    best, axis, sign = INF, 0, 1.0
-    for k in range(dim):
-        a, b = p[k] - lo[i, k], hi[i, k] - p[k]
-        if a < best:
-            best, axis, sign = a, k, -1.0
-        if b < best:
-            best, axis, sign = b, k, 1.0
-    for k in range(dim):
-        n[k] = 0.0
-    n[axis] = sign
-    return -best
+            a, b = box_lo[o, k] - p[k], p[k] - box_hi[o, k]
+            e = max(a, b)
+            if e > 0.0:
+                out2 += e * e
+            depth = min(depth, -e)
+        return math.sqrt(out2) if out2 > 0.0 else -depth
+    o -= nb
+    if o < nc:
+        q2 = 0.0
+        for k in range(dim):
+            q2 += (p[k] - ball_c[o, k]) ** 2
+        return math.sqrt(q2) - ball_r[o]
+    o -= nc
+    npoly = cvx_at.shape[0] - 1
+    if o < npoly:
+        best = -INF
+        for f in range(cvx_at[o], cvx_at[o + 1]):
+            s = -cvx_b[f]
+            for k in range(dim):
+                s += cvx_A[f, k] * p[k]
+            best = max(best, s)
+        return best
+    o -= npoly
+    k = o // 2
+    return p[k] - fly_lo[k] if o % 2 == 0 else fly_hi[k] - p[k]
 
 
 @njit(cache=True, nogil=True)
-def classify(centres, half, near, cos_narrow, min_gap, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b,
-             cvx_at, fly_lo, fly_hi):
+def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, box_lo, box_hi,
+             ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
     """State of each cell (centre, circumradius `half`): FREE if no grown obstacle comes
     within `half` of its centre (the whole cell is free), SOLID if the centre lies deeper than
-    `half` inside one, else NARROW if two obstacles lie within `half + near` of the centre on
-    roughly opposite sides (their directions' cosine below `cos_narrow`) with room between
-    them (the sum of their distances above `min_gap`): a gap, else MIXED (near one obstacle only). Returns (state (N,) int8, least signed distance)."""
+    `half` inside one, else NARROW if two obstacles a, b lie within `half + near` of the centre
+    and the gap between them, gap_w[a, b] (m, m), is one (>= 0: room between them; -1 where
+    they touch) narrower than `unresolved` (not yet crossed by free cells of this size),
+    else MIXED (near one obstacle, or near obstacles that touch).
+
+    Cell j looks only at the obstacles cand[cand_ptr[parent[j]]:cand_ptr[parent[j] + 1]]
+    (its parent's near ones: an obstacle beyond a parent's reach is beyond its children's).
+    Returns (state (N,) int8, least signed distance (N,), near_ptr, near): each cell's own
+    obstacles within reach, for its children."""
     N, dim = centres.shape
     nb, nc = box_lo.shape[0], ball_r.shape[0]
-    npoly = cvx_at.shape[0] - 1
-    m = nb + nc + npoly + 2 * dim
     state = np.empty(N, np.int8)
     dmin = np.empty(N)
+    near_ptr = np.zeros(N + 1, np.int64)
+    cap = 4 * N + 16
+    near_idx = np.empty(cap, np.int64)
+    m = gap_w.shape[0]
     dist = np.empty(m)
-    dirs = np.empty((m, dim))
+    idx = np.empty(m, np.int64)
     p = np.empty(dim)
+    reach = half + near
     for j in range(N):
         for k in range(dim):
             p[k] = centres[j, k]
-        o = 0
-        for i in range(nb):
-            dist[o] = _box(p, box_lo, box_hi, i, dirs[o])
-            o += 1
-        for i in range(nc):
-            q2 = 0.0
-            for k in range(dim):
-                dirs[o, k] = p[k] - ball_c[i, k]
-                q2 += dirs[o, k] ** 2
-            q = math.sqrt(q2)
-            for k in range(dim):
-                dirs[o, k] = dirs[o, k] / q if q > 0 else (1.0 if k == 0 else 0.0)
-            dist[o] = q - ball_r[i]
-            o += 1
-        for c in range(npoly):
-            best, face = -INF, cvx_at[c]
-            for f in range(cvx_at[c], cvx_at[c + 1]):
-                s = -cvx_b[f]
-                for k in range(dim):
-                    s += cvx_A[f, k] * p[k]
-                if s > best:
-                    best, face = s, f
-            dist[o] = best
-            for k in range(dim):
-                dirs[o, k] = cvx_A[face, k]
-            o += 1
-        for k in range(dim):
-            for side in range(2):
-                dist[o] = p[k] - fly_lo[k] if side == 0 else fly_hi[k] - p[k]
-                for kk in range(dim):
-                    dirs[o, kk] = 0.0
-                dirs[o, k] = 1.0 if side == 0 else -1.0
-                o += 1
         least = INF
-        for i in range(m):
-            least = min(least, dist[i])
+        cnt = 0
+        for e in range(cand_ptr[parent[j]], cand_ptr[parent[j] + 1]):
+            o = cand[e]
+            d = _signed(p, o, nb, nc, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at,
+                        fly_lo, fly_hi)
+            least = min(least, d)
+            if d < reach:
+                dist[cnt], idx[cnt] = d, o
+                cnt += 1
         dmin[j] = least
+        if near_ptr[j] + cnt > cap:
+            cap = 2 * cap + cnt
+            grown = np.empty(cap, np.int64)
+            grown[:near_ptr[j]] = near_idx[:near_ptr[j]]
+            near_idx = grown
+        for c in range(cnt):
+            near_idx[near_ptr[j] + c] = idx[c]
+        near_ptr[j + 1] = near_ptr[j] + cnt
         if least >= half:
             state[j] = FREE
         elif least <= -half:
             state[j] = SOLID
         else:
             state[j] = MIXED
-            reach = half + near
-            for a in range(m):
-                if dist[a] >= reach:
-                    continue
-                for b in range(a + 1, m):
-                    if dist[b] >= reach:
-                        continue
-                    dot = 0.0
-                    for k in range(dim):
-                        dot += dirs[a, k] * dirs[b, k]
-                    if dot < cos_narrow and dist[a] + dist[b] > min_gap:
+            for a in range(cnt):
+                for b in range(a + 1, cnt):
+                    if 0.0 <= gap_w[idx[a], idx[b]] < unresolved:
                         state[j] = NARROW
                         break
                 if state[j] == NARROW:
                     break
-    return state, dmin
+    return state, dmin, near_ptr, near_idx[:near_ptr[N]]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -325,7 +315,8 @@ def load() -> None:
     """Call each kernel once on tiny inputs (loads them from numba's cache)."""
     d = 3
     z = np.zeros((0, d))
-    classify(np.zeros((2, d)), 0.5, 0.5, -0.3, 0.0, np.ones((1, d)), np.full((1, d), 2.0), z,
+    classify(np.zeros((2, d)), np.zeros(2, np.int64), np.array([0, 7], np.int64),
+             np.arange(7, dtype=np.int64), 0.5, 0.5, np.zeros((7, 7)), 1.0, np.ones((1, d)), np.full((1, d), 2.0), z,
              np.zeros(0), z, np.zeros(0), np.zeros(1, np.int64), np.full(d, -1.0), np.full(d, 3.0))
     one = np.zeros(1, np.int64)
     graph_astar(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),

@@ -24,7 +24,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from missions import Convex, World
+from geometry import Convex, PackedObstacles, pack
+from missions import World
 
 from . import kernels, seed_kernels
 from .problem import ObstacleArrays, flyable_box
@@ -109,22 +110,14 @@ class AdaptiveGraph:
         # clearance c - half; that cell is FREE once half <= c - half, i.e. s sqrt(dim) <= c
         s_min = 0.5 * clearance / np.sqrt(dim)
         self.levels = max(0, int(np.ceil(np.log2(self.h0 / s_min))))
-        obs = ObstacleArrays(world, radius)
-        cvx_A = np.vstack([A for A, _ in obs.convex]) if obs.convex else np.zeros((0, dim))
-        cvx_b = np.concatenate([b for _, b in obs.convex]) if obs.convex else np.zeros(0)
-        cvx_at = np.cumsum([0] + [len(b) for _, b in obs.convex]).astype(np.int64)
-        arrays = (np.ascontiguousarray(obs.box_lo, float), np.ascontiguousarray(obs.box_hi, float),
-                  np.ascontiguousarray(obs.ball_c, float), np.ascontiguousarray(obs.ball_r, float),
-                  np.ascontiguousarray(cvx_A, float), np.ascontiguousarray(cvx_b, float), cvx_at,
-                  np.asarray(self.lo, float), np.asarray(hi, float))
+        obs = pack(world.obstacles, dim, radius, (np.asarray(self.lo, float), np.asarray(hi, float)))
         inner = [o.vertices.mean(axis=0) for o in world.obstacles if isinstance(o, Convex)]
         gap_w = _gaps(obs, inner, self.lo, hi, clearance)
         ends = np.array([p for v in world.vehicles for p in (v.start, v.goal)], float).reshape(-1, dim)
         # an end sees a free cell of size s near it once s sqrt(dim) is below its clearance
         m = len(gap_w)
         every = (np.zeros(len(ends), np.int64), np.array([0, m], np.int64), np.arange(m, dtype=np.int64))
-        end_clear = seed_kernels.classify(np.ascontiguousarray(ends), *every, 0.0, 0.0, gap_w, 0.0,
-                                          *arrays)[1]
+        end_clear = seed_kernels.classify(np.ascontiguousarray(ends), *every, 0.0, 0.0, gap_w, 0.0, obs)[1]
         children = np.array(np.meshgrid(*[[0, 1]] * dim, indexing="ij")).reshape(dim, -1).T
         coords = np.array(np.meshgrid(*[np.arange(n) for n in n0], indexing="ij")).reshape(dim, -1).T
         self.cells: list[np.ndarray] = []  # per level: integer coordinates of the nodes
@@ -139,7 +132,7 @@ class AdaptiveGraph:
             centres = self.lo + (coords + 0.5) * s
             state, _, near_ptr, near = seed_kernels.classify(
                 np.ascontiguousarray(centres), parent, cand_ptr, cand, 0.5 * s * np.sqrt(dim),
-                NEAR * s, gap_w, RESOLVED[dim] * s, *arrays)
+                NEAR * s, gap_w, RESOLVED[dim] * s, obs)
             self.cells.append(coords[state == seed_kernels.FREE])
             total += len(coords)
             if level == self.levels:
@@ -246,26 +239,28 @@ class AdaptiveGraph:
         return np.vstack([start, self.xyz[nodes], goal])
 
 
-def _gaps(obs: ObstacleArrays, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray, margin: float) -> np.ndarray:
+def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray, margin: float) -> np.ndarray:
     """(m, m) widths of the gaps between grown obstacles (boxes, balls, polytopes, then the
     flyable box's faces: axis k low 2k, high 2k + 1), -1 where they touch or the gap is at
     most `margin` (no passage to find there). Exact for boxes, balls and faces; a pair with
     a polytope gets the distance of their bounding boxes (a lower bound) unless a vertex of
     one lies in the other (touching)."""
     dim = len(fly_lo)
-    nb, nc, npoly = len(obs.box_lo), len(obs.ball_r), len(obs.convex)
+    polys = obs.polytopes()
+    box_lo, box_hi = obs.box_lo.T, obs.box_hi.T
+    nb, nc, npoly = len(box_lo), len(obs.ball_r), len(polys)
     verts = []
-    for (A, b), p in zip(obs.convex, inner):  # the grown polytopes' vertices (face offsets)
+    for (A, b), p in zip(polys, inner):  # the grown polytopes' vertices (face offsets)
         from scipy.spatial import HalfspaceIntersection
 
         verts.append(HalfspaceIntersection(np.c_[A, -b], p).intersections)
-    lo = np.vstack([obs.box_lo, obs.ball_c - obs.ball_r[:, None],
+    lo = np.vstack([box_lo, obs.ball_c - obs.ball_r[:, None],
                     *[v.min(axis=0)[None] for v in verts]]).reshape(-1, dim)
-    hi = np.vstack([obs.box_hi, obs.ball_c + obs.ball_r[:, None],
+    hi = np.vstack([box_hi, obs.ball_c + obs.ball_r[:, None],
                     *[v.max(axis=0)[None] for v in verts]]).reshape(-1, dim)
     n = nb + nc + npoly
     corners = np.stack(np.meshgrid(*[[0, 1]] * dim, indexing="ij"), -1).reshape(-1, dim)
-    corners = np.where(corners[None], obs.box_hi[:, None], obs.box_lo[:, None])  # (nb, 2**dim, dim)
+    corners = np.where(corners[None], box_hi[:, None], box_lo[:, None])  # (nb, 2**dim, dim)
     apart = np.maximum(0, np.maximum(lo[:, None] - hi[None], lo[None] - hi[:, None]))
     w = np.linalg.norm(apart, axis=-1)  # bounding boxes: exact for two boxes
     if nc:
@@ -273,22 +268,22 @@ def _gaps(obs: ObstacleArrays, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarr
         bb = np.linalg.norm(c[:, None] - c[None], axis=-1) - r[:, None] - r[None]
         w[nb:nb + nc, nb:nb + nc] = np.maximum(bb, 0)
         if nb:
-            q = np.clip(c[None], obs.box_lo[:, None], obs.box_hi[:, None])  # (nb, nc, dim)
+            q = np.clip(c[None], box_lo[:, None], box_hi[:, None])  # (nb, nc, dim)
             xb = np.maximum(np.linalg.norm(q - c[None], axis=-1) - r[None], 0)
             w[:nb, nb:nb + nc], w[nb:nb + nc, :nb] = xb, xb.T
     for p, V in enumerate(verts):  # a vertex inside another obstacle: they touch
         i = nb + nc + p
         inside = np.zeros(n, bool)
         if nb:
-            inside[:nb] = np.any(np.all((V[:, None] >= obs.box_lo - 1e-9) & (V[:, None] <= obs.box_hi + 1e-9), axis=-1), axis=0)
+            inside[:nb] = np.any(np.all((V[:, None] >= box_lo - 1e-9) & (V[:, None] <= box_hi + 1e-9), axis=-1), axis=0)
         if nc:
             inside[nb:nb + nc] = np.any(np.linalg.norm(V[:, None] - obs.ball_c, axis=-1) <= obs.ball_r + 1e-9, axis=0)
-        for q, (A, b) in enumerate(obs.convex):
+        for q, (A, b) in enumerate(polys):
             if q != p:
                 inside[nb + nc + q] |= np.any(np.all(V @ A.T <= b + 1e-9, axis=1))
-                inside[nb + nc + q] |= np.any(np.all(verts[q] @ obs.convex[p][0].T <= obs.convex[p][1] + 1e-9, axis=1))
+                inside[nb + nc + q] |= np.any(np.all(verts[q] @ polys[p][0].T <= polys[p][1] + 1e-9, axis=1))
         if nb:  # a box's corner inside the polytope
-            A, b = obs.convex[p]
+            A, b = polys[p]
             inside[:nb] |= np.any(np.all(corners @ A.T <= b + 1e-9, axis=-1), axis=1)
         w[i, inside] = w[inside, i] = 0.0
     out = np.full((n + 2 * dim, n + 2 * dim), -1.0)

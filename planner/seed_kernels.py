@@ -1,10 +1,8 @@
 """Compiled kernels of the adaptive seed search (planner/grid.py, AdaptiveGraph): classify
 cells against the grown obstacles, and A* over a graph in CSR form.
 
-Obstacles are given as plain arrays (already grown by the vehicle radius):
-  box_lo, box_hi (nb, dim); ball_c (nc, dim), ball_r (nc,); cvx_A (nf, dim), cvx_b (nf,)
-  with polytope p owning faces cvx_at[p]:cvx_at[p + 1]; fly_lo, fly_hi (dim,) the flyable
-  box, whose 2 * dim faces count as obstacles too (half-spaces outside it).
+Obstacles are geometry.PackedObstacles (grown by the vehicle radius, with the flyable box),
+whose flyable box's 2 * dim faces count as obstacles too (the half-spaces outside it).
 Per obstacle a point gets a signed distance (negative inside) that never exceeds the true
 one (exact for boxes, balls and the flyable box; for a polytope the largest face distance,
 a lower bound outside it and the exact depth inside).
@@ -23,14 +21,16 @@ SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _signed(p, o, nb, nc, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
+def _signed(p, o, obs):
     """Signed distance (a lower bound; exact for boxes, balls and faces) from p to obstacle o
     (boxes, balls, polytopes, then the flyable box's faces: axis k low 2k, high 2k + 1)."""
+    box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi = obs
     dim = p.shape[0]
+    nb, nc = box_lo.shape[1], ball_r.shape[0]
     if o < nb:
         out2, depth = 0.0, INF
         for k in range(dim):
-            a, b = box_lo[o, k] - p[k], p[k] - box_hi[o, k]
+            a, b = box_lo[k, o] - p[k], p[k] - box_hi[k, o]
             e = max(a, b)
             if e > 0.0:
                 out2 += e * e
@@ -58,8 +58,7 @@ def _signed(p, o, nb, nc, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, 
 
 
 @njit(cache=True, nogil=True)
-def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, box_lo, box_hi,
-             ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
+def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs):
     """State of each cell (centre, circumradius `half`): FREE if no grown obstacle comes
     within `half` of its centre (the whole cell is free), SOLID if the centre lies deeper than
     `half` inside one, else NARROW if two obstacles a, b lie within `half + near` of the centre
@@ -72,7 +71,6 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, box
     Returns (state (N,) int8, least signed distance (N,), near_ptr, near): each cell's own
     obstacles within reach, for its children."""
     N, dim = centres.shape
-    nb, nc = box_lo.shape[0], ball_r.shape[0]
     state = np.empty(N, np.int8)
     dmin = np.empty(N)
     near_ptr = np.zeros(N + 1, np.int64)
@@ -90,8 +88,7 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, box
         cnt = 0
         for e in range(cand_ptr[parent[j]], cand_ptr[parent[j] + 1]):
             o = cand[e]
-            d = _signed(p, o, nb, nc, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at,
-                        fly_lo, fly_hi)
+            d = _signed(p, o, obs)
             least = min(least, d)
             if d < reach:
                 dist[cnt], idx[cnt] = d, o
@@ -313,11 +310,12 @@ def _key(c, n0, lv):
 
 def load() -> None:
     """Call each kernel once on tiny inputs (loads them from numba's cache)."""
+    from geometry import Box, pack
+
     d = 3
-    z = np.zeros((0, d))
+    obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d, 0.0, (np.full(d, -1.0), np.full(d, 3.0)))
     classify(np.zeros((2, d)), np.zeros(2, np.int64), np.array([0, 7], np.int64),
-             np.arange(7, dtype=np.int64), 0.5, 0.5, np.zeros((7, 7)), 1.0, np.ones((1, d)), np.full((1, d), 2.0), z,
-             np.zeros(0), z, np.zeros(0), np.zeros(1, np.int64), np.full(d, -1.0), np.full(d, 3.0))
+             np.arange(7, dtype=np.int64), 0.5, 0.5, np.zeros((7, 7)), 1.0, obs)
     one = np.zeros(1, np.int64)
     graph_astar(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),
                 np.zeros((2, d)), one, np.ones(1), one + 1, np.ones(1), np.zeros(d))

@@ -13,7 +13,6 @@ import numpy as np
 from missions import MapError, World, check_plannable, load_map
 from missions.loader import MAX_EXTENT, MIN_SEPARATION
 from planner import Plan, plan_routes, save_plan
-from planner.checks import min_separation
 from planner.multi import DELAYS, MAX_TRAFFIC_DT, SEPARATION_MARGIN
 from planner.optimizers import ALGORITHMS
 from planner.plan import MAX_SPEED
@@ -85,19 +84,17 @@ def check_against_map(world: World, args, radius: float) -> str | None:
 
 
 def failures(plan: Plan, world: World | None = None) -> list[str]:
-    """One line per problem of a plan: each vehicle that is not collision-free and why (with
-    the world: whether any passage leads to its goal at all), each pair of vehicles that comes
-    closer than the separation."""
-    from planner.grid import shortest_path
+    """One line per problem of a plan: each vehicle that is not collision-free and why (the
+    planner's reason, planner.multi.explain), each pair of vehicles that comes closer than
+    the separation."""
+    from planner.checks import min_separation
 
     lines = []
     for v in plan.vehicles:
         if v.collision_free:
             continue
-        if v.cost.gap > 0 and world is not None and shortest_path(
-                world, v.start, v.goal, plan.radius) is None:
-            lines.append(f"vehicle {v.id}: its goal is unreachable: no passage leads there"
-                         f" for a vehicle of radius {plan.radius:g} (grid search)")
+        if v.failure:
+            lines.append(f"vehicle {v.id}: {v.failure}")
         elif v.cost.gap > 0:
             lines.append(f"vehicle {v.id}: no collision-free route to its goal found (the best"
                          f" route runs into an obstacle {v.cost.gap:.3g} from the goal)")

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from geometry import ObstacleSet
+from geometry import ObstacleSet, densify, pack
 from missions import World
 
 from . import grid, kernels
@@ -304,4 +304,65 @@ def plan_routes(
             progress(f"priority order {attempt + 1} leaves vehicles {s.i} and {s.j} "
                      f"{s.distance:.2f} apart at t={s.t:.1f} s; trying another order")
     best_plan.planning_time = time.perf_counter() - t0
+    if not best_plan.ok:
+        explain(world, best_plan, planner.seeds if algorithm == "hssa" else None)
     return best_plan
+
+
+def explain(world: World, plan: Plan, seeds: list | None = None) -> None:
+    """Set each unsafe vehicle's `failure`: one line saying why (its goal unreachable at this
+    clearance, with the narrowest gap that blocks it; no passage found by the optimizer; its
+    trajectory too close to an obstacle; separation not held, against whom and when)."""
+    r = plan.radius
+    shrunk: dict[float, World] = {}  # one world per trial radius: their seed graphs are shared
+    for i, v in enumerate(plan.vehicles):
+        if v.collision_free:
+            continue
+        if v.cost.gap > 0:
+            seed = seeds[i] if seeds is not None else grid.shortest_path(world, v.start, v.goal, r)
+            if seed is None:
+                v.failure = (f"its goal is unreachable: no passage leads there for a vehicle of"
+                             f" radius {r:g} (grid search)") + _narrowest(world, v, r, shrunk)
+            else:
+                v.failure = (f"no passage found: the best route runs into an obstacle"
+                             f" {v.cost.gap:.3g} from the goal (though the seed search found one"
+                             f" {grid.length(seed):.3g} long)")
+        else:
+            v.failure = (f"its trajectory comes {v.clearance:.3g} from an obstacle, closer than"
+                         f" the vehicle radius {r:g}")
+    if not plan.separated:
+        by_id = {v.id: v for v in plan.vehicles}
+        for a in range(len(plan.vehicles)):
+            for b in range(a + 1, len(plan.vehicles)):
+                va, vb = plan.vehicles[a], plan.vehicles[b]
+                s = min_separation([va.track, vb.track], ids=[va.id, vb.id])
+                if s.distance >= plan.separation - 1e-9:
+                    continue
+                for me, other in ((va, vb), (vb, va)):
+                    line = (f"separation not held: {s.distance:.3f} from vehicle {other.id} at"
+                            f" t={s.t:.1f} s (required {plan.separation:g})")
+                    if by_id[me.id].failure is None:
+                        by_id[me.id].failure = line
+
+
+def _narrowest(world: World, v, radius: float, shrunk: dict, steps: int = 6) -> str:
+    """Where the way to v's goal is too narrow: the largest radius (bisection) at which the
+    seed search still finds a route, and that route's tightest point, as a clause."""
+    lo, hi, path = 0.0, radius, None
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        p = grid.shortest_path(shrunk.setdefault(mid, replace(world, radius=mid)), v.start, v.goal, mid)
+        if p is None:
+            hi = mid
+        else:
+            lo, path = mid, p
+    if path is None:
+        return ""
+    pts = densify(path, 0.02)
+    d = pack(world.obstacles, world.dim).lower_bounds(pts).min(axis=1)
+    k = int(np.argmin(d))
+    where = ", ".join(f"{c:.3g}" for c in pts[k])
+    # the seed search finds every gap wider than 2 * radius + SEED_CLEARANCE: not found at
+    # `hi`, this one is at most that wide
+    return (f"; the narrowest gap on the way, near ({where}), is at most"
+            f" {2 * hi + grid.SEED_CLEARANCE:.3g} wide: a vehicle of radius {lo:.3g} passes")

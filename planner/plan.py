@@ -46,6 +46,7 @@ class VehiclePlan:
     collision_free: bool
     convergence: np.ndarray = field(default_factory=lambda: np.zeros(0))  # best cost per iter
     repairs: int = 0  # extra sub-points the trajectory needed to stay collision-free
+    failure: str | None = None  # why this vehicle's plan is not safe, one line (None: it is)
 
     @property
     def track(self) -> tuple[np.ndarray, np.ndarray]:
@@ -121,6 +122,7 @@ class Plan:
                     "collision_free": v.collision_free,
                     "repairs": v.repairs,
                     "convergence": [float(c) for c in v.convergence],
+                    **({"failure": v.failure} if v.failure else {}),
                 }
                 for v in self.vehicles
             ],
@@ -143,7 +145,7 @@ PLAN_KEYS = ("format", "version", "map", "map_source", "algorithm", "seed", "cru
              "priority", "vehicles")
 VEHICLE_KEYS = ("id", "start", "goal", "waypoints", "departure_delay", "trajectory", "cost",
                 "length", "turning_points", "clearance", "collision_free", "repairs",
-                "convergence")
+                "convergence", "failure")
 COST_KEYS = ("total", "fuel", "divergence", "gap", "separation")
 MAX_SPEED = 100.0  # [map units / s]
 MAX_SAMPLES = 1_000_000  # per trajectory
@@ -198,6 +200,16 @@ class _PlanReader:
         if np.any(np.abs(a) > MAX_COORD):
             self.fail(field, f"a number beyond +-{MAX_COORD:g}")
         return a
+
+    def text(self, v, field: str) -> str | None:
+        """An optional one-line string (null or absent: None)."""
+        if v is None:
+            return None
+        if not isinstance(v, str):
+            self.fail(field, f"expected a string, got {_kind(v)}")
+        if "\n" in v or len(v) > 1000:
+            self.fail(field, "expected one line of at most 1000 characters")
+        return v
 
     def point(self, v, field: str, dim: int | None) -> tuple[float, ...]:
         a = self.array([v] if isinstance(v, list) else v, field, 2, dim)
@@ -306,6 +318,7 @@ class _PlanReader:
             collision_free=cf,
             convergence=self.array(v.get("convergence", []), f"{f}.convergence", 1),
             repairs=int(self.num(v.get("repairs", 0), f"{f}.repairs", lo=0, integer=True)),
+            failure=self.text(v.get("failure"), f"{f}.failure"),
         )
 
 

@@ -57,6 +57,7 @@ class Settings:
     cruise_speed: float = CRUISE_SPEED
     weights: Weights = Weights()
     max_orders: int = 4
+    seed_search: str = "adaptive"  # or "uniform": the voxel grid of grid.SEED_CELLS (before issue 13)
 
 
 Progress = Callable[[str], None]
@@ -151,10 +152,14 @@ class _Planner:
         if settings.algorithm == "hssa":
             # the hybrid's deterministic any-angle paths (None: cut off); the grid search
             # releases the GIL, so the vehicles' searches share the cores
-            grid.adaptive_graph(world, world.radius)
+            h = grid.cell_size(world) if settings.seed_search == "uniform" else None
+            if h is None:
+                grid.adaptive_graph(world, world.radius)
+            else:
+                grid.voxel_graph(world, world.radius, h)
 
             def search(v):
-                return grid.shortest_path(world, v.start, v.goal, world.radius)
+                return grid.shortest_path(world, v.start, v.goal, world.radius, h=h)
 
             with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
                 self.seeds = list(pool.map(search, world.vehicles))
@@ -251,6 +256,7 @@ def plan_routes(
     weights: Weights | None = None,
     radius: float | None = None,
     progress: Progress | None = None,
+    seed_search: str = "adaptive",
 ) -> Plan:
     """Plan every vehicle of `world`; deterministic for a given seed. `radius` overrides
     the map's vehicle radius (the clearance every trajectory keeps from obstacles)."""
@@ -259,7 +265,7 @@ def plan_routes(
     if algorithm not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(sorted(ALGORITHMS))})")
     settings = Settings(algorithm=algorithm, pop=pop, iters=iters, k=k, cruise_speed=cruise_speed,
-                        weights=weights or Weights())
+                        weights=weights or Weights(), seed_search=seed_search)
     sep = world.separation if separation is None else separation
     if not kernels.loaded():
         if progress:

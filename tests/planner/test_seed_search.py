@@ -1,0 +1,75 @@
+"""The adaptive seed search (planner/grid.py, issue 13): every passage wider than 2 * radius
++ SEED_CLEARANCE is found whatever the map's size, and the plans through it hold when FCL
+checks them; a plan that cannot pass says where the way is too narrow."""
+
+import numpy as np
+import pytest
+
+from geometry import Box, ObstacleSet
+from missions import Vehicle, World
+from planner import grid, plan_routes
+from planner.checks import min_separation
+
+
+def window_world(size: float, side: float, seed: int = 0, radius: float = 0.1) -> World:
+    """A wall across the middle of a size x size x (0.3 size) map with one square window of
+    the given side at a random place, a vehicle on each side."""
+    rng = np.random.default_rng(seed)
+    hi = np.array([size, size, max(4.0, 0.3 * size)])
+    x0, x1 = size / 2 - 0.25, size / 2 + 0.25
+    y, z = rng.uniform(1, hi[1] - 1 - side), rng.uniform(1, hi[2] - 1 - side)
+    walls = (Box(lo=[x0, 0, 0], hi=[x1, y, hi[2]]), Box(lo=[x0, y + side, 0], hi=[x1, hi[1], hi[2]]),
+             Box(lo=[x0, y, 0], hi=[x1, y + side, z]), Box(lo=[x0, y, z + side], hi=[x1, y + side, hi[2]]))
+    start = (float(rng.uniform(1, x0 - 1)), float(rng.uniform(1, hi[1] - 1)), float(rng.uniform(1, hi[2] - 1)))
+    goal = (float(rng.uniform(x1 + 1, size - 1)), float(rng.uniform(1, hi[1] - 1)), float(rng.uniform(1, hi[2] - 1)))
+    return World(name=f"window{size:g}", lo=np.zeros(3), hi=hi, obstacles=walls, radius=radius,
+                 separation=max(0.5, 2 * radius), vehicles=(Vehicle(id=1, start=start, goal=goal),))
+
+
+@pytest.mark.parametrize("size, seed", [(10, 1), (100, 3)])
+def test_a_window_just_wider_than_promised_is_found_at_every_map_size(size, seed):
+    side = 2 * 0.1 + grid.SEED_CLEARANCE + 0.005
+    w = window_world(size, side, seed)
+    v = w.vehicles[0]
+    path = grid.shortest_path(w, v.start, v.goal, w.radius)
+    assert path is not None
+    assert ObstacleSet(w.obstacles).path_clearance(path, step=0.01) >= w.radius - 1e-9
+    assert np.allclose(path[0], v.start) and np.allclose(path[-1], v.goal)
+
+
+def test_the_uniform_grid_missed_the_window_the_plan_now_flies_through():
+    w = window_world(80, 0.3, seed=4)
+    v = w.vehicles[0]
+    assert grid.shortest_path(w, v.start, v.goal, w.radius, h=grid.cell_size(w)) is None  # before
+    plan = plan_routes(w, pop=10, iters=10)
+    assert plan.ok, [x.failure for x in plan.vehicles]
+    vp = plan.vehicles[0]
+    assert ObstacleSet(w.obstacles).path_clearance(vp.xyz, step=0.01) >= w.radius - 1e-9
+    assert vp.length < 1.2 * np.linalg.norm(np.subtract(v.goal, v.start)) + 20  # through, not round
+
+
+def test_a_window_too_narrow_for_the_radius_is_named_with_its_width():
+    w = window_world(10, 0.5, seed=5, radius=0.3)  # needs 0.65, the window is 0.5
+    plan = plan_routes(w, pop=5, iters=3)
+    assert not plan.ok
+    why = plan.vehicles[0].failure
+    assert why.startswith("its goal is unreachable: no passage leads there for a vehicle of"
+                          " radius 0.3 (grid search); the narrowest gap on the way, near (")
+    width = float(why.split("is at most ")[1].split(" wide")[0])
+    passes = float(why.split("radius ")[-1].split(" passes")[0])
+    assert 0.5 <= width <= 0.5 + 0.06 and 0.2 <= passes < 0.25
+    near = np.array([float(c) for c in why.split("near (")[1].split(")")[0].split(",")])
+    assert abs(near[0] - 5) < 0.5  # at the wall
+
+
+def test_dense_swap_through_the_centre_is_separated():
+    """Six vehicles on a circle, each flying to the opposite point: every route crosses
+    the centre; the plan keeps them apart on a common clock (checked in closed form)."""
+    ang = 2 * np.pi * np.arange(6) / 6
+    c = np.array([5.0, 5.0, 2.0])
+    starts = [tuple(c + 3.5 * np.array([np.cos(a), np.sin(a), 0.0])) for a in ang]
+    vs = tuple(Vehicle(id=i + 1, start=s, goal=tuple(2 * c - np.array(s))) for i, s in enumerate(starts))
+    w = World(name="swap6", lo=np.zeros(3), hi=np.array([10.0, 10.0, 4.0]), vehicles=vs)
+    plan = plan_routes(w, pop=15, iters=15)
+    assert plan.ok, [x.failure for x in plan.vehicles]
+    assert min_separation([v.track for v in plan.vehicles]).distance >= w.separation

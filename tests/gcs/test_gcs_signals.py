@@ -83,7 +83,11 @@ def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          cwd=tmp_path, env=env)
     try:
-        time.sleep(1.0)  # imported and waiting for a HEARTBEAT
+        # its link's socket is open once it waits for a HEARTBEAT (the handler is set by then);
+        # a fixed sleep would signal a process still importing on a busy machine
+        deadline = time.monotonic() + 60
+        while p.poll() is None and not _has_socket(p.pid) and time.monotonic() < deadline:
+            time.sleep(0.02)
         assert p.poll() is None
         p.send_signal(signal.SIGTERM)
         out, err = p.communicate(timeout=10)
@@ -93,3 +97,12 @@ def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
             p.wait()
     assert p.returncode == 130, err
     assert err.strip() == "gcs: error: interrupted"
+
+
+def _has_socket(pid: int) -> bool:
+    """Whether process `pid` has a socket open (Linux /proc)."""
+    fds = Path(f"/proc/{pid}/fd")
+    try:
+        return any(os.readlink(fd).startswith("socket:") for fd in fds.iterdir())
+    except OSError:  # it just closed one, or exited
+        return False

@@ -182,6 +182,11 @@ def test_fuzz_every_vehicle_survives(sim_factory, arena):
 
 N_HOSTILE = 15_000  # benchmarks/sim_hostile.py sends 100 000
 ACK_WINDOW = 4  # [COMMAND_ACKs] outstanding at most: send fast, but not into a full buffer
+PROBE_EVERY = 25  # [datagrams] a command the vehicle answers (UNSUPPORTED) after this many, so
+# the window also paces the frames it never answers: on a busy machine the vehicle's socket
+# buffer (a few hundred datagrams) would overflow and the kernel would drop some
+_GCS = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+PROBE = bytes(_GCS.command_long_encode(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0).pack(_GCS))
 
 
 def exit_counters(sim) -> dict[str, int]:
@@ -199,8 +204,8 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     world = missions.load_map(str(arena))
     sim = sim_factory("--speedup", "10", vehicles=1, map_name=str(arena))
     conn = sim.conns[0]
-    fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))
-    frames = hostile_frames(N_HOSTILE, 1, seed=7)
+    frames = hostile_frames(N_HOSTILE, 1, seed=7)  # made first: the attack must begin while
+    fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))  # the 40 s mission flies
     port = sim.listen_ports()[1]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
@@ -230,6 +235,9 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
         drain()
         beats, stamps = 0, []
         for k, f in enumerate(frames):
+            if k % PROBE_EVERY == 0:
+                sock.sendto(PROBE, ("127.0.0.1", port))
+                commands += 1
             sock.sendto(f, ("127.0.0.1", port))
             commands += msg_id(f) in ACKED_IDS
             while commands - acks > ACK_WINDOW:

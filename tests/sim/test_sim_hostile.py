@@ -95,15 +95,18 @@ def test_lossy_link_upload_still_exact(sim_factory):
     got = download(conn, timeout=10)
     assert [(m.seq, m.command, m.x, m.y) for m in got[1:]] == \
         [(i["seq"], i["command"], i["x"], i["y"]) for i in items[1:]]
-    # and the loss is visible to the ground station: about 1/5 of positions missing (at
-    # 50 Hz, ~100 samples: the share is 0.8 +- 0.04)
+    # and the loss is visible to the ground station: about 1/5 of positions missing, counted
+    # over 100 position periods of sim time (50 Hz: 2 s), however fast the machine runs them
+    # (the share is 0.8 +- 0.04)
     stamps = set()
-    t_end = time.monotonic() + 2
-    while time.monotonic() < t_end:
+    deadline = time.monotonic() + 60  # only a guard against a stream that stopped
+    while time.monotonic() < deadline and (len(stamps) < 2
+                                           or (max(stamps) - min(stamps)) / 20 < 100):
         m = conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.1)
         if m is not None:
             stamps.add(m.time_boot_ms)
     span = (max(stamps) - min(stamps)) / 20 + 1
+    assert span >= 100, "the position stream stopped"
     assert 0.65 < len(stamps) / span < 0.95
 
 

@@ -80,15 +80,13 @@ def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete(
         argv = ["plan-and-upload", "--map", "map2", "--quiet", "--no-rrd", "--timeout", "2"]
         for p in ports:
             argv += ["--connect", f"udpin:127.0.0.1:{p}"]
-        t0 = time.monotonic()
         code = main(argv, Env(stdout=out, stderr=err))
-        elapsed = time.monotonic() - t0
     assert code == 1
     errors = err.getvalue()
     assert "vehicle 5: no HEARTBEAT" in errors and "within 2 s" in errors
     assert "failed vehicles: 5" in errors
-    assert "vehicle 1" not in errors.replace("vehicles: 5", "")
-    assert elapsed < 15  # planning (~2 s) + the 2 s timeout + four uploads
+    assert "vehicle 1" not in errors.replace("vehicles: 5", "")  # the four others completed
+    # (no bound on the wall time: planning alone takes 2 s to minutes, with a cold numba cache)
 
 
 def test_upload_to_a_silent_vehicle_times_out_with_advice():

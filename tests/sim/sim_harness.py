@@ -145,6 +145,24 @@ def wait_msg(conn, types, timeout=5.0, cond=None, sysid=None):
     return None
 
 
+def collect_sim_time(conn, seconds: float, timeout: float = 60.0) -> dict[str, list]:
+    """Every message received, by type, until the GLOBAL_POSITION_INT stamps span `seconds`
+    of sim time (so a busy machine changes how long it takes, not what is counted)."""
+    seen: dict[str, list] = {}
+    first = last = None
+    deadline = time.monotonic() + timeout  # only a guard against a stream that stopped
+    while last is None or last - first < seconds * 1000:
+        assert time.monotonic() < deadline, f"no {seconds:g} s of positions in {timeout:g} s"
+        m = conn.recv_match(blocking=True, timeout=0.1)
+        if m is None:
+            continue
+        seen.setdefault(m.get_type(), []).append(m)
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            first = m.time_boot_ms if first is None else first
+            last = m.time_boot_ms
+    return seen
+
+
 def reached_until_complete(conn, timeout=10.0) -> list[int]:
     """The seq of every MISSION_ITEM_REACHED until the "Mission complete" STATUSTEXT."""
     seen = []

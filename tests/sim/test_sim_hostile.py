@@ -110,10 +110,27 @@ def test_lossy_link_upload_still_exact(sim_factory):
     assert 0.65 < len(stamps) / span < 0.95
 
 
+def acks_until_counted(conn, counter: str, timeout: float = 10.0) -> int:
+    """COMMAND_ACKs received until the vehicle's SYS_STATUS `counter` is at least 1 (it has
+    seen and refused our packet: an ACK for it would have come first)."""
+    acks = 0
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=["COMMAND_ACK", "SYS_STATUS"], blocking=True, timeout=0.1)
+        if m is None:
+            continue
+        if m.get_type() == "COMMAND_ACK":
+            acks += 1
+        elif getattr(m, counter) >= 1:
+            return acks
+    raise AssertionError(f"SYS_STATUS.{counter} did not count the refused packet")
+
+
 def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):
     key = bytes(range(32))
     (tmp_path / "key").write_bytes(key)
-    sim = sim_factory("--signing-key", str(tmp_path / "key"), vehicles=1)
+    # 10x: SYS_STATUS (1 Hz of sim time) tells what the vehicle refused ten times a second
+    sim = sim_factory("--signing-key", str(tmp_path / "key"), "--speedup", "10", vehicles=1)
     conn = sim.conns[0]
     conn.setup_signing(key, sign_outgoing=True)
     hb = hello(conn)
@@ -123,17 +140,17 @@ def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):
     sig = conn.mav.signing
     sig.sign_outgoing = False  # unsigned: ignored
     conn.mav.command_long_send(1, 1, req, 0, 242, 0, 0, 0, 0, 0, 0)
-    assert wait_msg(conn, "COMMAND_ACK", 1.0) is None
+    assert acks_until_counted(conn, "errors_count1") == 0
     sig.sign_outgoing = True
     sig.secret_key = bytes(32)  # wrong key: ignored (and we cannot read it either)
     conn.mav.command_long_send(1, 1, req, 0, 242, 0, 0, 0, 0, 0, 0)
-    time.sleep(0.5)
     sig.secret_key = key
+    assert acks_until_counted(conn, "errors_count2") == 0
     frame = conn.mav.command_long_encode(1, 1, req, 0, 242, 0, 0, 0, 0, 0, 0).pack(conn.mav)
     conn.write(frame)
     assert wait_msg(conn, "COMMAND_ACK", 2.0) is not None
     conn.write(frame)  # replayed: ignored
-    assert wait_msg(conn, "COMMAND_ACK", 1.0) is None
+    assert acks_until_counted(conn, "errors_count3") == 0, "replay answered"
     st = wait_msg(conn, "SYS_STATUS", 3, cond=lambda m: m.errors_count3 >= 1)
     assert st is not None, "replay not counted"
     assert st.errors_count1 >= 1 and st.errors_count2 >= 1  # unsigned, bad signature
@@ -143,7 +160,7 @@ def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):
 def test_clean_shutdown_flushes_log(sim_factory, sig):
     sim = sim_factory("--speedup", "10", vehicles=2)
     hello(sim.conns[0])
-    time.sleep(0.5)
+    assert wait_msg(sim.conns[0], "GLOBAL_POSITION_INT", 10, cond=lambda m: m.time_boot_ms > 3200)
     sim.proc.send_signal(sig)
     assert sim.proc.wait(5) == 0
     lines = sim.log_path.read_text().splitlines()

@@ -6,7 +6,7 @@ from __future__ import annotations
 import itertools
 import time
 
-from sim_harness import command, hello, mavlink, wait_msg
+from sim_harness import collect_sim_time, command, hello, mavlink, wait_msg
 
 
 def test_startup_lines_and_heartbeat_identity(sim_factory):
@@ -26,15 +26,10 @@ def test_startup_lines_and_heartbeat_identity(sim_factory):
 
 
 def test_telemetry_and_requests(sim_factory):
-    sim = sim_factory("--speedup", "5", vehicles=1)
+    sim = sim_factory("--speedup", "20", vehicles=1)
     conn = sim.conns[0]
     hello(conn)
-    seen: dict[str, list] = {}
-    t_end = time.monotonic() + 1.0  # 5 sim seconds
-    while time.monotonic() < t_end:
-        m = conn.recv_match(blocking=True, timeout=0.1)
-        if m is not None:
-            seen.setdefault(m.get_type(), []).append(m)
+    seen = collect_sim_time(conn, 4.95)  # 5 sim seconds of positions
     for name in ("HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
                  "ATTITUDE", "EXTENDED_SYS_STATE", "MISSION_CURRENT", "HOME_POSITION"):
         assert name in seen, f"{name} not streamed"
@@ -42,7 +37,7 @@ def test_telemetry_and_requests(sim_factory):
     # 10 Hz in sim time: consecutive time_boot_ms 100 ms apart, about 50 in 5 sim seconds
     steps = {b.time_boot_ms - a.time_boot_ms for a, b in itertools.pairwise(gpi)}
     assert steps == {100}
-    assert 20 <= len(gpi) <= 60  # (fewer only if the machine cannot run 5x)
+    assert 20 <= len(gpi) <= 60
     assert 2 <= len(seen["HEARTBEAT"]) <= 7
     st = seen["SYS_STATUS"][-1]
     gps = mavlink.MAV_SYS_STATUS_SENSOR_GPS
@@ -61,10 +56,8 @@ def test_telemetry_and_requests(sim_factory):
     # SET_MESSAGE_INTERVAL: ATTITUDE off
     assert command(conn, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1) == \
         mavlink.MAV_RESULT_ACCEPTED
-    time.sleep(0.1)
-    while conn.recv_match(blocking=False) is not None:
-        pass
-    assert wait_msg(conn, "ATTITUDE", 0.6) is None
+    collect_sim_time(conn, 0.5)  # what was on its way before
+    assert "ATTITUDE" not in collect_sim_time(conn, 3.0)  # none in 3 sim seconds
 
 
 def test_params(sim_factory):

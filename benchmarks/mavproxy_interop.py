@@ -26,7 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "sim"))
 sys.path.insert(0, str(REPO / "tests" / "peers"))
-from ports import free_udp_ports  # noqa: E402
+from ports import HeldPorts  # noqa: E402
 from qgc_plan import plan_items  # noqa: E402
 
 PLAN = REPO / "tests" / "sim" / "fixtures" / "survey_camera.plan"
@@ -77,10 +77,12 @@ class Lines:
 def run_once(tmp: Path, speedup: float) -> dict:
     wpl = tmp / "survey.waypoints"
     n = write_wpl(wpl)
-    port = free_udp_ports(1)[0]
+    held = HeldPorts(1)  # MAVProxy binds it: held until it starts
+    port = held.ports[0]
     sim = subprocess.Popen([sys.executable, "-m", "sim", "serve", "--map", "map1", "--vehicles",
                             "1", "--out-ports", str(port), "--speedup", str(speedup), "--quiet"],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    held.release()
     mp = subprocess.Popen([shutil.which("mavproxy.py") or "mavproxy.py",
                            f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp}"],
                           cwd=tmp, stdin=subprocess.PIPE, stdout=subprocess.PIPE,

@@ -1,9 +1,8 @@
-"""Helpers for tests that drive the real simulator process over real UDP."""
+"""Missions for tests that drive the real simulator (hand-made routes over map 2)."""
 
 from __future__ import annotations
 
 from gcs_synthetic import make_plan, map2_slalom
-from ports import free_udp_ports  # noqa: F401 - re-exported for the tests
 
 from gcs.mission_build import build_missions
 from missions import load_map

@@ -5,6 +5,7 @@ TCP, where the vehicle listens as ArduPilot SITL does) with real pymavlink (not 
 parts)."""
 
 import os
+import queue
 import threading
 import time
 
@@ -12,19 +13,22 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from gcs_simproc import map2_missions  # noqa: E402
-from ports import free_tcp_port  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from gcs.link import LinkError, VehicleLink  # noqa: E402
+from gcs.link import VehicleLink  # noqa: E402
 from gcs.mission_protocol import MissionClient, compare_items  # noqa: E402
 
 
 def _ardupilot_like(url: str, stop: threading.Event, got: list, *,
-                    in_order_from: int | None = None) -> None:
+                    in_order_from: int | None = None, listening: queue.Queue | None = None
+                    ) -> None:
     """in_order_from=k: answer download requests only in order (as MAVSDK's vehicle does,
-    going back on a request for an earlier item), and lose the first answer for item k."""
+    going back on a request for an earlier item), and lose the first answer for item k.
+    `listening`: gets the port a `tcpin:HOST:0` vehicle listens on."""
     v = mavutil.mavlink_connection(url, source_system=1, source_component=1,
                                    dialect="ardupilotmega")
+    if listening is not None:
+        listening.put(v.listen.getsockname()[1])
     mission, expected, count = [], 0, 0
     last_hb, next_out, dropped = 0.0, 0, False
     while not stop.is_set():
@@ -70,24 +74,17 @@ def _ardupilot_like(url: str, stop: threading.Event, got: list, *,
 @pytest.mark.parametrize("transport", ["udp", "tcp"])
 def test_mission_request_and_float_items_are_handled(transport):
     items = map2_missions()[1].missions[0].items
-    stop, got = threading.Event(), []
+    stop, got, listening = threading.Event(), [], queue.Queue()
     if transport == "udp":
         link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
         url = f"udpout:127.0.0.1:{link.local_port}"
-    else:  # the vehicle listens, as ArduPilot SITL does on TCP 5760
-        port = free_tcp_port()
-        url = f"tcpin:127.0.0.1:{port}"
-    peer = threading.Thread(target=_ardupilot_like, args=(url, stop, got))
+    else:  # the vehicle listens, as ArduPilot SITL does on TCP 5760 (here on a port it chose)
+        url = "tcpin:127.0.0.1:0"
+    peer = threading.Thread(target=_ardupilot_like, args=(url, stop, got),
+                            kwargs={"listening": listening if transport == "tcp" else None})
     peer.start()
     if transport == "tcp":
-        deadline = time.monotonic() + 5
-        while True:  # until the vehicle listens
-            try:
-                link = VehicleLink(f"tcp:127.0.0.1:{port}", sysid=1)
-                break
-            except LinkError:
-                assert time.monotonic() < deadline, "the TCP vehicle never listened"
-                time.sleep(0.05)
+        link = VehicleLink(f"tcp:127.0.0.1:{listening.get(timeout=10)}", sysid=1)
     try:
         link.wait_heartbeat(5)
         back = MissionClient(link).upload_verified(items)

@@ -8,8 +8,10 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
-from gcs_simproc import free_udp_ports, map2_missions
+from gcs_simproc import map2_missions
 from memory_sim import memory_sim
+from ports import HeldPorts
+from sim_process import listening_sim
 
 from gcs.cli import Env, main
 from gcs.embedded_sim import EmbeddedSim
@@ -74,12 +76,11 @@ def test_clear_then_download_gives_only_home_and_errors_name_vehicle_and_item(mi
 
 
 def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete():
-    ports = free_udp_ports(5)
-    with EmbeddedSim("map2", ports[:4], speedup=10):  # nobody sends to ports[4]
+    with listening_sim("map2", 4) as urls:
         out, err = io.StringIO(), io.StringIO()
         argv = ["plan-and-upload", "--map", "map2", "--quiet", "--no-rrd", "--timeout", "2"]
-        for p in ports:
-            argv += ["--connect", f"udpin:127.0.0.1:{p}"]
+        for url in [*urls, "udpin:127.0.0.1:0"]:  # nobody sends to vehicle 5's port
+            argv += ["--connect", url]
         code = main(argv, Env(stdout=out, stderr=err))
     assert code == 1
     errors = err.getvalue()
@@ -109,10 +110,12 @@ def test_signing_both_ends_works_and_an_unsigned_gcs_is_refused(tmp_path, key_fi
     items = missions.missions[0].items
     wp = tmp_path / "uav1.waypoints"
     wp.write_text(to_waypoints(items))
-    ports = free_udp_ports(1)
-    with EmbeddedSim("map2", ports, speedup=10, signing_key=str(key_file)):
-        base = ["upload", str(wp), "--connect", f"udpin:127.0.0.1:{ports[0]}", "--sysid", "1"]
+    held = HeldPorts(1)  # udpin: an unsigned ground station still hears the signed vehicle
+    with EmbeddedSim("map2", held.ports, speedup=10, signing_key=str(key_file)):
+        base = ["upload", str(wp), "--connect", f"udpin:127.0.0.1:{held.ports[0]}", "--sysid",
+                "1"]
         out, err = io.StringIO(), io.StringIO()
+        held.release()  # main() binds it next
         assert main([*base, "--signing-key", str(key_file)], Env(stdout=out, stderr=err)) == 0
         assert "uploaded and verified" in out.getvalue()
         # without the key: the vehicle drops everything we send
@@ -148,11 +151,9 @@ def test_exported_qgc_plan_uploads_and_verifies(tmp_path, missions):
     items = missions.missions[2].items
     path = tmp_path / "uav3.plan"
     path.write_text(json.dumps(to_qgc_plan(items, cruise_speed=5.0)))
-    ports = free_udp_ports(1)
-    with EmbeddedSim("map2", ports, speedup=10):
+    with listening_sim("map2", 1) as urls:
         out, err = io.StringIO(), io.StringIO()
-        code = main(["upload", str(path), "--connect", f"udpin:127.0.0.1:{ports[0]}"],
-                    Env(stdout=out, stderr=err))
+        code = main(["upload", str(path), "--connect", urls[0]], Env(stdout=out, stderr=err))
     assert code == 0, err.getvalue()
     assert f"vehicle 1: uploaded and verified {len(items)} items" in out.getvalue()
 

@@ -7,11 +7,12 @@ import contextlib
 import io
 
 import pytest
-from gcs_simproc import free_udp_ports, map2_missions
+from gcs_simproc import map2_missions
 from mavsdk_fleet import mavsdk_fleet
+from ports import HeldPorts
+from sim_process import listening_sim
 
 from gcs.cli import Env, main
-from gcs.embedded_sim import EmbeddedSim
 from gcs.export import read_mission_file, to_waypoints
 from gcs.mission_items import compare_items
 
@@ -25,10 +26,9 @@ def _run(*argv):
 @contextlib.contextmanager
 def _vehicle(kind, tmp_path):
     if kind in ("sim", "sim-px4"):
-        ports = free_udp_ports(1)
         extra = ["--autopilot", "px4"] if kind == "sim-px4" else []
-        with EmbeddedSim("map2", ports, speedup=10, extra=extra):
-            yield f"udpin:127.0.0.1:{ports[0]}", "PX4" if extra else "ArduPilot"
+        with listening_sim("map2", 1, *extra) as urls:  # the vehicle's own port (udpout)
+            yield urls[0], "PX4" if extra else "ArduPilot"
     else:
         with mavsdk_fleet(1, tmp_path) as fleet:
             yield fleet.urls[0], "generic"
@@ -80,7 +80,8 @@ def test_commands_name_what_is_wrong(tmp_path):
 
 def test_status_over_udpout_to_a_listening_vehicle(tmp_path):
     """A vehicle that listens (MAVSDK on udpin) hears our HEARTBEAT first, then answers."""
-    port = free_udp_ports(1)[0]
+    held = HeldPorts(1)
+    port = held.release()[0]  # MAVSDK's vehicle binds it
     with mavsdk_fleet(1, tmp_path, listen_ports=[port]):
         code, out, err = _run("status", "--connect", f"udpout:127.0.0.1:{port}",
                               "--timeout", "5")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lossy_proxy import LossyProxy
-from ports import free_udp_ports
+from ports import HeldPorts
 
 from missions.mavlink import MissionItem
 from sim.faults import FaultConfig
@@ -48,9 +48,11 @@ class Fleet:
 def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: int = 1,
                  refuse_arm: bool = False, listen_ports: list[int] | None = None
                  ) -> Iterator[Fleet]:
-    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours, or, with
-    `listen_ports`, listen there themselves (udpin) for a ground station to speak first."""
-    ports = listen_ports or free_udp_ports(n)
+    """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours (held until the
+    vehicles are ready, released as the test gets them), or, with `listen_ports`, listen
+    there themselves (udpin) for a ground station to speak first."""
+    held = HeldPorts(0 if listen_ports else n)
+    ports = listen_ports or held.ports
     proxy = LossyProxy(ports, faults, seed=seed) if faults is not None else None
     targets = proxy.vehicle_ports if proxy else ports
     outs = [tmp / f"mavsdk{i + 1}.json" for i in range(n)]
@@ -67,8 +69,10 @@ def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: 
                                           stderr=subprocess.DEVNULL, text=True))
         for p in procs:
             assert p.stdout.readline().strip() == "ready"
+        held.release()  # the test's ground station binds them next
         yield Fleet(urls=[f"udpin:127.0.0.1:{p}" for p in ports], outs=outs, proxy=proxy)
     finally:
+        held.release()
         for p in procs:
             with contextlib.suppress(OSError):
                 p.stdin.close()

@@ -6,6 +6,7 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import select
@@ -308,6 +309,12 @@ def fly(conn, items, sysid=1, start=True):
     assert command(conn, 176, 1, 3, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
     if start:
         assert command(conn, 300, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
+
+
+def read_log(sim) -> list[dict]:
+    """Stop the simulator and read its whole flight log."""
+    sim.stop()
+    return [json.loads(line) for line in sim.log_path.read_text().splitlines()]
 
 
 def events(recs, vid, prefix=""):

@@ -5,20 +5,12 @@ from __future__ import annotations
 
 import io
 import json
-import socket
 from types import SimpleNamespace
 
+from ports import HeldPorts
 from sim_harness import start_sim
 
 from sim.cli import main
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def run_check(*args):
@@ -46,10 +38,12 @@ class _PortOnly:
 def test_check_passes_over_udpin(tmp_path):
     """Both vehicles send to one ground-station port; --sysid picks vehicle 2 and the
     commands it sends to every peer are ignored by vehicle 1 (target_system)."""
-    port = free_udp_port()
+    held = HeldPorts(1)
+    port = held.ports[0]
     sim = start_sim(tmp_path, "--speedup", "10", vehicles=2, conns=[_PortOnly(port),
                                                                    _PortOnly(port)])
     try:
+        held.release()  # the check binds it next
         r = run_check("--connect", f"udpin:127.0.0.1:{port}", "--sysid", "2")
     finally:
         sim.stop()
@@ -66,13 +60,15 @@ def test_check_passes_over_udpin(tmp_path):
 
 
 def test_check_passes_over_udpout_and_fails_cleanly(tmp_path):
-    sim = start_sim(tmp_path, "--speedup", "10", vehicles=1, conns=[_PortOnly(free_udp_port())])
-    try:
-        listen = sim.listen_ports()[1]
-        r = run_check("--connect", f"udpout:127.0.0.1:{listen}")
-    finally:
-        sim.stop()
+    with HeldPorts(1) as sink:  # the vehicle's fixed output, held (nobody reads it)
+        sim = start_sim(tmp_path, "--speedup", "10", vehicles=1,
+                        conns=[_PortOnly(sink.ports[0])])
+        try:
+            listen = sim.listen_ports()[1]
+            r = run_check("--connect", f"udpout:127.0.0.1:{listen}")
+        finally:
+            sim.stop()
     assert r.returncode == 0, r.stdout + r.stderr
-    r = run_check("--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--timeout", "1")
+    r = run_check("--connect", "udpin:127.0.0.1:0", "--timeout", "1")  # nobody sends there
     assert r.returncode == 1
     assert r.stdout.startswith("[FAIL] connect: no vehicle HEARTBEAT")

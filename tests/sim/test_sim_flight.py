@@ -5,7 +5,6 @@ the flight log and the MAVLink stream."""
 from __future__ import annotations
 
 import itertools
-import json
 import time
 
 import numpy as np
@@ -20,6 +19,7 @@ from sim_harness import (
     mavlink,
     mission_for,
     reached_until_complete,
+    read_log,
     wait_msg,
 )
 
@@ -33,11 +33,6 @@ def arena(tmp_path):
     p = tmp_path / "arena.toml"
     p.write_text(ARENA)
     return p
-
-
-def read_log(sim):
-    sim.stop()
-    return [json.loads(line) for line in sim.log_path.read_text().splitlines()]
 
 
 def dist_to_polyline(p, pts):

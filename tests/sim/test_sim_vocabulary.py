@@ -72,7 +72,7 @@ def _log_after_landing(sim) -> str:
     return sim.log_path.read_text()
 
 
-def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_ground):  # noqa: F811
+def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_ground):
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.mission_raw import MissionRaw
 
@@ -112,8 +112,7 @@ def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_gro
 def test_conditions_gate_do_items_as_arducopter(sim_factory):
     """DO items after a navigation item run while it is flown; a CONDITION_DELAY holds back
     the ones after it, and those still waiting when the leg ends are skipped."""
-    from sim_harness import item
-    from test_sim_flight import fly, read_log
+    from sim_harness import fly, item, read_log
 
     start = MAP1.vehicles[0].start
     geo = [missions.to_geodetic(MAP1.geo, (start[0] + dx, start[1], start[2])) for dx in (2, 4)]

@@ -1,0 +1,54 @@
+"""The real `sim serve` process for ground-station tests, with no port chosen in advance: each
+vehicle binds its own (port 0) and the simulator reports it ("vehicle N listens on HOST:PORT");
+the ground station then talks to it with `udpout:` and the vehicle answers whoever spoke. The
+vehicles' fixed outputs (--out-ports) go to sockets held here for the whole run."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@contextlib.contextmanager
+def listening_sim(map_name: str, vehicles: int, *extra: str, speedup: float = 10.0,
+                  timeout: float = 30.0) -> Iterator[list[str]]:
+    """`with listening_sim("map2", 1, "--autopilot", "px4") as urls:` the `udpout:` address
+    of each vehicle, in system-id order."""
+    sinks = []
+    with contextlib.ExitStack() as stack:
+        for _ in range(vehicles):
+            s = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+            s.bind(("127.0.0.1", 0))
+            sinks.append(s)
+        log = stack.enter_context(tempfile.TemporaryFile("w+"))
+        argv = [sys.executable, "-m", "sim", "serve", "--map", map_name, "--vehicles",
+                str(vehicles), "--speedup", f"{speedup:g}", "--out-ports",
+                ",".join(str(s.getsockname()[1]) for s in sinks), *extra]
+        proc = subprocess.Popen(argv, cwd=REPO, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.PIPE, stderr=log, text=True)
+        try:
+            deadline = time.monotonic() + timeout
+            for line in proc.stdout:
+                if line.strip() == "ready" or time.monotonic() > deadline:
+                    break
+            log.seek(0)
+            ports = dict(re.findall(r"vehicle (\d+) listens on [\d.]+:(\d+)", log.read()))
+            assert len(ports) == vehicles, f"the simulator did not get ready: {ports}"
+            yield [f"udpout:127.0.0.1:{ports[str(i + 1)]}" for i in range(vehicles)]
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()

@@ -1,7 +1,60 @@
 """Test helpers that stand for peers we did not write (tests/peers) are importable from
-every test module."""
+every test module.
 
+Run in parallel (pytest-xdist, the default `-n 2`), the planner's numba kernels are compiled
+once, by a background process started before the workers (`planner.kernels.load()`: about
+half a minute of one core on a fresh clone, a second from the cache): the workers run the
+tests that never plan first (tests/sim, tests/missions) and wait for it before the first
+test that may, instead of each compiling the same kernels at once."""
+
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).with_name("peers")))
+
+ROOT = Path(__file__).resolve().parents[1]
+WARM = "SALPGCS_TEST_KERNELS_WARM"  # the file the background compile creates when done
+PLANNING = ("gcs", "planner", "study")  # test directories whose tests may plan
+ORDER = ("sim", "missions")  # first: they never plan
+
+
+def pytest_configure(config):
+    if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
+        config._kernels_dir = tempfile.mkdtemp(prefix="salpgcs-kernels-")
+        done = Path(config._kernels_dir) / "warm"
+        os.environ[WARM] = str(done)  # the workers inherit it
+        config._kernels_warmup = subprocess.Popen(  # waited for in pytest_unconfigure
+            [sys.executable, "-c", "import sys\ntry:\n from planner import kernels\n"
+             " kernels.load()\nfinally:\n open(sys.argv[1], 'w').close()", str(done)],
+            cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+
+
+def pytest_unconfigure(config):
+    proc = getattr(config, "_kernels_warmup", None)
+    if proc is not None:
+        proc.kill()
+        proc.wait()
+        shutil.rmtree(config._kernels_dir, ignore_errors=True)
+
+
+def _group(item) -> str:
+    parts = Path(str(item.path)).relative_to(ROOT / "tests").parts
+    return parts[0] if len(parts) > 1 else ""
+
+
+def pytest_collection_modifyitems(items):
+    """The tests that never plan first (a stable sort: the same order in every worker)."""
+    items.sort(key=lambda it: ORDER.index(_group(it)) if _group(it) in ORDER else len(ORDER))
+
+
+def pytest_runtest_setup(item):
+    done = os.environ.get(WARM)
+    if done and _group(item) in PLANNING:
+        deadline = time.monotonic() + 600  # a compile that never ends fails the tests instead
+        while not os.path.exists(done) and time.monotonic() < deadline:
+            time.sleep(0.1)

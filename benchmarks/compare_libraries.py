@@ -13,7 +13,7 @@ solution; ours evaluate whole populations.
 Each seed runs `--repeat` times (the same run, deterministic) and its fastest wall time
 counts; evaluations per second are the median over seeds.
 
-Where the libraries' versions differ from the original papers (see ../shared/NOTES.md):
+Where the libraries' versions differ from the original papers:
 mealpy's OriginalSSO re-sorts the chain and keeps a salp's move only if better; mealpy's BA
 is Yang's original bat (no improved variant), it has no glowworm; niapy's SCA never moves
 (r1 is always 0 in 2.7.1).

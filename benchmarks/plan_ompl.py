@@ -16,7 +16,7 @@ again with ObstacleArrays.first_hit. OMPL seeds its generator once per process (
 sampling started is refused), so each (map, seed) runs in its own worker process; planners
 run one at a time so their wall-clock budgets do not compete.
 
-OMPL is a benchmark-only dependency (NOTES.md, "OMPL 2.0.1"):
+OMPL is a benchmark-only dependency (its PyPI wheel, 2.0.1):
 
     pip install ompl==2.0.1
     python benchmarks/plan_ompl.py [--quick] [--seeds 5] [--maps map1 map2] [--per-vehicle]

@@ -6,6 +6,7 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import select
@@ -143,6 +144,24 @@ def wait_msg(conn, types, timeout=5.0, cond=None, sysid=None):
         if cond is None or cond(m):
             return m
     return None
+
+
+def collect_sim_time(conn, seconds: float, timeout: float = 60.0) -> dict[str, list]:
+    """Every message received, by type, until the GLOBAL_POSITION_INT stamps span `seconds`
+    of sim time (so a busy machine changes how long it takes, not what is counted)."""
+    seen: dict[str, list] = {}
+    first = last = None
+    deadline = time.monotonic() + timeout  # only a guard against a stream that stopped
+    while last is None or last - first < seconds * 1000:
+        assert time.monotonic() < deadline, f"no {seconds:g} s of positions in {timeout:g} s"
+        m = conn.recv_match(blocking=True, timeout=0.1)
+        if m is None:
+            continue
+        seen.setdefault(m.get_type(), []).append(m)
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            first = m.time_boot_ms if first is None else first
+            last = m.time_boot_ms
+    return seen
 
 
 def reached_until_complete(conn, timeout=10.0) -> list[int]:
@@ -290,6 +309,12 @@ def fly(conn, items, sysid=1, start=True):
     assert command(conn, 176, 1, 3, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
     if start:
         assert command(conn, 300, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
+
+
+def read_log(sim) -> list[dict]:
+    """Stop the simulator and read its whole flight log."""
+    sim.stop()
+    return [json.loads(line) for line in sim.log_path.read_text().splitlines()]
 
 
 def events(recs, vid, prefix=""):

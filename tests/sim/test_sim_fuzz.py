@@ -11,7 +11,6 @@ import select
 import socket
 import struct
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,24 +182,11 @@ def test_fuzz_every_vehicle_survives(sim_factory, arena):
 
 N_HOSTILE = 15_000  # benchmarks/sim_hostile.py sends 100 000
 ACK_WINDOW = 4  # [COMMAND_ACKs] outstanding at most: send fast, but not into a full buffer
-
-
-def _udp_socket(port: int) -> list[str]:
-    """The /proc/net/udp row of the loopback UDP socket bound to `port`."""
-    for ln in Path("/proc/net/udp").read_text().splitlines()[1:]:
-        if int(ln.split()[1].split(":")[1], 16) == port:
-            return ln.split()
-    raise AssertionError(f"no UDP socket on port {port}")
-
-
-def kernel_drops_once_read(port: int, limit: float = 30.0) -> int:
-    """Once the simulator has read everything queued for its socket on `port`, how many
-    datagrams the kernel dropped there: a sender at full blast on a loaded machine overruns
-    any receive buffer, which is not the simulator losing what it received."""
-    deadline = time.monotonic() + limit
-    while int(_udp_socket(port)[4].split(":")[1], 16) and time.monotonic() < deadline:
-        time.sleep(0.05)  # rx_queue: bytes not yet read
-    return int(_udp_socket(port)[-1])
+PROBE_EVERY = 25  # [datagrams] a command the vehicle answers (UNSUPPORTED) after this many, so
+# the window also paces the frames it never answers: on a busy machine the vehicle's socket
+# buffer (a few hundred datagrams) would overflow and the kernel would drop some
+_GCS = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+PROBE = bytes(_GCS.command_long_encode(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0).pack(_GCS))
 
 
 def exit_counters(sim) -> dict[str, int]:
@@ -218,8 +204,8 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     world = missions.load_map(str(arena))
     sim = sim_factory("--speedup", "10", vehicles=1, map_name=str(arena))
     conn = sim.conns[0]
-    frames = hostile_frames(N_HOSTILE, 1, seed=7)  # made before the flight starts
-    fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))
+    frames = hostile_frames(N_HOSTILE, 1, seed=7)  # made first: the attack must begin while
+    fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))  # the 40 s mission flies
     port = sim.listen_ports()[1]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
@@ -249,6 +235,9 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
         drain()
         beats, stamps = 0, []
         for k, f in enumerate(frames):
+            if k % PROBE_EVERY == 0:
+                sock.sendto(PROBE, ("127.0.0.1", port))
+                commands += 1
             sock.sendto(f, ("127.0.0.1", port))
             commands += msg_id(f) in ACKED_IDS
             while commands - acks > ACK_WINDOW:
@@ -266,11 +255,10 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     assert span > 1.0
     assert abs(beats - span) <= 2, f"{beats} heartbeats in {span:.1f} s of sim time"
     assert complete or wait_msg(conn, "STATUSTEXT", 30, cond=lambda m: m.text == "Mission complete")
-    dropped = kernel_drops_once_read(port)
     sim.stop()
     counters = exit_counters(sim)
     assert counters["handler errors"] == 0 and counters["encode errors"] == 0
-    assert counters["datagrams in"] + dropped >= N_HOSTILE
+    assert counters["datagrams in"] >= N_HOSTILE
     recs = [json.loads(x) for x in sim.log_path.read_text().splitlines()]
     t0 = events(recs, 1, "mission_start")[0]["t"]
     t1 = events(recs, 1, "item_reached 3")[0]["t"]

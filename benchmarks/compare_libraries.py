@@ -41,9 +41,10 @@ import types
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# each with what our cost function imports (missions and planner.problem load geometry, FCL)
 VENVS = {
-    "mealpy": (Path("/tmp/venv-mealpy"), ["mealpy==3.0.3", "scipy", "numba"]),
-    "niapy": (Path("/tmp/venv-niapy"), ["niapy==2.7.1", "scipy", "numba"]),
+    "mealpy": (Path("/tmp/venv-mealpy"), ["mealpy==3.0.3", "scipy", "numba", "python-fcl==0.7.0.11"]),
+    "niapy": (Path("/tmp/venv-niapy"), ["niapy==2.7.1", "scipy", "numba", "python-fcl==0.7.0.11"]),
 }
 # our name -> (library, "module:Class"); the library's nearest equivalent
 LIBRARY_ALGORITHMS = {

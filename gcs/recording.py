@@ -153,7 +153,8 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             collapse_panels=True)
     f = framing(world, plan)
     view3d = rrb.Spatial3DView(
-        origin="/world", name="3D: planned (pale dots, ghost) and flown (line, marker)",
+        origin="/world", name=("3D: planned (pale dots, ghost) and flown (line, marker)"
+                               if flight else "3D: planned (pale dots, ghost marker on the clock)"),
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
@@ -266,7 +267,7 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
         p = np.array(k, float)
         level = sum(1 for q in anchors if np.linalg.norm(q[:2] - p[:2]) < near)
         up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])  # on screen
-        anchors.append(p + up * (0.02 * size + level * step))
+        anchors.append(p + up * ((0.035 if world.dim == 2 else 0.02) * size + level * step))
     return (np.array(anchors, float).reshape(-1, 3), [" ".join(places[k]) for k in keys],
             [colors[k] for k in keys])
 
@@ -326,8 +327,10 @@ def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray, *, name: str, co
 
 
 def _limit(rec, path: str, name: str, value: float, end: float) -> None:
-    _scalars(rec, path, np.array([0.0, end]), np.array([value, value]), name=name,
-             color=LIMIT, width=1.0)
+    """A limit as a horizontal line over the whole clock (sampled densely: the viewer does
+    not draw a line between two samples far apart)."""
+    t = np.linspace(0.0, end, 200)
+    _scalars(rec, path, t, np.full(len(t), value), name=name, color=LIMIT, width=1.5)
 
 
 def _positions(rec, path: str, t: np.ndarray, xyz: np.ndarray, *, radius: float,
@@ -403,7 +406,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
                 static=True)
         ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
         _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
-                   radius=0.012 * size, color=pale(col, 0.45))
+                   radius=0.009 * size, color=pale(col, 0.45))
         curve = convergence_curve(v)
         _scalars(rec, f"convergence/uav{v.id}", np.arange(1, len(curve) + 1), curve,
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
@@ -536,7 +539,7 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         base = f"world/uav{vid}"
         col = vehicle_color(vid)
         if markers:  # (a live view has them already)
-            _positions(rec, f"{base}/flown", tk, xk, radius=0.008 * size, color=col)
+            _positions(rec, f"{base}/flown", tk, xk, radius=0.007 * size, color=col)
         rec.log(f"{base}/flown_path", rr.LineStrips3D([xk], radii=0.0022 * size,
                                                       colors=[col]), static=True)
         tc, c = report.clearance_series[vid]
@@ -736,7 +739,7 @@ class Live:
             raise
 
     def plan(self, world: World, plan: Plan) -> None:
-        self.marker = 0.008 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+        self.marker = 0.007 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
         self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
         log_world(self.rec, world)
         log_plan(self.rec, world, plan)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from geometry import ObstacleSet
+from geometry import ObstacleSet, densify, pack
 from missions import World
 
 from . import grid, kernels
@@ -57,6 +57,7 @@ class Settings:
     cruise_speed: float = CRUISE_SPEED
     weights: Weights = Weights()
     max_orders: int = 4
+    seed_search: str = "adaptive"  # or "uniform": the voxel grid of grid.SEED_CELLS (before issue 13)
 
 
 Progress = Callable[[str], None]
@@ -151,10 +152,14 @@ class _Planner:
         if settings.algorithm == "hssa":
             # the hybrid's deterministic any-angle paths (None: cut off); the grid search
             # releases the GIL, so the vehicles' searches share the cores
-            grid.voxel_graph(world, world.radius)
+            h = grid.cell_size(world) if settings.seed_search == "uniform" else None
+            if h is None:
+                grid.adaptive_graph(world, world.radius)
+            else:
+                grid.voxel_graph(world, world.radius, h)
 
             def search(v):
-                return grid.shortest_path(world, v.start, v.goal, world.radius)
+                return grid.shortest_path(world, v.start, v.goal, world.radius, h=h)
 
             with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
                 self.seeds = list(pool.map(search, world.vehicles))
@@ -183,8 +188,9 @@ class _Planner:
         x0 = [problem.straight_line()]
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
+        per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
         opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
-                   iters=settings.iters, rng=rng, x0=np.array(x0))
+                   iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
         res = minimize(problem, opt)
         best = res.x
         if settings.algorithm == "hssa":
@@ -250,6 +256,7 @@ def plan_routes(
     weights: Weights | None = None,
     radius: float | None = None,
     progress: Progress | None = None,
+    seed_search: str = "adaptive",
 ) -> Plan:
     """Plan every vehicle of `world`; deterministic for a given seed. `radius` overrides
     the map's vehicle radius (the clearance every trajectory keeps from obstacles)."""
@@ -258,7 +265,7 @@ def plan_routes(
     if algorithm not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(sorted(ALGORITHMS))})")
     settings = Settings(algorithm=algorithm, pop=pop, iters=iters, k=k, cruise_speed=cruise_speed,
-                        weights=weights or Weights())
+                        weights=weights or Weights(), seed_search=seed_search)
     sep = world.separation if separation is None else separation
     if not kernels.loaded():
         if progress:
@@ -303,4 +310,65 @@ def plan_routes(
             progress(f"priority order {attempt + 1} leaves vehicles {s.i} and {s.j} "
                      f"{s.distance:.2f} apart at t={s.t:.1f} s; trying another order")
     best_plan.planning_time = time.perf_counter() - t0
+    if not best_plan.ok:
+        explain(world, best_plan, planner.seeds if algorithm == "hssa" else None)
     return best_plan
+
+
+def explain(world: World, plan: Plan, seeds: list | None = None) -> None:
+    """Set each unsafe vehicle's `failure`: one line saying why (its goal unreachable at this
+    clearance, with the narrowest gap that blocks it; no passage found by the optimizer; its
+    trajectory too close to an obstacle; separation not held, against whom and when)."""
+    r = plan.radius
+    shrunk: dict[float, World] = {}  # one world per trial radius: their seed graphs are shared
+    for i, v in enumerate(plan.vehicles):
+        if v.collision_free:
+            continue
+        if v.cost.gap > 0:
+            seed = seeds[i] if seeds is not None else grid.shortest_path(world, v.start, v.goal, r)
+            if seed is None:
+                v.failure = (f"its goal is unreachable: no passage leads there for a vehicle of"
+                             f" radius {r:g} (grid search)") + _narrowest(world, v, r, shrunk)
+            else:
+                v.failure = (f"no passage found: the best route runs into an obstacle"
+                             f" {v.cost.gap:.3g} from the goal (though the seed search found one"
+                             f" {grid.length(seed):.3g} long)")
+        else:
+            v.failure = (f"its trajectory comes {v.clearance:.3g} from an obstacle, closer than"
+                         f" the vehicle radius {r:g}")
+    if not plan.separated:
+        by_id = {v.id: v for v in plan.vehicles}
+        for a in range(len(plan.vehicles)):
+            for b in range(a + 1, len(plan.vehicles)):
+                va, vb = plan.vehicles[a], plan.vehicles[b]
+                s = min_separation([va.track, vb.track], ids=[va.id, vb.id])
+                if s.distance >= plan.separation - 1e-9:
+                    continue
+                for me, other in ((va, vb), (vb, va)):
+                    line = (f"separation not held: {s.distance:.3f} from vehicle {other.id} at"
+                            f" t={s.t:.1f} s (required {plan.separation:g})")
+                    if by_id[me.id].failure is None:
+                        by_id[me.id].failure = line
+
+
+def _narrowest(world: World, v, radius: float, shrunk: dict, steps: int = 6) -> str:
+    """Where the way to v's goal is too narrow: the largest radius (bisection) at which the
+    seed search still finds a route, and that route's tightest point, as a clause."""
+    lo, hi, path = 0.0, radius, None
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        p = grid.shortest_path(shrunk.setdefault(mid, replace(world, radius=mid)), v.start, v.goal, mid)
+        if p is None:
+            hi = mid
+        else:
+            lo, path = mid, p
+    if path is None:
+        return ""
+    pts = densify(path, 0.02)
+    d = pack(world.obstacles, world.dim).lower_bounds(pts).min(axis=1)
+    k = int(np.argmin(d))
+    where = ", ".join(f"{c:.3g}" for c in pts[k])
+    # the seed search finds every gap wider than 2 * radius + SEED_CLEARANCE: not found at
+    # `hi`, this one is at most that wide
+    return (f"; the narrowest gap on the way, near ({where}), is at most"
+            f" {2 * hi + grid.SEED_CLEARANCE:.3g} wide: a vehicle of radius {lo:.3g} passes")

@@ -88,12 +88,15 @@ def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path)
 
 
 def test_live_view_without_a_viewer_is_one_line_before_planning(tmp_path):
-    from ports import free_tcp_port
+    import socket
 
-    url = f"rerun+http://127.0.0.1:{free_tcp_port()}/proxy"
-    out, err = io.StringIO(), io.StringIO()
-    code = main(["plan-and-upload", "--map", "map2d", "--rerun-connect", url, "--rrd",
-                 str(tmp_path / "f.rrd")], Env(stdout=out, stderr=err))
+    from ports import HeldPorts
+
+    with HeldPorts(1, socket.SOCK_STREAM) as held:  # bound, not listening: refused
+        url = f"rerun+http://127.0.0.1:{held.ports[0]}/proxy"
+        out, err = io.StringIO(), io.StringIO()
+        code = main(["plan-and-upload", "--map", "map2d", "--rerun-connect", url, "--rrd",
+                     str(tmp_path / "f.rrd")], Env(stdout=out, stderr=err))
     assert code == ExitStatus.ERROR
     assert err.getvalue().splitlines() == [
         f"gcs: error: cannot start the live view: no Rerun viewer at {url} (Connection"
@@ -108,10 +111,12 @@ def test_rerun_serve_serves_the_web_viewer_until_ctrl_c(tmp_path):
     import sys
     import urllib.request
 
-    from ports import free_tcp_port
+    from ports import HeldPorts
 
-    port = free_tcp_port()
+    held = HeldPorts(1, socket.SOCK_STREAM)
+    port = held.ports[0]
     root = Path(__file__).resolve().parents[2]
+    held.release()  # the command's web viewer binds it
     p = subprocess.Popen([sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2d",
                           "--quiet", "--rrd", str(tmp_path / "f.rrd"), "--rerun-serve",
                           str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

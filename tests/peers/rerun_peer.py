@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pyarrow as pa
-from ports import free_tcp_port
+from ports import HeldPorts
 from rerun.chunk import RrdReader
 
 
@@ -27,11 +27,13 @@ class Receiver:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.port = free_tcp_port()
+        self._held = HeldPorts(1, socket.SOCK_STREAM)
+        self.port = self._held.ports[0]
         self.url = f"rerun+http://127.0.0.1:{self.port}/proxy"
         self.proc = None
 
     def __enter__(self):
+        self._held.release()  # rerun binds it now
         self.proc = subprocess.Popen(
             [_rerun_exe(), "--bind", "127.0.0.1", "--port", str(self.port), "--save",
              str(self.path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

@@ -51,6 +51,7 @@ BAD = (255, 40, 40)  # violations
 LIMIT = (230, 230, 230)  # limit lines
 OBSTACLE = (200, 90, 60)
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
+LIVE_BATCH = 0.1  # [s wall] between live position messages
 
 
 def vehicle_color(vid: int) -> tuple[int, int, int]:
@@ -724,6 +725,8 @@ class Live:
         self.web_url = None
         self.rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
         self.marker = 0.1
+        self._batch: dict[int, list] = {}
+        self._sent = 0.0
         try:
             if serve:
                 grpc_port = _free_port()
@@ -750,12 +753,28 @@ class Live:
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads))
 
     def position(self, vid: int, t: float, xyz) -> None:
-        """One flown position [map units] at t [s] from the synchronised start."""
+        """One flown position [map units] at t [s] from the synchronised start (sent in
+        batches, LIVE_BATCH apart: the flight loop is not slowed by one message a sample)."""
+        import time
+
         if t >= 0:
-            _positions(self.rec, f"world/uav{vid}/flown", np.array([t]), np.array([xyz]),
-                       radius=self.marker, color=vehicle_color(vid))
+            self._batch.setdefault(vid, []).append((t, np.asarray(xyz, float)))
+        if time.monotonic() - self._sent >= LIVE_BATCH:
+            self._send_positions()
+
+    def _send_positions(self) -> None:
+        import time
+
+        for vid, rows in self._batch.items():
+            if rows:
+                _positions(self.rec, f"world/uav{vid}/flown", np.array([r[0] for r in rows]),
+                           np.array([r[1] for r in rows]), radius=self.marker,
+                           color=vehicle_color(vid))
+        self._batch = {}
+        self._sent = time.monotonic()
 
     def flight(self, world: World, plan: Plan, missions, uploads, flight, report) -> None:
+        self._send_positions()
         end = time_end(plan, report)
         log_flight(self.rec, world, flight, report, plan, end=end, markers=False)
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report))
@@ -764,6 +783,7 @@ class Live:
         import subprocess
 
         try:
+            self._send_positions()
             self.rec.flush(timeout_sec=10.0)
             self.rec.disconnect()
         except RuntimeError as e:  # the viewer went away: the file is written all the same

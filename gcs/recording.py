@@ -51,6 +51,7 @@ BAD = (255, 40, 40)  # violations
 LIMIT = (230, 230, 230)  # limit lines
 OBSTACLE = (200, 90, 60)
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
+LIVE_BATCH = 0.1  # [s wall] between live position messages
 
 
 def vehicle_color(vid: int) -> tuple[int, int, int]:
@@ -153,7 +154,8 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             collapse_panels=True)
     f = framing(world, plan)
     view3d = rrb.Spatial3DView(
-        origin="/world", name="3D: planned (pale dots, ghost) and flown (line, marker)",
+        origin="/world", name=("3D: planned (pale dots, ghost) and flown (line, marker)"
+                               if flight else "3D: planned (pale dots, ghost marker on the clock)"),
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
@@ -266,7 +268,7 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
         p = np.array(k, float)
         level = sum(1 for q in anchors if np.linalg.norm(q[:2] - p[:2]) < near)
         up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])  # on screen
-        anchors.append(p + up * (0.02 * size + level * step))
+        anchors.append(p + up * ((0.035 if world.dim == 2 else 0.02) * size + level * step))
     return (np.array(anchors, float).reshape(-1, 3), [" ".join(places[k]) for k in keys],
             [colors[k] for k in keys])
 
@@ -326,8 +328,10 @@ def _scalars(rec, path: str, t: np.ndarray, values: np.ndarray, *, name: str, co
 
 
 def _limit(rec, path: str, name: str, value: float, end: float) -> None:
-    _scalars(rec, path, np.array([0.0, end]), np.array([value, value]), name=name,
-             color=LIMIT, width=1.0)
+    """A limit as a horizontal line over the whole clock (sampled densely: the viewer does
+    not draw a line between two samples far apart)."""
+    t = np.linspace(0.0, end, 200)
+    _scalars(rec, path, t, np.full(len(t), value), name=name, color=LIMIT, width=1.5)
 
 
 def _positions(rec, path: str, t: np.ndarray, xyz: np.ndarray, *, radius: float,
@@ -403,7 +407,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
                 static=True)
         ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
         _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
-                   radius=0.012 * size, color=pale(col, 0.45))
+                   radius=0.009 * size, color=pale(col, 0.45))
         curve = convergence_curve(v)
         _scalars(rec, f"convergence/uav{v.id}", np.arange(1, len(curve) + 1), curve,
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
@@ -536,7 +540,7 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         base = f"world/uav{vid}"
         col = vehicle_color(vid)
         if markers:  # (a live view has them already)
-            _positions(rec, f"{base}/flown", tk, xk, radius=0.008 * size, color=col)
+            _positions(rec, f"{base}/flown", tk, xk, radius=0.007 * size, color=col)
         rec.log(f"{base}/flown_path", rr.LineStrips3D([xk], radii=0.0022 * size,
                                                       colors=[col]), static=True)
         tc, c = report.clearance_series[vid]
@@ -721,6 +725,8 @@ class Live:
         self.web_url = None
         self.rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
         self.marker = 0.1
+        self._batch: dict[int, list] = {}
+        self._sent = 0.0
         try:
             if serve:
                 grpc_port = _free_port()
@@ -736,7 +742,7 @@ class Live:
             raise
 
     def plan(self, world: World, plan: Plan) -> None:
-        self.marker = 0.008 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+        self.marker = 0.007 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
         self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
         log_world(self.rec, world)
         log_plan(self.rec, world, plan)
@@ -747,12 +753,28 @@ class Live:
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads))
 
     def position(self, vid: int, t: float, xyz) -> None:
-        """One flown position [map units] at t [s] from the synchronised start."""
+        """One flown position [map units] at t [s] from the synchronised start (sent in
+        batches, LIVE_BATCH apart: the flight loop is not slowed by one message a sample)."""
+        import time
+
         if t >= 0:
-            _positions(self.rec, f"world/uav{vid}/flown", np.array([t]), np.array([xyz]),
-                       radius=self.marker, color=vehicle_color(vid))
+            self._batch.setdefault(vid, []).append((t, np.asarray(xyz, float)))
+        if time.monotonic() - self._sent >= LIVE_BATCH:
+            self._send_positions()
+
+    def _send_positions(self) -> None:
+        import time
+
+        for vid, rows in self._batch.items():
+            if rows:
+                _positions(self.rec, f"world/uav{vid}/flown", np.array([r[0] for r in rows]),
+                           np.array([r[1] for r in rows]), radius=self.marker,
+                           color=vehicle_color(vid))
+        self._batch = {}
+        self._sent = time.monotonic()
 
     def flight(self, world: World, plan: Plan, missions, uploads, flight, report) -> None:
+        self._send_positions()
         end = time_end(plan, report)
         log_flight(self.rec, world, flight, report, plan, end=end, markers=False)
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report))
@@ -761,6 +783,7 @@ class Live:
         import subprocess
 
         try:
+            self._send_positions()
             self.rec.flush(timeout_sec=10.0)
             self.rec.disconnect()
         except RuntimeError as e:  # the viewer went away: the file is written all the same

@@ -113,8 +113,10 @@ def test_rerun_serve_serves_the_web_viewer_until_ctrl_c(tmp_path):
 
     from ports import HeldPorts
 
-    port = HeldPorts(1, socket.SOCK_STREAM).release()[0]  # bound by gcs right after
+    held = HeldPorts(1, socket.SOCK_STREAM)
+    port = held.ports[0]
     root = Path(__file__).resolve().parents[2]
+    held.release()  # the command's web viewer binds it
     p = subprocess.Popen([sys.executable, "-m", "gcs", "plan-and-upload", "--map", "map2d",
                           "--quiet", "--rrd", str(tmp_path / "f.rrd"), "--rerun-serve",
                           str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -33,7 +33,7 @@ class Receiver:
         self.proc = None
 
     def __enter__(self):
-        self._held.release()
+        self._held.release()  # rerun binds it now
         self.proc = subprocess.Popen(
             [_rerun_exe(), "--bind", "127.0.0.1", "--port", str(self.port), "--save",
              str(self.path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

@@ -92,8 +92,8 @@ def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "ma
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
                             stderr=open(stderr_path, "w"))  # noqa: SIM115
     sim = Sim(proc=proc, conns=conns, stderr_path=stderr_path, log_path=log_path)
-    deadline = time.monotonic() + timeout
-    buf = b""
+    deadline = time.monotonic() + timeout  # a guard against a hung start, not a speed limit:
+    buf = b""  # on a busy machine importing and building the map alone can take 15 s
     fd = proc.stdout.fileno()
     while time.monotonic() < deadline:
         r, _, _ = select.select([fd], [], [], 0.2)

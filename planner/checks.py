@@ -43,7 +43,11 @@ def min_separation(
     best = Separation(distance=np.inf, t=0.0, i=ids[0], j=ids[1])
     pairs = [(a, b) for a in range(len(tracks)) for b in range(a + 1, len(tracks))
              if only is None or only in (a, b)]
+    lo = np.array([np.min(x, axis=0) for _, x in tracks])
+    hi = np.array([np.max(x, axis=0) for _, x in tracks])
     for a, b in pairs:
+        if np.linalg.norm(np.maximum(0, np.maximum(lo[a] - hi[b], lo[b] - hi[a]))) >= best.distance:
+            continue  # their bounding boxes are farther apart than the closest pair so far
         grid = np.union1d(tracks[a][0], tracks[b][0])  # both move linearly in between
         rel = positions_at(grid, *tracks[a]) - positions_at(grid, *tracks[b])
         d0 = rel[:-1] if len(grid) > 1 else rel

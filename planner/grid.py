@@ -32,7 +32,7 @@ from .problem import ObstacleArrays, flyable_box
 
 SEED_CLEARANCE = 0.05  # [map units] every passage wider than 2 * radius + this is found
 NEAR = 1.25  # [cells] a cell is in a gap if both obstacles come this close to it ...
-SEED_BUDGET = 400_000  # cells classified at most (all levels): about 0.3 s here
+SEED_BUDGET = 1_000_000  # cells classified at most (all levels; a 25-unit tunnel in a 100-unit map needs 1M)
 RESOLVED = 1.3 + np.sqrt([0, 1, 2, 3])  # ... and the gap is narrower than this many cells
 
 

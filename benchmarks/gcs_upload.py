@@ -77,7 +77,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for peer in args.peers.split(","):
             for loss in [float(x) for x in args.loss.split(",")]:
-                times, resends, sent, failures = [], [], [], 0
+                times, resends, sent, failures, errors = [], [], [], 0, []
                 with _vehicles(peer, len(missions), loss, args.faults, Path(tmp)) as links:
                     for _ in range(args.repeats):
                         clients = [MissionClient(lk) for lk in links]
@@ -88,6 +88,7 @@ def main() -> int:
                         resends.append(sum(o.stats.resends for o in out))
                         sent.append(sum(o.stats.sent for o in out))
                         failures += sum(not o.ok for o in out)
+                        errors.extend(str(o.error) for o in out if not o.ok)
                 row = {"peer": peer, "loss": loss, "median_s": statistics.median(times),
                        "max_s": max(times), "median_resends": statistics.median(resends),
                        "median_sent": statistics.median(sent), "failures": failures,
@@ -97,6 +98,8 @@ def main() -> int:
                       f" {row['max_s']:6.2f} s, {row['median_sent']:5.0f} sent,"
                       f" {row['median_resends']:4.0f} re-sends, {failures} of {row['uploads']}"
                       " uploads failed", flush=True)
+                for e in sorted(set(errors)):
+                    print(f"    failed: {e}", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
     return 0

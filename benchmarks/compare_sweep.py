@@ -1,6 +1,8 @@
 """Wall time of the full default `gcs compare` sweep (9 algorithms: SSA, the paper's seven
 peers and our hybrid; map2d 150/500 and maps 1-4 at two settings each; 20 seeds), from an
-empty output directory so nothing is resumed. Target: under 10 minutes on 2 cores.
+empty output directory so nothing is resumed. Target: under 10 minutes on 2 cores. The K and
+budget sweeps of `gcs compare --full` are not part of it (their 100x budgets dominate that
+command: 250 CPU-seconds of runs at 10 seeds and 3 sensitivity seeds).
 
     python benchmarks/compare_sweep.py [--seeds 20] [--workers N] [--out DIR]
 """

@@ -751,6 +751,10 @@ class Live:
     def missions(self, world: World, plan: Plan, missions, uploads) -> None:
         log_missions(self.rec, world, missions, uploads)
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads))
+        try:  # sent before the flight: the start burst does not share the CPU with it
+            self.rec.flush(timeout_sec=5.0)
+        except RuntimeError:
+            pass
 
     def position(self, vid: int, t: float, xyz) -> None:
         """One flown position [map units] at t [s] from the synchronised start (sent in

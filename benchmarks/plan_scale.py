@@ -10,8 +10,10 @@ a common clock, exact between sample times (piecewise-linear relative motion, cl
 
 Length / reference per vehicle: the reference is the shortest known collision-free path:
 study.reference's (grid of 150 000 cells and box-edge visibility, polished) or the adaptive
-seed search's polished path, whichever is shorter (only on worlds of at most 20 vehicles
-and 60 obstacles: beyond, the reference alone takes minutes).
+seed search's polished path, whichever is shorter. On worlds of more than 20 vehicles or 60
+obstacles study.reference alone takes minutes: there the reference is the polished seed
+path only (marked "seed" in the ref column: an upper bound of the shortest path, so the
+ratio may read low).
 
 Prints per class and configuration: success, length / reference (mean, 95th percentile,
 max), median planning time, for both seed searches.
@@ -149,10 +151,15 @@ def check(world, plan) -> tuple[bool, list[float]]:
     return ok, lengths
 
 
-def references(world) -> list[float] | None:
-    if len(world.vehicles) > REFERENCE_LIMIT[0] or len(world.obstacles) > REFERENCE_LIMIT[1]:
-        return None
+def references(world) -> tuple[list[float], str]:
     from planner import grid
+
+    if len(world.vehicles) > REFERENCE_LIMIT[0] or len(world.obstacles) > REFERENCE_LIMIT[1]:
+        out = []
+        for v in world.vehicles:
+            p = grid.shortest_path(world, v.start, v.goal, world.radius, refine=True)
+            out.append(grid.length(p) if p is not None else np.inf)
+        return out, "seed"
 
     try:
         from study.reference import reference_length
@@ -166,7 +173,7 @@ def references(world) -> list[float] | None:
             ref = np.inf
         p = grid.shortest_path(world, v.start, v.goal, world.radius, refine=True)
         out.append(min(ref, grid.length(p)) if p is not None else ref)
-    return out
+    return out, "study"
 
 
 # ---------------------------------------------------------------- the run
@@ -189,13 +196,13 @@ def main(argv=None) -> int:
         configs = [c for c in configs if c[0] in args.classes.split(",")]
     seeds = 2 if args.quick else args.seeds
     print(f"{'class':8} {'size':>4} {'obs':>4} {'veh':>4} {'seed search':11} {'ok':>5} "
-          f"{'len/ref mean':>12} {'p95':>6} {'max':>6} {'median s':>8}")
+          f"{'len/ref mean':>12} {'p95':>6} {'max':>6} {'median s':>8} ref")
     for kind, size, n_obs, n_veh in configs:
         rows = {"adaptive": ([], [], []), "uniform": ([], [], [])}
         for seed in range(seeds):
             world = make_world(kind, size, n_obs, n_veh, seed)
             t0 = time.perf_counter()
-            refs = references(world)
+            refs, ref_kind = references(world)
             ref_s = time.perf_counter() - t0
             for search in rows:
                 plan = plan_routes(world, seed=seed, pop=args.pop, iters=args.iters, seed_search=search)
@@ -203,7 +210,7 @@ def main(argv=None) -> int:
                 ok_l, ratio_l, time_l = rows[search]
                 ok_l.append(ok)
                 time_l.append(plan.planning_time)
-                if refs is not None and ok:
+                if ok:
                     ratio_l.extend(np.array(lengths) / np.array(refs))
             print(f"#   {world.name}: reference {ref_s:.1f} s", file=sys.stderr, flush=True)
         for search, (ok_l, ratio_l, time_l) in rows.items():
@@ -211,7 +218,7 @@ def main(argv=None) -> int:
             q = (f"{r.mean():12.3f} {np.percentile(r, 95):6.3f} {r.max():6.3f}" if len(r)
                  else f"{'-':>12} {'-':>6} {'-':>6}")
             print(f"{kind:8} {size:4d} {n_obs:4d} {n_veh:4d} {search:11} {sum(ok_l):2}/{len(ok_l):<2} {q} "
-                  f"{statistics.median(time_l):8.2f}", flush=True)
+                  f"{statistics.median(time_l):8.2f} {ref_kind}", flush=True)
     return 0
 
 

@@ -3,8 +3,9 @@ the reference shortest path of the benchmarks (on a uniform voxel grid).
 
 1. Search a graph of free cells:
    - AdaptiveGraph (the seed): a coarse grid of about SEED_CELLS cells whose cells that lie
-     between two obstacles (a gap: two grown obstacles near the cell on opposite sides) are
-     split in halves, again and again, down to cells of SEED_CLEARANCE / 2 / sqrt(dim). A
+     in a gap (near two grown obstacles that do not touch, the gap not yet crossed by whole
+     free cells of that size) are split in halves, again and again, down to cells of
+     SEED_CLEARANCE / 2 / sqrt(dim), within SEED_BUDGET cells. A
      cell is a node only if it lies wholly outside every grown obstacle; neighbouring cells
      of any sizes are joined. So every passage whose free width beyond 2 * radius exceeds
      SEED_CLEARANCE is in the graph whatever the map's size (README, "How planning works").
@@ -94,8 +95,8 @@ class AdaptiveGraph:
     corner. Each cell of a level is classified (seed_kernels.classify): FREE cells (no
     grown obstacle within the cell's circumradius of its centre) are nodes; SOLID cells are
     dropped; a cell near obstacles is split into 2**dim cells of the next level if it lies in
-    a gap, touches a split gap cell, or lies within two cells of a start or goal, else
-    dropped. Edges join touching nodes, with no test: the segment between the centres of two
+    a gap, touches a split gap cell, or lies within 1.5 cells of a start or goal that is
+    closer to an obstacle than the cell's diagonal, else dropped. Edges join touching nodes, with no test: the segment between the centres of two
     touching cells stays inside them."""
 
     def __init__(self, world: World, radius: float, h0: float | None = None,

@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .kernels import _pop, _push  # the binary heap grid_astar uses
+
 INF = math.inf
 
 SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
@@ -116,40 +118,6 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
                 if state[j] == NARROW:
                     break
     return state, dmin, near_ptr, near_idx[:near_ptr[N]]
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _push(keys, vals, n, key, val):
-    i = n
-    keys[i], vals[i] = key, val
-    while i > 0:
-        up = (i - 1) >> 1
-        if keys[up] <= keys[i]:
-            break
-        keys[up], keys[i] = keys[i], keys[up]
-        vals[up], vals[i] = vals[i], vals[up]
-        i = up
-    return n + 1
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _pop(keys, vals, n):
-    val = vals[0]
-    n -= 1
-    keys[0], vals[0] = keys[n], vals[n]
-    i = 0
-    while True:
-        c = 2 * i + 1
-        if c >= n:
-            break
-        if c + 1 < n and keys[c + 1] < keys[c]:
-            c += 1
-        if keys[i] <= keys[c]:
-            break
-        keys[c], keys[i] = keys[i], keys[c]
-        vals[c], vals[i] = vals[i], vals[c]
-        i = c
-    return val, n
 
 
 @njit(cache=True, nogil=True, inline="always")

@@ -150,9 +150,9 @@ def to_toml(world: World) -> str:
     def pt(p):
         return "[" + ", ".join(f"{float(c):.6g}" for c in p) + "]"
 
-    lines = [f'name = "{world.name}"', f'description = "{world.description}"',
-             f"radius = {world.radius:g}", f"separation = {world.separation:g}", "",
+    lines = [f'name = "{world.name}"', f'description = "{world.description}"', "",
              "[bounds]", f"min = {pt(world.lo)}", f"max = {pt(world.hi)}", "", "[vehicles]",
+             f"radius = {world.radius:g}", f"separation = {world.separation:g}",
              "starts = [" + ", ".join(pt(v.start) for v in world.vehicles) + "]",
              "goals = [" + ", ".join(pt(v.goal) for v in world.vehicles) + "]"]
     for o in world.obstacles:

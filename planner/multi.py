@@ -63,7 +63,26 @@ class Settings:
 Progress = Callable[[str], None]
 
 
-def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float) -> Traffic | None:
+class _Sampled:
+    """Planned tracks' positions at times k * dt, k = 0, 1, ..., each track sampled once and
+    extended when a longer grid is asked for (a vehicle holds at its goal after arrival)."""
+
+    def __init__(self, dt: float):
+        self.dt = dt
+        self._pos: dict[int, tuple] = {}
+
+    def __call__(self, track, n: int) -> np.ndarray:
+        key = id(track[0])
+        have = self._pos.get(key)
+        if have is None or len(have[1]) < n:
+            grid_t = np.arange(0.0, n) * self.dt
+            have = (track, positions_at(grid_t, *track))  # the track kept: its id stays unique
+            self._pos[key] = have
+        return have[1][:n]
+
+
+def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float,
+             sampled: _Sampled | None = None) -> Traffic | None:
     """Positions of the vehicles planned so far (and the starts of those still waiting, for
     their first seconds) on a time grid; `sep` is the separation planned against."""
     n = len(tracks) + len(pending_starts)
@@ -73,9 +92,11 @@ def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float) -
     # the step keeps that inside the margin, at any cruise speed
     dt = min(MAX_TRAFFIC_DT, sep * (1 - 1 / SEPARATION_MARGIN) / speed)
     grid_t = np.arange(0.0, horizon + dt, dt)
+    if sampled is None or sampled.dt != dt:
+        sampled = _Sampled(dt)
     pos, mask = [], []
-    for t, xyz in tracks:
-        pos.append(positions_at(grid_t, t, xyz))
+    for track in tracks:
+        pos.append(sampled(track, len(grid_t)))
         mask.append(np.ones(len(grid_t), bool))
     leave = 2.0 * sep / speed  # [s] a vehicle still to be planned is near its start until then
     for s in pending_starts:
@@ -145,6 +166,9 @@ class _Planner:
 
     def __init__(self, world: World, settings: Settings, sep: float):
         self.world, self.settings, self.sep = world, settings, sep
+        margin_sep = sep * SEPARATION_MARGIN
+        self.sampled = _Sampled(min(MAX_TRAFFIC_DT, margin_sep * (1 - 1 / SEPARATION_MARGIN)
+                                    / settings.cruise_speed))
         self.obstacles = ObstacleArrays(world, world.radius, bounded=True)
         self.fcl_obstacles = ObstacleSet(world.obstacles)
         self.round = any(o.kind == "ball" for o in world.obstacles)
@@ -182,7 +206,8 @@ class _Planner:
         margin_sep = self.sep * SEPARATION_MARGIN
         problem = RouteProblem(
             world, v.start, v.goal, k=k, weights=settings.weights, obstacles=self.obstacles,
-            traffic=_traffic(tracks, pending, horizon, margin_sep, settings.cruise_speed),
+            traffic=_traffic(tracks, pending, horizon, margin_sep, settings.cruise_speed,
+                             self.sampled),
             separation=margin_sep, speed=settings.cruise_speed, delay=delay,
         )
         x0 = [problem.straight_line()]
@@ -224,6 +249,19 @@ class _Planner:
         cand = pol[1:-1].ravel()
         return cand if problem(cand[None])[0] < problem(best[None])[0] else best
 
+    def _separated(self, tracks, vp: VehiclePlan) -> bool:
+        """Does vp keep the separation from every planned track? First on the sampled grid:
+        between samples k * dt each vehicle flies at most cruise speed, so no pair comes
+        closer than its sampled distance minus speed * dt; only if that bound cannot decide,
+        the exact closest approach (checks.min_separation)."""
+        dt, speed = self.sampled.dt, self.settings.cruise_speed
+        n = int(np.ceil(max(float(t[-1]) for t, _ in [*tracks, vp.track]) / dt)) + 2
+        mine = positions_at(np.arange(0.0, n) * dt, *vp.track)
+        others = np.stack([self.sampled(tr, n) for tr in tracks])
+        if float(np.linalg.norm(others - mine, axis=-1).min()) - speed * dt >= self.sep:
+            return True
+        return min_separation([*tracks, vp.track], only=len(tracks)).distance >= self.sep
+
     def deconflicted(self, idx: int, rng, tracks, pending) -> VehiclePlan:
         """Plan one vehicle against those already planned. Departing later is tried when it
         still conflicts, or when giving way cost it a detour of more than DETOUR_TOLERANCE:
@@ -233,7 +271,7 @@ class _Planner:
             vp, unconstrained = self.plan_one(idx, rng, tracks, pending, delay)
             if not tracks or not vp.collision_free:
                 return vp  # nobody to give way to, or blocked by obstacles: no delay helps
-            separated = min_separation([*tracks, vp.track], only=len(tracks)).distance >= self.sep
+            separated = self._separated(tracks, vp)
             if separated and (best is None or vp.length < best.length):
                 best = vp
             if best is not None and best.length <= unconstrained * (1 + DETOUR_TOLERANCE):

@@ -21,6 +21,9 @@ OMPL is a benchmark-only dependency (its PyPI wheel, 2.0.1):
     pip install ompl==2.0.1
     python benchmarks/plan_ompl.py [--quick] [--seeds 5] [--maps map1 map2] [--per-vehicle]
                                    [--save runs.jsonl]      # --load runs.jsonl: tables only
+
+--maps takes map files too, e.g. the seeded worlds of benchmarks/worlds.py:
+    python benchmarks/worlds.py window --size 80 --obstacles 0 --vehicles 5 > window-80.toml
 """
 
 from __future__ import annotations
@@ -222,6 +225,18 @@ def print_table(summary: list[tuple], per_vehicle: bool) -> None:
           "hssa/ssa: the flown quintic trajectory, '... route': its waypoint polyline; OMPL: its polyline.")
 
 
+def _reference(world, i: int, reference_length) -> float:
+    """study.reference's length, or where its uniform grid misses the passage (a narrow
+    window in a big map: benchmarks/worlds.py) the adaptive seed search's polished path."""
+    try:
+        return reference_length(world, i)
+    except ValueError:
+        from planner import grid
+
+        v = world.vehicles[i]
+        return grid.length(grid.shortest_path(world, v.start, v.goal, world.radius, refine=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--seeds", type=int, default=5)
@@ -255,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.maps:
         world = load_map(name)
         for i in range(len(world.vehicles)):
-            refs[world.name, i] = reference_length(world, i)
+            refs[world.name, i] = _reference(world, i, reference_length)
         for seed in seeds:
             mine = ours(world, seed, "hssa")
             rows += mine + ours(world, seed, "ssa")

@@ -20,9 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sim"))
 from hostile_frames import ACKED_IDS, hostile_frames, msg_id  # noqa: E402
-from sim_harness import start_sim  # noqa: E402
-from test_sim_flight import ARENA, events, fly, mission_for  # noqa: E402
-from test_sim_fuzz import exit_counters  # noqa: E402
+from sim_harness import ARENA, events, exit_counters, fly, mission_for, start_sim  # noqa: E402
 
 import missions  # noqa: E402
 

@@ -17,8 +17,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sim"))
-from sim_harness import hello, mavlink, start_sim  # noqa: E402
-from test_sim_mission_protocol import sample_items  # noqa: E402
+from sim_harness import hello, mavlink, sample_items, start_sim  # noqa: E402
 
 RETRY = 1.5  # [s wall] ground side's timeout before re-sending its last message
 MISSION_TYPES = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]

@@ -311,6 +311,14 @@ def fly(conn, items, sysid=1, start=True):
         assert command(conn, 300, sysid=sysid) == mavlink.MAV_RESULT_ACCEPTED
 
 
+def exit_counters(sim) -> dict[str, int]:
+    """The per-vehicle counters `sim serve` logs when it stops (vehicle 1)."""
+    text = sim.stderr_path.read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("sim: vehicle 1: ")
+                and "datagrams in" in ln)
+    return {name: int(n) for n, name in re.findall(r"(\d+) ([a-z ]+?)(?:,|$)", line[16:])}
+
+
 def read_log(sim) -> list[dict]:
     """Stop the simulator and read its whole flight log."""
     sim.stop()

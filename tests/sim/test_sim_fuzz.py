@@ -6,7 +6,6 @@ flies, and the flights under fire kept their exact timing."""
 from __future__ import annotations
 
 import json
-import re
 import select
 import socket
 import struct
@@ -15,7 +14,7 @@ import time
 import numpy as np
 import pytest
 from hostile_frames import ACKED_IDS, hostile_frames, msg_id
-from sim_harness import ARENA, command, events, fly, hello, mavlink, mission_for, wait_msg
+from sim_harness import ARENA, command, events, exit_counters, fly, hello, mavlink, mission_for, wait_msg
 
 import missions
 
@@ -187,14 +186,6 @@ PROBE_EVERY = 25  # [datagrams] a command the vehicle answers (UNSUPPORTED) afte
 # buffer (a few hundred datagrams) would overflow and the kernel would drop some
 _GCS = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
 PROBE = bytes(_GCS.command_long_encode(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0).pack(_GCS))
-
-
-def exit_counters(sim) -> dict[str, int]:
-    """The per-vehicle counters `sim serve` logs when it stops (vehicle 1)."""
-    text = sim.stderr_path.read_text()
-    line = next(ln for ln in text.splitlines() if ln.startswith("sim: vehicle 1: ")
-                and "datagrams in" in ln)
-    return {name: int(n) for n, name in re.findall(r"(\d+) ([a-z ]+?)(?:,|$)", line[16:])}
 
 
 def test_hostile_values_while_a_mission_flies(sim_factory, arena):

@@ -3,10 +3,10 @@ CRASH), rewritten in place on a terminal, one line a second otherwise."""
 
 from __future__ import annotations
 
-import time
 from typing import TextIO
 
 from gcs.flight_telemetry import Flight
+from gcs.progress import StatusLine
 
 
 def progress_line(flight: Flight) -> str:
@@ -18,26 +18,16 @@ def progress_line(flight: Flight) -> str:
 
 
 class Progress:
-    """Prints `progress_line` to `stream` (None: prints nothing) at most 5 times a second
-    on a terminal (in place), once a second otherwise."""
+    """Prints `progress_line` to `stream` (None: prints nothing) through the command line's
+    one status-line printer (gcs.progress): at most 5 times a second on a terminal (in
+    place), once a second otherwise."""
 
     def __init__(self, stream: TextIO | None):
-        self.stream = stream
-        self.tty = stream is not None and getattr(stream, "isatty", lambda: False)()
-        self._next = 0.0
+        self.line = StatusLine(stream, every=1.0, tty_every=0.2)
 
     def update(self, flight: Flight) -> None:
-        if self.stream is None or time.monotonic() < self._next:
-            return
-        self._print(progress_line(flight), final=False)
-        self._next = time.monotonic() + (0.2 if self.tty else 1.0)
+        if self.line.due():
+            self.line.show(progress_line(flight))
 
     def finish(self, flight: Flight) -> None:
-        if self.stream is not None:
-            self._print(progress_line(flight), final=True)
-
-    def _print(self, line: str, *, final: bool) -> None:
-        if self.tty:
-            print("\r" + line + ("\n" if final else ""), end="", file=self.stream, flush=True)
-        else:
-            print(line, file=self.stream, flush=True)
+        self.line.show(progress_line(flight), final=True)

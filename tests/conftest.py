@@ -2,10 +2,10 @@
 every test module.
 
 Run in parallel (pytest-xdist, the default `-n 2`), the planner's numba kernels are compiled
-once, by a background process started before the workers (`planner.kernels.load()`: about
-half a minute of one core on a fresh clone, a second from the cache): the workers run the
-tests that never plan first (tests/sim, tests/missions) and wait for it before the first
-test that may, instead of each compiling the same kernels at once."""
+once, by a background process started before the workers (about 35 s of one core on a fresh
+clone, two seconds from the cache): the workers run the tests that never plan first
+(tests/sim, tests/missions) and wait for it before the first test that may, instead of each
+compiling the same kernels at once."""
 
 import os
 import shutil
@@ -19,8 +19,20 @@ sys.path.insert(0, str(Path(__file__).with_name("peers")))
 
 ROOT = Path(__file__).resolve().parents[1]
 WARM = "SALPGCS_TEST_KERNELS_WARM"  # the file the background compile creates when done
-PLANNING = ("gcs", "planner", "study")  # test directories whose tests may plan
+PLANNING = ("gcs", "geometry", "planner", "study")  # test directories that may compile kernels
 ORDER = ("sim", "missions")  # first: they never plan
+# kernels.load() and tiny plans of 3D, 2D and convex-obstacle maps: the kernels in every type
+# the planner calls them with (kernels.load() alone leaves some to the first real plan)
+WARM_UP = """import sys
+try:
+    from missions import load_map
+    from planner import kernels, plan_routes
+    kernels.load()
+    for name in ("map2", "map2d", "rocks"):
+        plan_routes(load_map(name), pop=4, iters=2)
+finally:
+    open(sys.argv[1], "w").close()
+"""
 
 
 def pytest_configure(config):
@@ -29,8 +41,7 @@ def pytest_configure(config):
         done = Path(config._kernels_dir) / "warm"
         os.environ[WARM] = str(done)  # the workers inherit it
         config._kernels_warmup = subprocess.Popen(  # waited for in pytest_unconfigure
-            [sys.executable, "-c", "import sys\ntry:\n from planner import kernels\n"
-             " kernels.load()\nfinally:\n open(sys.argv[1], 'w').close()", str(done)],
+            [sys.executable, "-c", WARM_UP, str(done)],
             cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
 
 

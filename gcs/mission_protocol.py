@@ -322,6 +322,22 @@ class MissionClient:
                 self.link.in_order_only = True
         return None if got is None else self._read_in_order(count, mission_type, progress, got)
 
+    def _next_item(self, until: float, mission_type: int, progress: _Progress, item: int):
+        """The next MISSION_ITEM(_INT) before `until`, or None (time is up, or a stale ACK
+        from an earlier transfer came). Any other ACK raises, and so does no progress for too
+        long."""
+        m = self._recv(until, {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}, mission_type)
+        if m is None:
+            if err := self._timeout("download", progress, item=item):
+                raise err
+            return None
+        if m.get_type() == "MISSION_ACK":
+            res = result_of(m.type)
+            if res not in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
+                raise MissionError(res, "download", self.vehicle, item=item)
+            return None
+        return m
+
     def _read_window(self, count: int, mission_type: int, progress: _Progress,
                      window: int) -> list[MissionItem] | None:
         """Items 0..count-1 read with up to `window` requests outstanding, each re-sent when
@@ -331,7 +347,6 @@ class MissionClient:
         (start over; the caller goes on one request at a time, for a vehicle that answers in
         order but went back to an item whose answer we lost)."""
         rto = self.rtt.rto(self.timeouts.item_timeout)
-        wanted = {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
         held: dict[int, MissionItem] = {}
         asked: dict[int, tuple[float, int]] = {}  # seq -> (last sent, times sent)
         first = 0  # the lowest seq not held
@@ -349,16 +364,8 @@ class MissionClient:
                 asked[k] = (self._send("MISSION_REQUEST_INT", resend=times > 0, seq=k,
                                        mission_type=mission_type), times + 1)
             due = min(at for k, (at, _) in asked.items() if k not in held) + rto
-            m = self._recv(due, wanted, mission_type)
-            if m is None:
-                if err := self._timeout("download", progress, item=first):
-                    raise err
+            if (m := self._next_item(due, mission_type, progress, first)) is None:
                 continue
-            if m.get_type() == "MISSION_ACK":
-                res = result_of(m.type)
-                if res not in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
-                    raise MissionError(res, "download", self.vehicle, item=first)
-                continue  # stale, from an earlier transfer
             k = m.seq
             if first <= k < count and k not in held:
                 any_order = any_order or k > first
@@ -375,7 +382,6 @@ class MissionClient:
                        got: list[MissionItem]) -> list[MissionItem] | None:
         """Items len(got)..count-1, one request outstanding at a time."""
         to = self.timeouts
-        wanted = {"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}
         behind = None  # an item before the one wanted, seen while waiting for it
         sends, repeated, sent_at = 0, False, 0.0
         while len(got) < count:
@@ -389,16 +395,10 @@ class MissionClient:
                 sent_at = self._send("MISSION_REQUEST_INT", resend=sends > 0, seq=k,
                                      mission_type=mission_type)
                 repeated, sends = sends > 0, sends + 1
-            m = self._recv(sent_at + self.rtt.rto(to.item_timeout), wanted, mission_type)
+            m = self._next_item(sent_at + self.rtt.rto(to.item_timeout), mission_type,
+                                progress, k)
             if m is None:
-                if err := self._timeout("download", progress, item=k):
-                    raise err
                 continue
-            if m.get_type() == "MISSION_ACK":
-                res = result_of(m.type)
-                if res not in (MissionResult.ACCEPTED, MissionResult.INVALID_SEQUENCE):
-                    raise MissionError(res, "download", self.vehicle, item=k)
-                continue  # stale, from an earlier transfer
             if m.seq < k:
                 behind = m.seq
             elif m.seq == k:

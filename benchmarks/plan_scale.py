@@ -63,7 +63,8 @@ def _fcl_obstacles(world):
         if isinstance(o, Box):
             objs.append(fcl.CollisionObject(fcl.Box(*(o.hi - o.lo)), fcl.Transform((o.lo + o.hi) / 2)))
         elif isinstance(o, Ball):
-            objs.append(fcl.CollisionObject(fcl.Sphere(float(o.radius)), fcl.Transform(np.asarray(o.center, float))))
+            centre = fcl.Transform(np.asarray(o.center, float))
+            objs.append(fcl.CollisionObject(fcl.Sphere(float(o.radius)), centre))
         else:
             v = np.asarray(o.vertices, float)
             hull = ConvexHull(v)
@@ -146,7 +147,8 @@ def check(world, plan) -> tuple[bool, list[float]]:
         lengths.append(float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()))
         if clearance(mgr, xyz) < world.radius - 1e-6:
             ok = False
-    if len(plan.vehicles) > 1 and closest_approach([(v.t, v.xyz) for v in plan.vehicles]) < world.separation - 1e-6:
+    tracks = [(v.t, v.xyz) for v in plan.vehicles]
+    if len(tracks) > 1 and closest_approach(tracks) < world.separation - 1e-6:
         ok = False
     return ok, lengths
 

@@ -96,8 +96,9 @@ class AdaptiveGraph:
     grown obstacle within the cell's circumradius of its centre) are nodes; SOLID cells are
     dropped; a cell near obstacles is split into 2**dim cells of the next level if it lies in
     a gap, touches a split gap cell, or lies within 1.5 cells of a start or goal that is
-    closer to an obstacle than the cell's diagonal, else dropped. Edges join touching nodes, with no test: the segment between the centres of two
-    touching cells stays inside them."""
+    closer to an obstacle than the cell's diagonal, else dropped. Edges join touching
+    nodes, with no test: the segment between the centres of two touching cells stays
+    inside them."""
 
     def __init__(self, world: World, radius: float, h0: float | None = None,
                  clearance: float = SEED_CLEARANCE, max_cells: int | None = None):
@@ -240,7 +241,8 @@ class AdaptiveGraph:
         return np.vstack([start, self.xyz[nodes], goal])
 
 
-def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray, margin: float) -> np.ndarray:
+def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray,
+          margin: float) -> np.ndarray:
     """(m, m) widths of the gaps between grown obstacles (boxes, balls, polytopes, then the
     flyable box's faces: axis k low 2k, high 2k + 1), -1 where they touch or the gap is at
     most `margin` (no passage to find there). Exact for boxes, balls and faces; a pair with
@@ -276,9 +278,11 @@ def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndar
         i = nb + nc + p
         inside = np.zeros(n, bool)
         if nb:
-            inside[:nb] = np.any(np.all((V[:, None] >= box_lo - 1e-9) & (V[:, None] <= box_hi + 1e-9), axis=-1), axis=0)
+            within = (V[:, None] >= box_lo - 1e-9) & (V[:, None] <= box_hi + 1e-9)
+            inside[:nb] = np.any(np.all(within, axis=-1), axis=0)
         if nc:
-            inside[nb:nb + nc] = np.any(np.linalg.norm(V[:, None] - obs.ball_c, axis=-1) <= obs.ball_r + 1e-9, axis=0)
+            d = np.linalg.norm(V[:, None] - obs.ball_c, axis=-1)
+            inside[nb:nb + nc] = np.any(d <= obs.ball_r + 1e-9, axis=0)
         for q, (A, b) in enumerate(polys):
             if q != p:
                 inside[nb + nc + q] |= np.any(np.all(V @ A.T <= b + 1e-9, axis=1))
@@ -413,7 +417,8 @@ def shortest_path(
     raw = g.path(start, goal, obstacles)
     if raw is None:
         return None
-    path = tighten(taut(raw, obstacles), obstacles) if h is not None else shorten(taut(raw, obstacles), obstacles)
+    path = taut(raw, obstacles)
+    path = tighten(path, obstacles) if h is not None else shorten(path, obstacles)
     if not refine:
         return path
     step = g.h if h is not None else g.h0 / 4

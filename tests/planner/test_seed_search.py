@@ -20,8 +20,8 @@ def window_world(size: float, side: float, seed: int = 0, radius: float = 0.1) -
     y, z = rng.uniform(1, hi[1] - 1 - side), rng.uniform(1, hi[2] - 1 - side)
     walls = (Box(lo=[x0, 0, 0], hi=[x1, y, hi[2]]), Box(lo=[x0, y + side, 0], hi=[x1, hi[1], hi[2]]),
              Box(lo=[x0, y, 0], hi=[x1, y + side, z]), Box(lo=[x0, y, z + side], hi=[x1, y + side, hi[2]]))
-    start = (float(rng.uniform(1, x0 - 1)), float(rng.uniform(1, hi[1] - 1)), float(rng.uniform(1, hi[2] - 1)))
-    goal = (float(rng.uniform(x1 + 1, size - 1)), float(rng.uniform(1, hi[1] - 1)), float(rng.uniform(1, hi[2] - 1)))
+    start = tuple(float(c) for c in rng.uniform([1, 1, 1], [x0 - 1, hi[1] - 1, hi[2] - 1]))
+    goal = tuple(float(c) for c in rng.uniform([x1 + 1, 1, 1], [size - 1, hi[1] - 1, hi[2] - 1]))
     return World(name=f"window{size:g}", lo=np.zeros(3), hi=hi, obstacles=walls, radius=radius,
                  separation=max(0.5, 2 * radius), vehicles=(Vehicle(id=1, start=start, goal=goal),))
 

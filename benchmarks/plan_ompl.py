@@ -141,7 +141,7 @@ def worker(cfg: dict) -> None:
         for label, budget in cfg["budgets"].items():
             for planner in OMPL_PLANNERS:
                 r = ompl_run(world, index, planner, budget, free)
-                print(json.dumps({"map": cfg["map"], "seed": cfg["seed"], "vehicle": index,
+                print(json.dumps({"map": world.name, "seed": cfg["seed"], "vehicle": index,
                                   "planner": planner, "budget": label, **r}), flush=True)
 
 

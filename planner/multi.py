@@ -297,7 +297,9 @@ def plan_routes(
     seed_search: str = "adaptive",
 ) -> Plan:
     """Plan every vehicle of `world`; deterministic for a given seed. `radius` overrides
-    the map's vehicle radius (the clearance every trajectory keeps from obstacles)."""
+    the map's vehicle radius (the clearance every trajectory keeps from obstacles);
+    `seed_search` "uniform" seeds from the voxel grid used before the adaptive one (for
+    benchmarks side by side). An unsafe plan's vehicles say why in `failure` (explain)."""
     if radius is not None and radius != world.radius:
         world = replace(world, radius=float(radius))
     if algorithm not in ALGORITHMS:

@@ -369,6 +369,10 @@ def explain(world: World, plan: Plan, seeds: list | None = None) -> None:
             if seed is None:
                 v.failure = (f"its goal is unreachable: no passage leads there for a vehicle of"
                              f" radius {r:g} (grid search)") + _narrowest(world, v, r, shrunk)
+                complete = grid.adaptive_graph(world, r).complete_to
+                if complete > grid.SEED_CLEARANCE:
+                    v.failure += (f" (this map's seed search is complete only to gaps"
+                                  f" {complete:.3g} wider than 2 x radius: cell budget)")
             else:
                 v.failure = (f"no passage found: the best route runs into an obstacle"
                              f" {v.cost.gap:.3g} from the goal (though the seed search found one"
@@ -395,11 +399,13 @@ def _narrowest(world: World, v, radius: float, shrunk: dict, steps: int = 6) -> 
     """Where the way to v's goal is too narrow: the largest radius (bisection) at which the
     seed search still finds a route, and that route's tightest point, as a clause."""
     lo, hi, path = 0.0, radius, None
+    complete = grid.adaptive_graph(world, radius).complete_to
     for _ in range(steps):
         mid = (lo + hi) / 2
-        p = grid.shortest_path(shrunk.setdefault(mid, replace(world, radius=mid)), v.start, v.goal, mid)
+        w_mid = shrunk.setdefault(mid, replace(world, radius=mid))
+        p = grid.shortest_path(w_mid, v.start, v.goal, mid)
         if p is None:
-            hi = mid
+            hi, complete = mid, grid.adaptive_graph(w_mid, mid).complete_to
         else:
             lo, path = mid, p
     if path is None:
@@ -408,7 +414,8 @@ def _narrowest(world: World, v, radius: float, shrunk: dict, steps: int = 6) -> 
     d = pack(world.obstacles, world.dim).lower_bounds(pts).min(axis=1)
     k = int(np.argmin(d))
     where = ", ".join(f"{c:.3g}" for c in pts[k])
-    # the seed search finds every gap wider than 2 * radius + SEED_CLEARANCE: not found at
-    # `hi`, this one is at most that wide
+    # the seed search finds every gap wider than 2 * radius + its graph's complete_to
+    # (SEED_CLEARANCE unless the cell budget ran out): not found at `hi`, this one is at most
+    # that wide
     return (f"; the narrowest gap on the way, near ({where}), is at most"
-            f" {2 * hi + grid.SEED_CLEARANCE:.3g} wide: a vehicle of radius {lo:.3g} passes")
+            f" {2 * hi + complete:.3g} wide: a vehicle of radius {lo:.3g} passes")

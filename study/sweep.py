@@ -117,9 +117,10 @@ def run_task(task: Task) -> dict:
     for v, veh in enumerate(world.vehicles):
         prob = RouteProblem(world, veh.start, veh.goal, k=task.k_of(v))
         rng = np.random.Generator(np.random.PCG64(task.seed_sequence(v)))
-        numpy_update = {"compiled": False} if task.algorithm == "ssa" else {}
+        extra = {"ssa": {"compiled": False},  # timed as numpy, like its peers
+                 "hssa": {"block": world.dim}}.get(task.algorithm, {})  # a whole waypoint
         opt = make(task.algorithm, lb=prob.lb, ub=prob.ub, pop=task.pop, iters=task.iters,
-                   rng=rng, **numpy_update)
+                   rng=rng, **extra)
         t0, c0 = time.perf_counter(), time.process_time()
         res = minimize(prob, opt)
         cpu, wall = time.process_time() - c0, time.perf_counter() - t0

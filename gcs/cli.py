@@ -79,22 +79,38 @@ def version() -> str:
         return "unknown"
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+def build_parser(argv: list[str] | None = None) -> tuple[argparse.ArgumentParser, dict]:
+    """The parser and each command's module. With `argv` naming a command, only that
+    command's module is imported (the others are listed in --help all the same): a command
+    does not pay for the imports of the others (rerun, pymavlink, scipy, matplotlib)."""
     parser = _Parser(prog="gcs", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    chosen = _command_of(argv)
     modules = {}
     for name, (modname, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if chosen is not None and name != chosen:
+            continue
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as e:
             if e.name is None or _is_ours(e.name):
                 raise  # a bug of ours (a misspelt module): never silently drop a command
             mod = _MissingDependency(name, e.name)
-        mod.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+        mod.add_arguments(p)
         modules[name] = mod
     return parser, modules
+
+
+def _command_of(argv: list[str] | None) -> str | None:
+    """The command `argv` runs (its first word that is not an option), if it is one of ours;
+    None otherwise (then every command's module is imported, as `gcs --help` needs)."""
+    if argv is None:
+        return None
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
 
 
 def _is_ours(module: str) -> bool:
@@ -122,7 +138,7 @@ class _MissingDependency:
 
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
     env = env or Env()
-    parser, modules = build_parser()
+    parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
             args, rest = parser.parse_known_args(argv)

@@ -8,10 +8,11 @@ import math
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from gcs.link import LinkError, VehicleLink, parse_url
-from gcs.mission_protocol import Timeouts
-from missions.mavlink import read_signing_key
+if TYPE_CHECKING:  # imported where used: `gcs plan` needs no MAVLink (pymavlink is slow to load)
+    from gcs.link import VehicleLink
+    from gcs.mission_protocol import Timeouts
 
 
 def number(*, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
@@ -62,6 +63,8 @@ def output_file(text: str) -> str:
 def port_address(text: str, what: str, lowest: int = 1) -> tuple[str, str, int]:
     """A vehicle address (gcs.link.parse_url) with a port lowest..65535 (ValueError naming
     the option otherwise)."""
+    from gcs.link import parse_url
+
     port = text.rpartition(":")[2]
     if port.isdigit() and not lowest <= int(port) <= 65535:
         raise ValueError(f"{what} {text!r}: port {int(port)} is outside {lowest}..65535")
@@ -75,6 +78,8 @@ def port_address(text: str, what: str, lowest: int = 1) -> tuple[str, str, int]:
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    from gcs.mission_protocol import Timeouts
+
     g = parser.add_argument_group("link")
     g.add_argument("--signing-key", metavar="FILE",
                    help="MAVLink 2 signing key (32 raw bytes or 64 hex digits): sign everything"
@@ -92,6 +97,8 @@ def add_link_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def timeouts_from(args: argparse.Namespace) -> Timeouts:
+    from gcs.mission_protocol import Timeouts
+
     for name in ("timeout", "reply_timeout", "item_timeout", "transfer_timeout"):
         v = getattr(args, name)
         if not (0 < v < 1e6):  # also refuses NaN (argparse's SECONDS already did)
@@ -101,6 +108,8 @@ def timeouts_from(args: argparse.Namespace) -> Timeouts:
 
 
 def signing_key_from(args: argparse.Namespace) -> bytes | None:
+    from missions.mavlink import read_signing_key
+
     return read_signing_key(args.signing_key) if args.signing_key else None
 
 
@@ -119,6 +128,8 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser, *, many: bool = False
 def open_vehicle(url: str, args: argparse.Namespace) -> VehicleLink:
     """A link to the vehicle at `url` that has sent its first HEARTBEAT (so its system id and
     dialect are known). Raises ValueError for bad options, LinkError if it never answers."""
+    from gcs.link import LinkError, VehicleLink
+
     link = VehicleLink(url, sysid=args.sysid, signing_key=signing_key_from(args))
     try:
         link.wait_heartbeat(args.timeout)
@@ -132,6 +143,8 @@ def connect_one(args: argparse.Namespace, report: Callable[[str], None]
                 ) -> tuple[VehicleLink, Timeouts] | int:
     """For the one-vehicle commands: the link to `--connect` and the protocol's timeouts, or
     the exit status after `report`ing why not (2 bad input, 1 a vehicle that never answered)."""
+    from gcs.link import LinkError
+
     try:
         timeouts = timeouts_from(args)
         return open_vehicle(args.connect, args), timeouts

@@ -1,0 +1,146 @@
+"""`gcs plan --map map2` as a whole process: medians of wall and CPU time over N runs, for
+this tree and (with --rev) the tree at a git revision side by side, runs interleaved; then
+which heavy packages each loads and what importing them costs (python -X importtime).
+
+    python benchmarks/gcs_startup.py [--runs 7] [--rev main~5]
+
+Rows:
+- `gcs plan` the whole command: parse, plan, plan file, Rerun recording;
+- `... no recording` the same process with the recording not written (gcs.recording's
+  write_plan_recording replaced by a no-op: rerun is never imported);
+- `floor` python + numpy + numba + the planner's compiled kernels loaded from numba's cache,
+  what any planning process pays before it plans;
+- `python` the interpreter alone.
+
+Run as a user would have it: bytecode caches on (PYTHONDONTWRITEBYTECODE removed; the .pyc
+go to a temporary PYTHONPYCACHEPREFIX, not into the tree), numba's kernel cache warm (one
+unmeasured run first; a fresh --rev tree compiles its kernels once, about a minute, and is
+kept in the temporary directory for the next run). Figures on a shared machine are noisy:
+compare the columns of one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TMP = Path(tempfile.gettempdir()) / "gcs-startup"
+PLAN = ["-m", "gcs", "plan", "--map", "map2", "--seed", "0", "--quiet"]
+NO_RECORDING = ("import sys, gcs.recording as r; r.write_plan_recording = lambda *a: None;"
+                " from gcs.cli import main; sys.exit(main(sys.argv[1:]))")
+FLOOR = "import numpy, numba, planner.kernels as k; k.load()"
+PACKAGES = ["numpy", "numba", "scipy", "scipy.interpolate", "scipy.spatial", "fcl", "rerun",
+            "pymavlink", "matplotlib", "planner.multi", "gcs.recording"]
+
+
+def tree_at(rev: str) -> Path:
+    """A detached worktree of `rev` in the temporary directory (kept: its numba cache too)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{rev}^{{commit}}"],
+                         capture_output=True, text=True, check=True).stdout.strip()
+    where = TMP / f"tree-{sha[:12]}"
+    if not where.exists():
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), sha],
+                       capture_output=True, check=True)
+    return where
+
+
+def env_for(tree: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPATH=str(tree), PYTHONPYCACHEPREFIX=str(TMP / "pyc"))
+    return env
+
+
+def commands(out: Path) -> dict[str, list[str]]:
+    files = ["--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
+    return {
+        "gcs plan --map map2": [sys.executable, *PLAN, *files],
+        "... no recording": [sys.executable, "-c", NO_RECORDING, *PLAN[2:], *files],
+        "floor: numpy+numba+kernels": [sys.executable, "-c", FLOOR],
+        "python": [sys.executable, "-c", "pass"],
+    }
+
+
+def timed(cmd: list[str], tree: Path, cwd: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one run of `cmd` in `tree`."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, env=env_for(tree), cwd=cwd, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} in {tree} failed ({p.returncode}): {p.stderr.strip()}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def import_times(tree: Path, out: Path) -> dict[str, float | None]:
+    """Seconds (inclusive) of the first import of each of PACKAGES by `gcs plan`, None if the
+    command does not import it."""
+    cmd = [sys.executable, "-X", "importtime", *PLAN, "--out", str(out / "p.json"), "--rrd",
+           str(out / "p.rrd")]
+    err = subprocess.run(cmd, env=env_for(tree), cwd=out, capture_output=True,
+                         text=True).stderr
+    found: dict[str, float | None] = dict.fromkeys(PACKAGES)
+    for m in re.finditer(r"import time:\s+\d+ \|\s+(\d+) \|\s*([\w.]+)", err):
+        if m[2] in found and found[m[2]] is None:
+            found[m[2]] = int(m[1]) / 1e6
+    return found
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--runs", type=int, default=7, help="runs of each command (default 7)")
+    ap.add_argument("--rev", help="also time the tree at this git revision, side by side")
+    args = ap.parse_args()
+    TMP.mkdir(exist_ok=True)
+    trees = {"this tree": ROOT}
+    if args.rev:
+        trees[args.rev] = tree_at(args.rev)
+    out = Path(tempfile.mkdtemp(prefix="run-", dir=TMP))
+    cmds = commands(out)
+    for name, tree in trees.items():  # warm: numba's cache, the .pyc files
+        print(f"warming {name} ({tree}) ...", file=sys.stderr, flush=True)
+        for cmd in cmds.values():
+            timed(cmd, tree, out)
+    samples = {(c, t): [] for c in cmds for t in trees}
+    for i in range(args.runs):
+        print(f"run {i + 1}/{args.runs}", file=sys.stderr, flush=True)
+        for c, cmd in cmds.items():
+            for t, tree in trees.items():  # interleaved: the load is shared alike
+                samples[c, t].append(timed(cmd, tree, out))
+    print(f"median of {args.runs} runs, wall / CPU seconds (python {sys.version.split()[0]},"
+          f" {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+    head = f"{'':28}" + "".join(f"{t:>22}" for t in trees)
+    if args.rev:
+        head += f"{'wall ratio':>12}"
+    print(head)
+    for c in cmds:
+        row = f"{c:28}"
+        med = {}
+        for t in trees:
+            wall = statistics.median(s[0] for s in samples[c, t])
+            cpu = statistics.median(s[1] for s in samples[c, t])
+            med[t] = wall
+            row += f"{wall:>13.2f} / {cpu:5.2f}"
+        if args.rev:
+            row += f"{med['this tree'] / med[args.rev]:>12.2f}"
+        print(row)
+    print("\nimport time of each package in `gcs plan` (inclusive, s; - not imported)")
+    imports = {t: import_times(tree, out) for t, tree in trees.items()}
+    print(f"{'':28}" + "".join(f"{t:>22}" for t in trees))
+    for pkg in PACKAGES:
+        print(f"{pkg:28}" + "".join(
+            f"{'-' if imports[t][pkg] is None else format(imports[t][pkg], '.2f'):>22}"
+            for t in trees))
+
+
+if __name__ == "__main__":
+    main()

@@ -385,6 +385,25 @@ def _log_convergence_plot(rec, plan: Plan) -> None:
                                                    colors=[(0, 0, 0, 0)]), static=True)
 
 
+def _clearances(obstacles: ObstacleSet, xyz: np.ndarray) -> np.ndarray:
+    """ObstacleSet.point_clearance of each point, with FCL asked only for the obstacles whose
+    lower bound (numpy, all points at once) is below the least distance found so far: the
+    others cannot be nearer."""
+    xyz = np.asarray(xyz, float)
+    out = np.full(len(xyz), np.inf)
+    if not len(obstacles) or not len(xyz):
+        return out
+    bounds = obstacles.lower_bounds(xyz)
+    for i, (p, b) in enumerate(zip(xyz, bounds)):
+        best = np.inf
+        for k in np.argsort(b, kind="stable"):
+            if b[k] >= best:
+                break
+            best = min(best, obstacles._distance(p, int(k), float(b[k])))
+        out[i] = best
+    return out
+
+
 def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
     """Routes, quintic trajectories and the planned position on the clock, convergence
     curves and the plan's checks."""
@@ -413,7 +432,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
                  sequence=True)
         t, xyz = _decimate(v.t, v.xyz)
-        clearance = np.array([obstacles.point_clearance(p)[0] for p in xyz])
+        clearance = _clearances(obstacles, xyz)
         _scalars(rec, f"checks/clearance/uav{v.id}", t, clearance, name=f"uav{v.id} planned",
                  color=pale(col), width=1.5)
         low = clearance < world.radius

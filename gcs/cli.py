@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import importlib.metadata
 import logging
 import re
 import signal
@@ -73,10 +72,25 @@ DESCRIPTION = ("gcs: the operator's ground station. Plan collision-free routes f
 
 
 def version() -> str:
+    import importlib.metadata
+
     try:
         return importlib.metadata.version("salpgcs")
     except importlib.metadata.PackageNotFoundError:
         return "unknown"
+
+
+class _Version(argparse.Action):
+    """argparse's "version" action, with the version looked up only when asked for
+    (importlib.metadata is slow to import)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show program's version number and exit"):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser._print_message(f"{parser.prog} {version()}\n", sys.stdout)
+        parser.exit()
 
 
 def build_parser(argv: list[str] | None = None) -> tuple[argparse.ArgumentParser, dict]:
@@ -84,7 +98,7 @@ def build_parser(argv: list[str] | None = None) -> tuple[argparse.ArgumentParser
     command's module is imported (the others are listed in --help all the same): a command
     does not pay for the imports of the others (rerun, pymavlink, scipy, matplotlib)."""
     parser = _Parser(prog="gcs", description=DESCRIPTION)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    parser.add_argument("--version", action=_Version)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     chosen = _command_of(argv)

@@ -121,7 +121,17 @@ class _MissingDependency:
 
 
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
+    """Run one command. Ctrl-C, and SIGTERM once its handler is in place, end it with one
+    line and exit status 130 wherever they come, start-up and clean-up included."""
     env = env or Env()
+    try:
+        return _main(argv, env)
+    except KeyboardInterrupt:
+        env.error("interrupted")
+        return ExitStatus.INTERRUPTED
+
+
+def _main(argv: list[str] | None, env: Env) -> int:
     parser, modules = build_parser()
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
@@ -139,11 +149,7 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
         stream=env.stderr,
     )
     with _sigterm_as_ctrl_c():
-        try:
-            return int(modules[args.command].run(args, env))
-        except KeyboardInterrupt:
-            env.error("interrupted")
-            return ExitStatus.INTERRUPTED
+        return int(modules[args.command].run(args, env))
 
 
 @contextlib.contextmanager

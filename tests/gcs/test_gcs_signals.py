@@ -107,3 +107,21 @@ def test_sigterm_stops_any_command_like_ctrl_c(tmp_path):
             p.wait()
     assert p.returncode == 130, err
     assert err.strip() == "gcs: error: interrupted"
+
+
+def test_a_signal_while_the_handler_is_installed_is_still_ctrl_c(monkeypatch):
+    """SIGTERM can land between installing its handler and entering the command (seen in
+    CI): still one line and exit status 130, no traceback."""
+    real = signal.signal
+
+    def install_then_signal(signum, handler):
+        saved = real(signum, handler)
+        if signum == signal.SIGTERM and callable(handler):
+            handler(signum, None)  # the signal arrives at once
+        return saved
+
+    monkeypatch.setattr(signal, "signal", install_then_signal)
+    err = io.StringIO()
+    code = main(["status", "--connect", "udpin:127.0.0.1:0", "--timeout", "5"],
+                Env(stdout=io.StringIO(), stderr=err))
+    assert code == 130 and err.getvalue().strip() == "gcs: error: interrupted"

@@ -207,6 +207,7 @@ class AdaptiveGraph:
         self.indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=len(self.xyz)))].astype(np.int64)
         self.weights = np.linalg.norm(self.xyz[r[order]] - self.xyz[self.indices], axis=1)
         self.edges = len(a)
+        self._tree = None  # nearest nodes of a start or goal (_joins)
 
     @property
     def nodes(self) -> int:
@@ -214,13 +215,18 @@ class AdaptiveGraph:
 
     def _joins(self, p: np.ndarray, obstacles: ObstacleArrays) -> tuple[np.ndarray, np.ndarray]:
         """Nodes the point p sees among its nearest ones, with their distances."""
-        d = np.linalg.norm(self.xyz - p, axis=1)
+        if self._tree is None:  # built once per graph, queried per start and goal
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.xyz)
+        n = len(self.xyz)
         for k in (64, 1024):
-            near = np.argpartition(d, k)[:k] if len(d) > k else np.arange(len(d))
+            d, near = self._tree.query(p, k=min(k, n))
+            d, near = np.atleast_1d(d), np.atleast_1d(near).astype(np.int64)
             hit = obstacles.first_hit(np.broadcast_to(p, (len(near), p.size)), self.xyz[near])
-            vis = near[~np.isfinite(hit)]
-            if len(vis) or len(near) == len(d):
-                return vis.astype(np.int64), d[vis]
+            vis = ~np.isfinite(hit)
+            if vis.any() or len(near) == n:
+                return near[vis], d[vis]
         return np.zeros(0, np.int64), np.zeros(0)
 
     def path(self, start, goal, obstacles: ObstacleArrays) -> np.ndarray | None:

@@ -46,6 +46,11 @@ MAX_TRAFFIC_DT = 0.2  # [s] longest time step of the space-time separation penal
 SEPARATION_MARGIN = 1.2  # plan against this multiple of the separation (smoothing slack)
 DELAYS = (2.0, 5.0, 10.0, 20.0)  # [s] departure delays tried for a conflicting vehicle
 DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure worth trying
+# in teams larger than this, a vehicle whose seed path is already clear of obstacles and keeps
+# the separation is not optimised (among flat-faced obstacles the seed is locally shortest, a
+# lower bound of the optimizer's length: only the polish follows); in smaller teams (the
+# paper's maps) and among round obstacles the optimizer always runs
+SEED_SHORTCUT_TEAM = 20
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -213,11 +218,17 @@ class _Planner:
         x0 = [problem.straight_line()]
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
-        per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
-        opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
-                   iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
-        res = minimize(problem, opt)
-        best = res.x
+        if (seed_route is not None and len(world.vehicles) > SEED_SHORTCUT_TEAM and not self.round
+                and self._clear(problem, x0[0])):
+            # the seed itself (no shorter route is known: its length is the lower bound) is
+            # clear of obstacles and keeps the margin separation from all traffic
+            best, history = x0[0], np.array([float(problem(x0[0][None])[0])])
+        else:
+            per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
+            opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
+                       iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
+            res = minimize(problem, opt)
+            best, history = res.x, res.history
         if settings.algorithm == "hssa":
             best = self._polished(problem, best, k)
         route = problem.routes(best)[0]
@@ -232,9 +243,16 @@ class _Planner:
             departure_delay=delay, cost=problem.breakdown(best),
             length=float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()),
             turning_points=int(terms["divergence"][0]), clearance=clearance,
-            collision_free=bool(free and terms["gap"][0] == 0), convergence=res.history,
+            collision_free=bool(free and terms["gap"][0] == 0), convergence=history,
             repairs=repairs,
         ), unconstrained
+
+    @staticmethod
+    def _clear(problem: RouteProblem, x: np.ndarray) -> bool:
+        """Does the candidate x reach its goal with no obstacle in the way and no separation
+        shortfall against the traffic (at the margin separation planned against)?"""
+        t = problem.terms(x[None])
+        return bool(t["gap"][0] == 0 and not t["collided"][0] and t["separation"][0] <= 0)
 
     def _polished(self, problem: RouteProblem, best: np.ndarray, k: int) -> np.ndarray:
         """The food with its bends polished (obstacles only), if the full cost agrees."""

@@ -270,15 +270,44 @@ class _Planner:
     def _separated(self, tracks, vp: VehiclePlan) -> bool:
         """Does vp keep the separation from every planned track? First on the sampled grid:
         between samples k * dt each vehicle flies at most cruise speed, so no pair comes
-        closer than its sampled distance minus speed * dt; only if that bound cannot decide,
-        the exact closest approach (checks.min_separation)."""
+        closer than its sampled distance minus speed * dt; only for the tracks that bound cannot
+        decide, the exact closest approach (checks.min_separation)."""
         dt, speed = self.sampled.dt, self.settings.cruise_speed
         n = int(np.ceil(max(float(t[-1]) for t, _ in [*tracks, vp.track]) / dt)) + 2
         mine = positions_at(np.arange(0.0, n) * dt, *vp.track)
         others = np.stack([self.sampled(tr, n) for tr in tracks])
-        if float(np.linalg.norm(others - mine, axis=-1).min()) - speed * dt >= self.sep:
+        bound = np.linalg.norm(others - mine, axis=-1).min(axis=1) - speed * dt
+        close = [tr for tr, b in zip(tracks, bound) if b < self.sep]  # the others are decided
+        if not close:
             return True
-        return min_separation([*tracks, vp.track], only=len(tracks)).distance >= self.sep
+        return min_separation([*close, vp.track], only=len(close)).distance >= self.sep
+
+    def closest(self, vehicles: list[VehiclePlan]):
+        """checks.min_separation of the whole plan, exact, with fewer pairs: on the sampled
+        grid each pair's distance minus speed * dt bounds its closest approach from below
+        (as in _separated); pairs are checked exactly in the order of that bound, until it
+        is no less than the closest approach found."""
+        tracks, ids = [v.track for v in vehicles], [v.id for v in vehicles]
+        if len(tracks) < 3:
+            return min_separation(tracks, ids=ids)
+        dt, speed = self.sampled.dt, self.settings.cruise_speed
+        n = int(np.ceil(max(float(t[-1]) for t, _ in tracks) / dt)) + 2
+        pos = np.stack([positions_at(np.arange(0.0, n) * dt, *tr) for tr in tracks])
+        pairs, bounds = [], []
+        for a in range(len(tracks) - 1):
+            d = np.linalg.norm(pos[a + 1:] - pos[a], axis=-1).min(axis=1) - speed * dt
+            pairs.extend((a, b) for b in range(a + 1, len(tracks)))
+            bounds.append(d)
+        bounds = np.concatenate(bounds)
+        best = None
+        for k in np.argsort(bounds, kind="stable"):
+            if best is not None and bounds[k] >= best.distance:
+                break
+            a, b = pairs[k]
+            s = min_separation([tracks[a], tracks[b]], ids=[ids[a], ids[b]])
+            if best is None or s.distance < best.distance:
+                best = s
+        return best
 
     def deconflicted(self, idx: int, rng, tracks, pending) -> VehiclePlan:
         """Plan one vehicle against those already planned. Departing later is tried when it
@@ -353,7 +382,7 @@ def plan_routes(
                 progress(f"vehicle {vp.id}: length {vp.length:.2f}, cost {vp.cost.total:.2f}"
                          + (f", departs after {vp.departure_delay:g} s" if vp.departure_delay else ""))
         vehicles = [planned[i] for i in range(len(world.vehicles))]
-        s = min_separation([v.track for v in vehicles], ids=[v.id for v in vehicles])
+        s = planner.closest(vehicles)
         plan = Plan(
             map=world.name, map_source=world.source, algorithm=algorithm, seed=seed,
             cruise_speed=cruise_speed, radius=world.radius, separation=sep, vehicles=vehicles,

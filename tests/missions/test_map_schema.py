@@ -85,13 +85,13 @@ def grid(n: int, z: float) -> str:
 
 
 @pytest.mark.parametrize("vehicles, message", [
-    (f"starts = [{grid(60, 1)}]\ngoals = [{grid(60, 9)}]",
-     "vehicles.starts: 60 vehicles: at most 50 can be planned"),
+    (f"starts = [{grid(110, 1)}]\ngoals = [{grid(110, 9)}]",
+     "vehicles.starts: 110 vehicles: at most 100 can be planned"),
     ("starts = [[1, 1, 1], [2, 2, 2]]\ngoals = [[1, 1, 1], [8, 8, 8]]",
      "vehicles.goals[0]: vehicle 1 goal (1, 1, 1) is 0 from its start: nothing to plan"),
 ])
 def test_maps_the_simulator_serves_but_the_planner_refuses(tmp_path, vehicles, message):
-    """A fleet parked on its pads (goal = start) or 60 vehicles is a valid map for `sim
+    """A fleet parked on its pads (goal = start) or 110 vehicles is a valid map for `sim
     serve`; planning it is refused up front, not attempted."""
     from missions import check_plannable
 

@@ -19,6 +19,7 @@ Prints per class and configuration: success, length / reference (mean, 95th perc
 max), median planning time, for both seed searches.
 
     python benchmarks/plan_scale.py [--quick] [--seeds 3] [--classes window,boxes]
+    python benchmarks/plan_scale.py --worlds boxes:100:100:100,swap:60:30:100 --search adaptive
 """
 
 from __future__ import annotations
@@ -186,27 +187,36 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="three small configurations, 2 seeds")
     ap.add_argument("--classes", default="", help="only these world classes (comma-separated)")
+    ap.add_argument("--worlds", default="",
+                    help="these configurations instead, class:size:obstacles:vehicles comma-separated"
+                         " (e.g. boxes:100:100:100,swap:60:30:100)")
+    ap.add_argument("--search", default="adaptive,uniform", help="seed searches to run (comma-separated)")
     ap.add_argument("--pop", type=int, default=25)
     ap.add_argument("--iters", type=int, default=40)
     args = ap.parse_args(argv)
-    from planner import kernels, plan_routes, seed_kernels
+    from planner import grid, kernels, plan_routes, seed_kernels
 
     kernels.load()
     seed_kernels.load()
     configs = QUICK if args.quick else CONFIGS
+    if args.worlds:
+        configs = [(c, int(a), int(b), int(n)) for c, a, b, n in
+                   (w.split(":") for w in args.worlds.split(","))]
     if args.classes:
         configs = [c for c in configs if c[0] in args.classes.split(",")]
     seeds = 2 if args.quick else args.seeds
     print(f"{'class':8} {'size':>4} {'obs':>4} {'veh':>4} {'seed search':11} {'ok':>5} "
           f"{'len/ref mean':>12} {'p95':>6} {'max':>6} {'median s':>8} ref")
     for kind, size, n_obs, n_veh in configs:
-        rows = {"adaptive": ([], [], []), "uniform": ([], [], [])}
+        rows = {name: ([], [], []) for name in args.search.split(",")}
         for seed in range(seeds):
             world = make_world(kind, size, n_obs, n_veh, seed)
             t0 = time.perf_counter()
             refs, ref_kind = references(world)
             ref_s = time.perf_counter() - t0
             for search in rows:
+                grid.adaptive_graph.cache_clear()  # the references' graph: planning builds its own
+                grid.voxel_graph.cache_clear()
                 plan = plan_routes(world, seed=seed, pop=args.pop, iters=args.iters, seed_search=search)
                 ok, lengths = check(world, plan)
                 ok_l, ratio_l, time_l = rows[search]

@@ -346,6 +346,7 @@ def route_costs(x, route, obs, traffic):
     HIT = np.full((pop, S), INF)
     box_lo = np.empty(dim)
     box_hi = np.empty(dim)
+    WHERE = np.empty((max(block, 1), dim))
     for p in range(pop):  # the routes, their legs and lengths
         for k in range(dim):
             R[p, 0, k] = start[k]
@@ -403,6 +404,7 @@ def route_costs(x, route, obs, traffic):
                 for i in range(j + 1, j1 + 1):
                     box_lo[k] = min(box_lo[k], R[p, i, k])
                     box_hi[k] = max(box_hi[k], R[p, i, k])
+            placed = False  # the route's positions over the block's steps, once needed
             for v in range(n_traffic):
                 gap2 = 0.0
                 for k in range(dim):
@@ -410,13 +412,18 @@ def route_costs(x, route, obs, traffic):
                     gap2 += e * e
                 if gap2 >= best2:  # also where nobody is there: an empty box is infinitely far
                     continue
-                jj = j
+                if not placed:
+                    jj = j
+                    for ti in range(t0, t1 + 1):
+                        jj = _at(R, L, SEG, CUM, p, jj, max((ti * dt - delay) * speed, 0.0), here)
+                        for k in range(dim):
+                            WHERE[ti - t0, k] = here[k]
+                    placed = True
                 for ti in range(t0, t1 + 1):
                     if mask[v, ti]:
-                        jj = _at(R, L, SEG, CUM, p, jj, max((ti * dt - delay) * speed, 0.0), here)
                         d2 = 0.0
                         for k in range(dim):
-                            e = here[k] - pos[v, ti, k]
+                            e = WHERE[ti - t0, k] - pos[v, ti, k]
                             d2 += e * e
                         best2 = min(best2, d2)
         out[p, 0] = fuel

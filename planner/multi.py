@@ -79,9 +79,13 @@ class _Sampled:
     def __call__(self, track, n: int) -> np.ndarray:
         key = id(track[0])
         have = self._pos.get(key)
-        if have is None or len(have[1]) < n:
-            grid_t = np.arange(0.0, n) * self.dt
-            have = (track, positions_at(grid_t, *track))  # the track kept: its id stays unique
+        if have is None:  # up to its arrival, then (held at the goal) as long as asked
+            m = max(n, int(np.ceil(float(track[0][-1]) / self.dt)) + 2)
+            have = (track, positions_at(np.arange(0.0, m) * self.dt, *track))  # the track kept: its id stays unique
+            self._pos[key] = have
+        elif len(have[1]) < n:
+            pos = have[1]
+            have = (track, np.vstack([pos, np.repeat(pos[-1:], max(n, 2 * len(pos)) - len(pos), axis=0)]))
             self._pos[key] = have
         return have[1][:n]
 

@@ -66,7 +66,7 @@ def resolve(name_or_path: str) -> Path:
 MAX_COORD = 1e6  # [map units] largest |coordinate|
 MIN_EXTENT, MAX_EXTENT = 0.1, 1000.0  # [map units] size of the bounds on each axis
 MAX_VEHICLES = 255  # vehicle ids are MAVLink system ids (the simulator serves that many)
-MAX_PLANNED = 100  # planning is sequential: 100 vehicles in a cluttered 100-unit world take seconds (README, Scaling)
+MAX_PLANNED = 100  # planning is sequential: 100 vehicles in a 100-unit world take seconds (README)
 MAX_OBSTACLES = 1000
 MAX_VERTICES = 1000  # per convex obstacle
 # planning time grows with vehicles x obstacle tests: 5 vehicles among 1000 convex obstacles

@@ -81,7 +81,8 @@ class _Sampled:
         have = self._pos.get(key)
         if have is None:  # up to its arrival, then (held at the goal) as long as asked
             m = max(n, int(np.ceil(float(track[0][-1]) / self.dt)) + 2)
-            have = (track, positions_at(np.arange(0.0, m) * self.dt, *track))  # the track kept: its id stays unique
+            # the track kept: its id stays unique
+            have = (track, positions_at(np.arange(0.0, m) * self.dt, *track))
             self._pos[key] = have
         elif len(have[1]) < n:
             pos = have[1]

@@ -15,8 +15,8 @@ def lanes_world(n: int) -> World:
     """n vehicles in parallel lanes 1.2 apart across a 30-unit map, boxes in some lanes."""
     vehicles = tuple(Vehicle(id=i + 1, start=(1.0, 1.0 + 1.2 * i, 3.0), goal=(29.0, 1.0 + 1.2 * i, 3.0))
                      for i in range(n))
-    boxes = tuple(Box(lo=np.array([8.0 + 3 * k, 0.6 + 6 * k, 0.0]), hi=np.array([10.0 + 3 * k, 1.6 + 6 * k, 6.0]))
-                  for k in range(4))
+    boxes = tuple(Box(lo=np.array([8.0 + 3 * k, 0.6 + 6 * k, 0.0]),
+                      hi=np.array([10.0 + 3 * k, 1.6 + 6 * k, 6.0])) for k in range(4))
     return World(name="lanes", lo=np.zeros(3), hi=np.array([30.0, 30.0, 6.0]), obstacles=boxes,
                  vehicles=vehicles, radius=0.1, separation=0.5)
 

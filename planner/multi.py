@@ -46,11 +46,12 @@ MAX_TRAFFIC_DT = 0.2  # [s] longest time step of the space-time separation penal
 SEPARATION_MARGIN = 1.2  # plan against this multiple of the separation (smoothing slack)
 DELAYS = (2.0, 5.0, 10.0, 20.0)  # [s] departure delays tried for a conflicting vehicle
 DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure worth trying
-# in teams larger than this, a vehicle whose seed path is already clear of obstacles and keeps
-# the separation is not optimised (among flat-faced obstacles the seed is locally shortest, a
-# lower bound of the optimizer's length: only the polish follows); in smaller teams (the
-# paper's maps) and among round obstacles the optimizer always runs
+# in teams larger than this, a vehicle whose seed path is already clear of obstacles, keeps
+# the separation and is at most SEED_SHORTCUT_GAP longer than the straight line (a lower
+# bound of any route: the optimizer could gain no more) is not optimised, only polished; in
+# smaller teams (the paper's maps) and among round obstacles the optimizer always runs
 SEED_SHORTCUT_TEAM = 20
+SEED_SHORTCUT_GAP = 0.01
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -224,9 +225,10 @@ class _Planner:
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
         if (seed_route is not None and len(world.vehicles) > SEED_SHORTCUT_TEAM and not self.round
+                and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight
                 and self._clear(problem, x0[0])):
-            # the seed itself (no shorter route is known: its length is the lower bound) is
-            # clear of obstacles and keeps the margin separation from all traffic
+            # the seed itself is near the straight line, clear of obstacles and keeps the
+            # margin separation from all traffic
             best, history = x0[0], np.array([float(problem(x0[0][None])[0])])
         else:
             per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}

@@ -32,7 +32,7 @@ def test_a_large_team_plans_safe_and_as_short_as_its_seeds():
     assert exact.distance >= world.separation - 1e-9
     assert plan.min_separation == exact.distance  # the plan's closest approach, found with fewer pairs
     skipped = [v for v in plan.vehicles if len(v.convergence) == 1]
-    assert len(skipped) >= len(plan.vehicles) // 2  # most lanes are clear: no optimizer run
+    assert len(skipped) >= len(plan.vehicles) // 2  # most lanes are clear and straight: not optimised
     for v in plan.vehicles:
         seed = grid.shortest_path(world, v.start, v.goal, world.radius)
         assert v.length <= grid.length(seed) * 1.01, v.id

@@ -3,29 +3,22 @@ viewer would: its clock, framing, verdict and convergence; and one picture of it
 in Rerun's web viewer (headless Chromium, where it is installed)."""
 
 import io
-import json
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+import recording_picture
 import rerun_peer
 
 from gcs.cli import Env, ExitStatus, main
 from gcs.recording import pale, vehicle_color
 
-SCREENSHOT = Path(__file__).resolve().parents[3] / "shared" / "tools" / "rrd-screenshot"
-
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory):
     d = tmp_path_factory.mktemp("rec")
-    out, err = io.StringIO(), io.StringIO()
-    code = main(["plan", "--map", "map2d", "--out", str(d / "p.json"), "--rrd",
-                 str(d / "p.rrd")], Env(stdout=out, stderr=err))
-    assert code == ExitStatus.OK, err.getvalue()
-    return d, out.getvalue(), json.loads((d / "p.json").read_text())
+    return d, *recording_picture.plan_map2d(d)
 
 
 def test_plan_recording_has_one_clock_the_verdict_and_the_final_cost(planned):
@@ -73,14 +66,14 @@ def test_2d_map_opens_top_down_on_the_route_without_a_separation_panel(planned):
     assert tops and max(tops) < 1.0  # below the flight altitude of map2d
 
 
-@pytest.mark.skipif(shutil.which("chromium") is None or not SCREENSHOT.exists(),
-                    reason="needs Chromium and ../shared/tools/rrd-screenshot")
+@pytest.mark.skipif(not recording_picture.available(),
+                    reason="needs Chromium, Pillow and ../shared/tools/rrd-screenshot")
 def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path):
+    # under xdist the picture of the same `gcs plan --map map2d` renders in the background
+    # while the other tests run (tests/peers/recording_picture.py); this test runs last
     image = pytest.importorskip("PIL.Image")
-    png = tmp_path / "shot.png"
-    run = subprocess.run([str(SCREENSHOT), str(planned[0] / "p.rrd"), str(png), "40"],
-                         capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
+    code, err, png = recording_picture.result(planned[0] / "p.rrd", tmp_path / "shot.png")
+    assert code == 0, err
     px = np.asarray(image.open(png).convert("RGB"), int).reshape(-1, 3)
     assert len(np.unique(px, axis=0)) > 500  # not one flat colour
     dots = np.array(pale(vehicle_color(1)))

@@ -1,0 +1,98 @@
+"""One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium
+(../shared/tools/rrd-screenshot): about 40 s of real time, mostly waiting for the viewer to load.
+
+Under pytest-xdist the main process starts it in the background (`start`) when the picture
+test is collected, so the suite goes on while Chromium renders; the test then reads the result
+(`result`). Run alone (`-n 0`) the test renders in the foreground."""
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+TOOL = ROOT.parent / "shared" / "tools" / "rrd-screenshot"
+ENV = "SALPGCS_TEST_PICTURE"  # the directory the background job writes into
+WAIT_S = "40"  # real seconds the viewer gets to load and render
+
+
+def available() -> bool:
+    """Chromium, Pillow and the tool are all here (else the picture test is skipped)."""
+    import importlib.util
+    import shutil
+
+    return (shutil.which("chromium") is not None and TOOL.exists()
+            and importlib.util.find_spec("PIL") is not None)
+
+
+def plan_map2d(d: Path):
+    """`gcs plan --map map2d` in-process into d: (printed table, plan document)."""
+    from gcs.cli import Env, ExitStatus, main
+
+    out, err = io.StringIO(), io.StringIO()
+    code = main(["plan", "--map", "map2d", "--out", str(d / "p.json"), "--rrd",
+                 str(d / "p.rrd")], Env(stdout=out, stderr=err))
+    assert code == ExitStatus.OK, err.getvalue()
+    return out.getvalue(), json.loads((d / "p.json").read_text())
+
+
+def render(rrd: Path, png: Path):
+    """(exit status, stderr) of rrd-screenshot RRD PNG."""
+    run = subprocess.run([str(TOOL), str(rrd), str(png), WAIT_S], capture_output=True,
+                         text=True, timeout=300)
+    return run.returncode, run.stderr
+
+
+def start(d: Path, warm: str | None):
+    """The background job: waits for the kernels' warm-up (file `warm`), plans map2d into d
+    and renders it to d/shot.png; d/done holds the exit status and stderr when it ends."""
+    return subprocess.Popen([sys.executable, __file__, str(d), warm or ""], cwd=ROOT,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            start_new_session=True)  # its own group: stop() ends the tool too
+
+
+def stop(proc):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)  # rrd-screenshot's trap ends its viewer and browser
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def result(rrd: Path, png: Path, timeout: float = 300):
+    """(exit status, stderr, png): the background job's picture of its own map2d plan when
+    one runs, else rrd rendered now into png."""
+    d = os.environ.get(ENV)
+    if not d:
+        return (*render(rrd, png), png)
+    done = Path(d) / "done"
+    deadline = time.monotonic() + timeout
+    while not done.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert done.exists(), f"the background picture job left nothing in {d}"
+    code, _, err = done.read_text().partition("\n")
+    return int(code), err, Path(d) / "shot.png"
+
+
+if __name__ == "__main__":
+    d, warm = Path(sys.argv[1]), sys.argv[2]
+    code, err = 1, "the picture job failed before rendering"
+    try:
+        while warm and not os.path.exists(warm):
+            time.sleep(0.2)
+        sys.path.insert(0, str(ROOT))
+        plan_map2d(d)
+        code, err = render(d / "p.rrd", d / "shot.png")
+    except BaseException as e:  # noqa: BLE001 - the test reports it
+        err = f"{type(e).__name__}: {e}"
+        raise
+    finally:
+        tmp = d / "done.tmp"
+        tmp.write_text(f"{code}\n{err}")
+        tmp.rename(d / "done")

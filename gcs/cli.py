@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import importlib.metadata
 import logging
 import re
 import signal
@@ -73,28 +72,59 @@ DESCRIPTION = ("gcs: the operator's ground station. Plan collision-free routes f
 
 
 def version() -> str:
+    import importlib.metadata
+
     try:
         return importlib.metadata.version("salpgcs")
     except importlib.metadata.PackageNotFoundError:
         return "unknown"
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict]:
+class _Version(argparse.Action):
+    """argparse's "version" action, with the version looked up only when asked for
+    (importlib.metadata is slow to import)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show program's version number and exit"):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser._print_message(f"{parser.prog} {version()}\n", sys.stdout)
+        parser.exit()
+
+
+def build_parser(argv: list[str] | None = None) -> tuple[argparse.ArgumentParser, dict]:
+    """The parser and each command's module. With `argv` naming a command, only that
+    command's module is imported (the others are listed in --help all the same): a command
+    does not pay for the imports of the others (rerun, pymavlink, scipy, matplotlib)."""
     parser = _Parser(prog="gcs", description=DESCRIPTION)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    parser.add_argument("--version", action=_Version)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    chosen = _command_of(argv)
     modules = {}
     for name, (modname, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if chosen is not None and name != chosen:
+            continue
         try:
             mod = importlib.import_module(modname)
         except ModuleNotFoundError as e:
             if e.name is None or _is_ours(e.name):
                 raise  # a bug of ours (a misspelt module): never silently drop a command
             mod = _MissingDependency(name, e.name)
-        mod.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+        mod.add_arguments(p)
         modules[name] = mod
     return parser, modules
+
+
+def _command_of(argv: list[str] | None) -> str | None:
+    """The command `argv` runs (its first word that is not an option), if it is one of ours;
+    None otherwise (then every command's module is imported, as `gcs --help` needs)."""
+    if argv is None:
+        return None
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
 
 
 def _is_ours(module: str) -> bool:
@@ -121,8 +151,18 @@ class _MissingDependency:
 
 
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
+    """Run one command. Ctrl-C, and SIGTERM once its handler is in place, end it with one
+    line and exit status 130 wherever they come, start-up and clean-up included."""
     env = env or Env()
-    parser, modules = build_parser()
+    try:
+        return _main(argv, env)
+    except KeyboardInterrupt:
+        env.error("interrupted")
+        return ExitStatus.INTERRUPTED
+
+
+def _main(argv: list[str] | None, env: Env) -> int:
+    parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
             args, rest = parser.parse_known_args(argv)
@@ -139,11 +179,7 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
         stream=env.stderr,
     )
     with _sigterm_as_ctrl_c():
-        try:
-            return int(modules[args.command].run(args, env))
-        except KeyboardInterrupt:
-            env.error("interrupted")
-            return ExitStatus.INTERRUPTED
+        return int(modules[args.command].run(args, env))
 
 
 @contextlib.contextmanager

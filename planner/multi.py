@@ -46,6 +46,11 @@ MAX_TRAFFIC_DT = 0.2  # [s] longest time step of the space-time separation penal
 SEPARATION_MARGIN = 1.2  # plan against this multiple of the separation (smoothing slack)
 DELAYS = (2.0, 5.0, 10.0, 20.0)  # [s] departure delays tried for a conflicting vehicle
 DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure worth trying
+# in teams larger than this, a vehicle whose seed path is already clear of obstacles and keeps
+# the separation is not optimised (among flat-faced obstacles the seed is locally shortest, a
+# lower bound of the optimizer's length: only the polish follows); in smaller teams (the
+# paper's maps) and among round obstacles the optimizer always runs
+SEED_SHORTCUT_TEAM = 20
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,9 +79,13 @@ class _Sampled:
     def __call__(self, track, n: int) -> np.ndarray:
         key = id(track[0])
         have = self._pos.get(key)
-        if have is None or len(have[1]) < n:
-            grid_t = np.arange(0.0, n) * self.dt
-            have = (track, positions_at(grid_t, *track))  # the track kept: its id stays unique
+        if have is None:  # up to its arrival, then (held at the goal) as long as asked
+            m = max(n, int(np.ceil(float(track[0][-1]) / self.dt)) + 2)
+            have = (track, positions_at(np.arange(0.0, m) * self.dt, *track))  # the track kept: its id stays unique
+            self._pos[key] = have
+        elif len(have[1]) < n:
+            pos = have[1]
+            have = (track, np.vstack([pos, np.repeat(pos[-1:], max(n, 2 * len(pos)) - len(pos), axis=0)]))
             self._pos[key] = have
         return have[1][:n]
 
@@ -213,11 +222,17 @@ class _Planner:
         x0 = [problem.straight_line()]
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
-        per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
-        opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
-                   iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
-        res = minimize(problem, opt)
-        best = res.x
+        if (seed_route is not None and len(world.vehicles) > SEED_SHORTCUT_TEAM and not self.round
+                and self._clear(problem, x0[0])):
+            # the seed itself (no shorter route is known: its length is the lower bound) is
+            # clear of obstacles and keeps the margin separation from all traffic
+            best, history = x0[0], np.array([float(problem(x0[0][None])[0])])
+        else:
+            per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
+            opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
+                       iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
+            res = minimize(problem, opt)
+            best, history = res.x, res.history
         if settings.algorithm == "hssa":
             best = self._polished(problem, best, k)
         route = problem.routes(best)[0]
@@ -232,9 +247,16 @@ class _Planner:
             departure_delay=delay, cost=problem.breakdown(best),
             length=float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()),
             turning_points=int(terms["divergence"][0]), clearance=clearance,
-            collision_free=bool(free and terms["gap"][0] == 0), convergence=res.history,
+            collision_free=bool(free and terms["gap"][0] == 0), convergence=history,
             repairs=repairs,
         ), unconstrained
+
+    @staticmethod
+    def _clear(problem: RouteProblem, x: np.ndarray) -> bool:
+        """Does the candidate x reach its goal with no obstacle in the way and no separation
+        shortfall against the traffic (at the margin separation planned against)?"""
+        t = problem.terms(x[None])
+        return bool(t["gap"][0] == 0 and not t["collided"][0] and t["separation"][0] <= 0)
 
     def _polished(self, problem: RouteProblem, best: np.ndarray, k: int) -> np.ndarray:
         """The food with its bends polished (obstacles only), if the full cost agrees."""
@@ -252,15 +274,44 @@ class _Planner:
     def _separated(self, tracks, vp: VehiclePlan) -> bool:
         """Does vp keep the separation from every planned track? First on the sampled grid:
         between samples k * dt each vehicle flies at most cruise speed, so no pair comes
-        closer than its sampled distance minus speed * dt; only if that bound cannot decide,
-        the exact closest approach (checks.min_separation)."""
+        closer than its sampled distance minus speed * dt; only for the tracks that bound cannot
+        decide, the exact closest approach (checks.min_separation)."""
         dt, speed = self.sampled.dt, self.settings.cruise_speed
         n = int(np.ceil(max(float(t[-1]) for t, _ in [*tracks, vp.track]) / dt)) + 2
         mine = positions_at(np.arange(0.0, n) * dt, *vp.track)
         others = np.stack([self.sampled(tr, n) for tr in tracks])
-        if float(np.linalg.norm(others - mine, axis=-1).min()) - speed * dt >= self.sep:
+        bound = np.linalg.norm(others - mine, axis=-1).min(axis=1) - speed * dt
+        close = [tr for tr, b in zip(tracks, bound) if b < self.sep]  # the others are decided
+        if not close:
             return True
-        return min_separation([*tracks, vp.track], only=len(tracks)).distance >= self.sep
+        return min_separation([*close, vp.track], only=len(close)).distance >= self.sep
+
+    def closest(self, vehicles: list[VehiclePlan]):
+        """checks.min_separation of the whole plan, exact, with fewer pairs: on the sampled
+        grid each pair's distance minus speed * dt bounds its closest approach from below
+        (as in _separated); pairs are checked exactly in the order of that bound, until it
+        is no less than the closest approach found."""
+        tracks, ids = [v.track for v in vehicles], [v.id for v in vehicles]
+        if len(tracks) < 3:
+            return min_separation(tracks, ids=ids)
+        dt, speed = self.sampled.dt, self.settings.cruise_speed
+        n = int(np.ceil(max(float(t[-1]) for t, _ in tracks) / dt)) + 2
+        pos = np.stack([positions_at(np.arange(0.0, n) * dt, *tr) for tr in tracks])
+        pairs, bounds = [], []
+        for a in range(len(tracks) - 1):
+            d = np.linalg.norm(pos[a + 1:] - pos[a], axis=-1).min(axis=1) - speed * dt
+            pairs.extend((a, b) for b in range(a + 1, len(tracks)))
+            bounds.append(d)
+        bounds = np.concatenate(bounds)
+        best = None
+        for k in np.argsort(bounds, kind="stable"):
+            if best is not None and bounds[k] >= best.distance:
+                break
+            a, b = pairs[k]
+            s = min_separation([tracks[a], tracks[b]], ids=[ids[a], ids[b]])
+            if best is None or s.distance < best.distance:
+                best = s
+        return best
 
     def deconflicted(self, idx: int, rng, tracks, pending) -> VehiclePlan:
         """Plan one vehicle against those already planned. Departing later is tried when it
@@ -335,7 +386,7 @@ def plan_routes(
                 progress(f"vehicle {vp.id}: length {vp.length:.2f}, cost {vp.cost.total:.2f}"
                          + (f", departs after {vp.departure_delay:g} s" if vp.departure_delay else ""))
         vehicles = [planned[i] for i in range(len(world.vehicles))]
-        s = min_separation([v.track for v in vehicles], ids=[v.id for v in vehicles])
+        s = planner.closest(vehicles)
         plan = Plan(
             map=world.name, map_source=world.source, algorithm=algorithm, seed=seed,
             cruise_speed=cruise_speed, radius=world.radius, separation=sep, vehicles=vehicles,

@@ -4,6 +4,7 @@ float MISSION_ITEM, and puts its own home in item 0. A scripted vehicle over rea
 TCP, where the vehicle listens as ArduPilot SITL does) with real pymavlink (not one of our
 parts)."""
 
+import contextlib
 import os
 import queue
 import threading
@@ -97,28 +98,40 @@ def test_mission_request_and_float_items_are_handled(transport):
         link.close()
 
 
+@contextlib.contextmanager
+def _scripted_vehicle(vehicle, *args, **kwargs):
+    """(link, got): `vehicle(port, stop, got, *args, **kwargs)` in a thread, talking to a
+    udpin link of ours on `port` whose first HEARTBEAT has been heard; `got` collects the
+    missions it received in full. Stopped and closed on exit."""
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+    stop, got = threading.Event(), []
+    peer = threading.Thread(target=vehicle, args=(link.local_port, stop, got, *args),
+                            kwargs=kwargs)
+    peer.start()
+    try:
+        link.wait_heartbeat(5)
+        yield link, got
+    finally:
+        stop.set()
+        peer.join()
+        link.close()
+
+
 def test_a_download_window_falls_back_for_a_vehicle_that_answers_in_order():
     """An ArduPilot-dialect vehicle gets several download requests at once; one that answers
     only in order and loses an answer (so it goes back and ignores the rest) still gets its
     mission verified, then one request at a time."""
     items = map2_missions()[1].missions[0].items
-    stop, got = threading.Event(), []
-    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
-    peer = threading.Thread(target=_ardupilot_like,
-                            args=(f"udpout:127.0.0.1:{link.local_port}", stop, got),
-                            kwargs={"in_order_from": 3})
-    peer.start()
-    try:
-        link.wait_heartbeat(5)
+
+    def in_order(port, stop, got):
+        _ardupilot_like(f"udpout:127.0.0.1:{port}", stop, got, in_order_from=3)
+
+    with _scripted_vehicle(in_order) as (link, got):
         assert link.dialect.download_window > 1 and not link.in_order_only
         back = MissionClient(link).upload_verified(items)
         assert compare_items(items, back) == []
         assert len(got) == 1  # uploaded once: only the download started over
         assert link.in_order_only
-    finally:
-        stop.set()
-        peer.join()
-        link.close()
 
 
 def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int], *,
@@ -170,23 +183,14 @@ def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int
 
 def test_a_vehicle_that_re_requests_every_2_s_is_waited_for():
     items = map2_missions()[1].missions[0].items
-    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
-    stop, got = threading.Event(), []
     lose = {5, len(items) - 1}  # one mid-transfer, and the last item
-    peer = threading.Thread(target=_slow_rerequester, args=(link.local_port, stop, got, lose))
-    peer.start()
-    try:
-        link.wait_heartbeat(5)
+    with _scripted_vehicle(_slow_rerequester, lose) as (link, got):
         client = MissionClient(link)
         back = client.upload_verified(items)
         assert compare_items(items, back) == []
         assert len(got) == 1 and len(got[0]) == len(items)  # one transfer: never restarted
         # the two lost items were sent again once each, on the vehicle's re-request only
         assert client.stats.resends == 2
-    finally:
-        stop.set()
-        peer.join()
-        link.close()
 
 
 def test_a_last_item_lost_and_re_requested_late_is_uploaded_again():
@@ -195,21 +199,11 @@ def test_a_last_item_lost_and_re_requested_late_is_uploaded_again():
     usual), the verifying download finds the vehicle without the new mission and the upload
     is done again, never reported as a mismatch."""
     items = map2_missions()[1].missions[0].items
-    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
-    stop, got = threading.Event(), []
     last = len(items) - 1
-    peer = threading.Thread(target=_slow_rerequester, args=(link.local_port, stop, got,
-                                                           {2, 5, 9, last}),
-                            kwargs={"wait_for": {2: 0.1, 5: 0.1, 9: 0.1, last: 1.5}})
-    peer.start()
-    try:
-        link.wait_heartbeat(5)
+    with _scripted_vehicle(_slow_rerequester, {2, 5, 9, last},
+                           wait_for={2: 0.1, 5: 0.1, 9: 0.1, last: 1.5}) as (link, got):
         client = MissionClient(link)
         back = client.upload_verified(items)
         assert compare_items(items, back) == []
         assert len(got) == 1 and len(got[0]) == len(items)
         assert client.stats.sent > 2 * len(items)  # it really was uploaded twice
-    finally:
-        stop.set()
-        peer.join()
-        link.close()

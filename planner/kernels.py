@@ -472,6 +472,16 @@ def _pop(keys, vals, n):
     return val, n
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _room(keys, vals, n):
+    """The heap's arrays with room for one more entry."""
+    if n < keys.shape[0]:
+        return keys, vals
+    k2, v2 = np.empty(2 * n), np.empty(2 * n, np.int64)
+    k2[:n], v2[:n] = keys[:n], vals[:n]
+    return k2, v2
+
+
 @njit(cache=True, nogil=True)
 def grid_astar(free, shape, h, start, goal):
     """Shortest 26-connected (8 in 2D) path between flat cell indices on a grid of free
@@ -525,8 +535,7 @@ def grid_astar(free, shape, h, start, goal):
     g = np.full(n_pad, INF)
     parent = np.full(n_pad, -1, np.int64)
     done = np.zeros(n_pad, np.bool_)
-    cap = 4096
-    keys, vals = np.empty(cap), np.empty(cap, np.int64)
+    keys, vals = np.empty(4096), np.empty(4096, np.int64)
     g[ps] = 0.0
     n = _push(keys, vals, 0, 0.0, ps)
     while n > 0:
@@ -551,11 +560,7 @@ def grid_astar(free, shape, h, start, goal):
                     est = hi + r2 * (a + b + c - lo - hi) + r3 * lo
                 else:
                     est = max(a, b) + r2 * min(a, b)
-                if n == cap:
-                    cap *= 2
-                    keys2, vals2 = np.empty(cap), np.empty(cap, np.int64)
-                    keys2[:n], vals2[:n] = keys[:n], vals[:n]
-                    keys, vals = keys2, vals2
+                keys, vals = _room(keys, vals, n)
                 n = _push(keys, vals, n, cand + h * est, nxt)
     if not done[pg]:
         return np.empty(0, np.int64)

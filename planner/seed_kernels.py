@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernels import _pop, _push  # the binary heap grid_astar uses
+from .kernels import _pop, _push, _room  # the binary heap grid_astar uses
 
 INF = math.inf
 
@@ -126,16 +126,6 @@ def _dist(xyz, u, goal):
     for k in range(goal.shape[0]):
         q += (xyz[u, k] - goal[k]) ** 2
     return math.sqrt(q)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _room(keys, vals, n):
-    """The heap's arrays with room for one more entry."""
-    if n < keys.shape[0]:
-        return keys, vals
-    k2, v2 = np.empty(2 * n), np.empty(2 * n, np.int64)
-    k2[:n], v2[:n] = keys[:n], vals[:n]
-    return k2, v2
 
 
 @njit(cache=True, nogil=True)

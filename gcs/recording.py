@@ -488,23 +488,6 @@ def write_plan_recording(path: str | os.PathLike, world: World, plan: Plan) -> N
         log_summary(rec, summary_markdown(world, plan))
 
 
-def record_convergence(path: str | os.PathLike, curves: dict[str, dict[str, np.ndarray]]) -> None:
-    """`gcs compare`'s convergence curves: `convergence/<map>/<algorithm>` (mean best cost
-    per iteration over seeds) on the `iteration` timeline, one plot per map."""
-    import rerun as rr
-
-    with recording(path, series=tuple(f"convergence/{m}" for m in curves)) as rec:
-        for m, by_alg in curves.items():
-            for alg, curve in by_alg.items():
-                curve = np.asarray(curve, float)
-                rec.log(f"convergence/{m}/{alg}", rr.SeriesLines(names=alg.upper()), static=True)
-                rec.send_columns(
-                    f"convergence/{m}/{alg}",
-                    indexes=[rr.TimeColumn("iteration", sequence=np.arange(1, len(curve) + 1))],
-                    columns=rr.Scalars.columns(scalars=curve),
-                )
-
-
 # --- ground station: missions as uploaded and the flight (gcs plan-and-upload) ------------
 
 def log_missions(rec, world: World, missions, uploads=()) -> None:

@@ -73,10 +73,6 @@ class World:
     def boxes(self) -> tuple[Box, ...]:
         return tuple(o for o in self.obstacles if isinstance(o, Box))
 
-    def clearance(self, p) -> float:
-        """Distance from point p to the nearest obstacle (inf if there are none)."""
-        return min((o.distance(p) for o in self.obstacles), default=float("inf"))
-
     def embedded(self) -> World:
         """This world in 3D: a 2D world becomes a slab of height 2*altitude with its
         obstacles extruded to vertical prisms (circles to circumscribed 64-sided prisms,

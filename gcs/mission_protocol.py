@@ -348,7 +348,7 @@ class MissionClient:
         order but went back to an item whose answer we lost)."""
         rto = self.rtt.rto(self.timeouts.item_timeout)
         held: dict[int, MissionItem] = {}
-        asked: dict[int, tuple[float, int]] = {}  # seq -> (last sent, times sent)
+        asked: dict[int, tuple[float, int]] = {}  # seq not yet held -> (last sent, times)
         first = 0  # the lowest seq not held
         any_order = False  # an item came while an earlier one was missing
         while first < count:
@@ -359,18 +359,20 @@ class MissionClient:
                 at, times = asked.get(k, (0.0, 0))
                 if times and now < at + rto:
                     continue
-                if times >= (self.timeouts.item_requests if any_order else WINDOW_TRIES):
-                    return [held[j] for j in range(first)] if not any_order else None
+                if any_order and times >= self.timeouts.item_requests:
+                    return None
+                if not any_order and times >= WINDOW_TRIES:
+                    return [held[j] for j in range(first)]
                 asked[k] = (self._send("MISSION_REQUEST_INT", resend=times > 0, seq=k,
                                        mission_type=mission_type), times + 1)
-            due = min(at for k, (at, _) in asked.items() if k not in held) + rto
+            due = min(at for at, _ in asked.values()) + rto
             if (m := self._next_item(due, mission_type, progress, first)) is None:
                 continue
             k = m.seq
             if first <= k < count and k not in held:
                 any_order = any_order or k > first
                 held[k] = MissionItem.from_message(m)
-                at, times = asked.get(k, (0.0, 0))
+                at, times = asked.pop(k, (0.0, 0))
                 if times == 1:
                     self.rtt.sample(time.monotonic() - at)
                 while first in held:

@@ -1,14 +1,21 @@
 """Test helpers that stand for peers we did not write (tests/peers) are importable from
 every test module.
 
-Run in parallel (pytest-xdist, the default `-n 2`), the planner's numba kernels are compiled
-once, by a background process started before the workers (about 35 s of one core on a fresh
-clone, two seconds from the cache): the workers run the tests that never plan first
-(tests/sim, tests/missions) and wait for it before the first test that may, instead of each
-compiling the same kernels at once. In the same way the one picture test's ~45 s of headless
-Chromium (tests/peers/recording_picture.py) renders in the background, started once the workers
-have collected, and that test runs last."""
+Run in parallel (pytest-xdist, `-n` in pyproject's addopts), the planner's numba kernels are
+compiled once, by a background process started before the workers (about 35 s of one core on a
+fresh clone, two seconds from the cache): a test that may plan waits for it before it starts,
+and while nothing is cached yet the tests that never plan (tests/sim, tests/missions) run
+first, instead of each worker compiling the same kernels at once. In the same way the one
+picture test's ~45 s of headless Chromium (tests/peers/recording_picture.py) renders in the
+background, started once the workers have collected, and that test runs last.
 
+Order: tests start longest first, by their durations in tests/durations.json (rewritten by
+`python -m pytest --store-durations`), so that the workers finish together rather than one
+running a long test alone at the end. Tests not in that file count as longest: a new slow test
+must not be the last to start. The tests of a module that share a module-scoped fixture are one
+unit (an xdist_group, `--dist loadgroup`), so the fixture is built once, not once per worker."""
+
+import json
 import os
 import shutil
 import subprocess
@@ -17,14 +24,19 @@ import tempfile
 import time
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).with_name("peers")))
 
 import recording_picture  # noqa: E402 - from tests/peers, on the path just above
 
 ROOT = Path(__file__).resolve().parents[1]
+DURATIONS = Path(__file__).with_name("durations.json")  # [s] per test id, setup to teardown
+UNKNOWN = 1e9  # [s] the duration of a test not in DURATIONS: it starts first
 WARM = "SALPGCS_TEST_KERNELS_WARM"  # the file the background compile creates when done
+COLD = "SALPGCS_TEST_KERNELS_COLD"  # "1": no kernels cached when the run started
 PLANNING = ("gcs", "geometry", "planner", "study")  # test directories that may compile kernels
-ORDER = ("sim", "missions")  # first: they never plan
+ORDER = ("sim", "missions")  # first while the kernels compile: they never plan
 PICTURE_TEST = "test_the_recording_renders_to_a_picture_that_is_not_blank"  # last
 # kernels.load() and tiny plans of 3D, 2D and convex-obstacle maps: the kernels in every type
 # the planner calls them with (kernels.load() alone leaves some to the first real plan)
@@ -38,13 +50,29 @@ try:
 finally:
     open(sys.argv[1], "w").close()
 """
+_durations: dict[str, float] = {}  # --store-durations: what this run measured
+
+
+def pytest_addoption(parser):
+    parser.addoption("--store-durations", action="store_true",
+                     help="write each test's duration to tests/durations.json, which orders"
+                          " the tests (longest first)")
+
+
+def _kernels_cached() -> bool:
+    """numba has cached the planner's kernels (next to them, or under NUMBA_CACHE_DIR)."""
+    where = os.environ.get("NUMBA_CACHE_DIR")
+    found = (Path(where).rglob("kernels.*.nbi") if where else
+             (ROOT / "planner" / "__pycache__").glob("kernels.*.nbi"))
+    return next(iter(found), None) is not None
 
 
 def pytest_configure(config):
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
         config._kernels_dir = tempfile.mkdtemp(prefix="salpgcs-kernels-")
         done = Path(config._kernels_dir) / "warm"
-        os.environ[WARM] = str(done)  # the workers inherit it
+        os.environ[WARM] = str(done)  # the workers inherit these
+        os.environ[COLD] = "0" if _kernels_cached() else "1"
         os.environ[recording_picture.ENV] = tempfile.mkdtemp(prefix="salpgcs-picture-")
         config._kernels_warmup = subprocess.Popen(  # waited for in pytest_unconfigure
             [sys.executable, "-c", WARM_UP, str(done)],
@@ -72,11 +100,49 @@ def _is_picture(item) -> bool:
     return item.name == PICTURE_TEST
 
 
+def _shares_a_fixture(item) -> bool:
+    """The test uses a fixture built once for its module."""
+    info = getattr(item, "_fixtureinfo", None)
+    return info is not None and any(d and d[-1].scope == "module"
+                                    for d in info.name2fixturedefs.values())
+
+
 def pytest_collection_modifyitems(items):
-    """The tests that never plan first, the picture test last (a stable sort: the same order in
-    every worker)."""
-    items.sort(key=lambda it: (_is_picture(it),
-                               ORDER.index(_group(it)) if _group(it) in ORDER else len(ORDER)))
+    """Units (one test, or a module's tests sharing a fixture) longest first; while nothing is
+    cached, the tests that never plan first; the picture test last. A stable sort on what every
+    worker reads alike: the same order in every worker, as xdist requires."""
+    known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+    units: dict[str, list] = {}
+    for item in items:
+        if _shares_a_fixture(item):
+            module = item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(module))
+            units.setdefault(module, []).append(item)
+        else:
+            units[item.nodeid] = [item]
+    cold = os.environ.get(COLD) == "1"
+
+    def key(unit):
+        tier = ORDER.index(_group(unit[0])) if cold and _group(unit[0]) in ORDER else len(ORDER)
+        return (any(map(_is_picture, unit)), tier,
+                -sum(known.get(it.nodeid, UNKNOWN) for it in unit))
+
+    items[:] = [it for unit in sorted(units.values(), key=key) for it in unit]
+
+
+def pytest_runtest_logreport(report):
+    """(The main process sees every worker's reports.) Setup, call and teardown summed."""
+    nodeid = report.nodeid.split("@")[0]  # loadgroup's "@group" suffix off
+    _durations[nodeid] = _durations.get(nodeid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session):
+    """--store-durations: this run's durations into tests/durations.json (the others kept)."""
+    config = session.config
+    if config.getoption("store_durations") and not hasattr(config, "workerinput") and _durations:
+        known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
+        known.update({k: round(v, 2) for k, v in _durations.items()})
+        DURATIONS.write_text(json.dumps(dict(sorted(known.items())), indent=0) + "\n")
 
 
 def pytest_xdist_node_collection_finished(node, ids):

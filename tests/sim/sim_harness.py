@@ -164,6 +164,23 @@ def collect_sim_time(conn, seconds: float, timeout: float = 60.0) -> dict[str, l
     return seen
 
 
+def acks_until_status(conn, cond, timeout: float = 10.0) -> int:
+    """COMMAND_ACKs received until a SYS_STATUS for which `cond` holds: the vehicle has seen
+    and counted what we sent (an ACK for it would have come first). Counts events instead of
+    waiting a second for an ACK that must not come."""
+    acks = 0
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = conn.recv_match(type=["COMMAND_ACK", "SYS_STATUS"], blocking=True, timeout=0.1)
+        if m is None:
+            continue
+        if m.get_type() == "COMMAND_ACK":
+            acks += 1
+        elif cond(m):
+            return acks
+    raise AssertionError("SYS_STATUS never counted what was sent")
+
+
 def reached_until_complete(conn, timeout=10.0) -> list[int]:
     """The seq of every MISSION_ITEM_REACHED until the "Mission complete" STATUSTEXT."""
     seen = []

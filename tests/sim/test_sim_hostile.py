@@ -10,7 +10,17 @@ import time
 
 import numpy as np
 import pytest
-from sim_harness import REPO, command, download, hello, mavlink, sample_items, upload, wait_msg
+from sim_harness import (
+    REPO,
+    acks_until_status,
+    command,
+    download,
+    hello,
+    mavlink,
+    sample_items,
+    upload,
+    wait_msg,
+)
 
 from sim.faults import FaultConfig, FaultyChannel
 
@@ -86,8 +96,11 @@ def test_fault_channel_is_seeded_and_honest():
 
 
 def test_lossy_link_upload_still_exact(sim_factory):
+    # 10x: heartbeats and the position stream at 10 times their sim-time rate of wall time; the
+    # faults, latency and protocol timers are wall-clock whatever the speedup
     sim = sim_factory("--loss", "0.2", "--duplicate", "0.2", "--reorder", "0.2",
-                      "--latency", "20", "--seed", "11", "--rate", "50", vehicles=1)
+                      "--latency", "20", "--seed", "11", "--rate", "50", "--speedup", "10",
+                      vehicles=1)
     conn = sim.conns[0]
     hello(conn, timeout=10)
     items = sample_items(15)
@@ -110,20 +123,10 @@ def test_lossy_link_upload_still_exact(sim_factory):
     assert 0.65 < len(stamps) / span < 0.95
 
 
-def acks_until_counted(conn, counter: str, timeout: float = 10.0) -> int:
+def acks_until_counted(conn, counter: str) -> int:
     """COMMAND_ACKs received until the vehicle's SYS_STATUS `counter` is at least 1 (it has
-    seen and refused our packet: an ACK for it would have come first)."""
-    acks = 0
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        m = conn.recv_match(type=["COMMAND_ACK", "SYS_STATUS"], blocking=True, timeout=0.1)
-        if m is None:
-            continue
-        if m.get_type() == "COMMAND_ACK":
-            acks += 1
-        elif getattr(m, counter) >= 1:
-            return acks
-    raise AssertionError(f"SYS_STATUS.{counter} did not count the refused packet")
+    seen and refused our packet)."""
+    return acks_until_status(conn, lambda m: getattr(m, counter) >= 1)
 
 
 def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):

@@ -19,7 +19,8 @@ from gcs.cli import Env, ExitStatus
 from gcs.cmd_export import TOLERANCE, warn_unsafe
 from gcs.cmd_plan import add_planning_arguments, failures, make_plan
 from gcs.embedded_sim import EmbeddedSim, SimError
-from gcs.flight_report import FlightReport, analyse
+from gcs.fence import ACTIONS, DEFAULT_ACTION, FenceAction, upload_fences
+from gcs.flight_report import FlightReport, analyse, breach_lines
 from gcs.flight_report import format_table as flight_table
 from gcs.flight_telemetry import Flight
 from gcs.fly import FlightError, fly
@@ -86,6 +87,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         f" (default {DEFAULT_TOLERANCE:g})")
     o.add_argument("--force", action="store_true",
                    help="upload missions that fail the safety checks (loud warning)")
+    f = p.add_argument_group("geofence")
+    f.add_argument("--no-fence", action="store_true",
+                   help="upload no fence (default: the map's bounds and obstacles, enabled)")
+    f.add_argument("--fence-action", choices=list(ACTIONS), default=DEFAULT_ACTION,
+                   help="what a vehicle does on a fence breach: ArduCopter's FENCE_ACTION"
+                        f" report 0, rtl 1, land 2, brake 4 (default {DEFAULT_ACTION}: RTL"
+                        " would cross the others' routes)")
 
 
 def _urls(args, n: int) -> list[str] | None:
@@ -133,6 +141,7 @@ class Settings:
     key: bytes | None
     sim_extra: list[str]
     urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
+    fence: FenceAction | None = None  # FENCE_ACTION to set with the fences; None: no fence
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -158,6 +167,8 @@ class VehicleUpload:
 class Uploads:
     vehicles: list[VehicleUpload]  # map order
     seconds: float = 0.0  # [s wall] the concurrent upload
+    fenced: int = 0  # vehicles whose fence is verified and enabled
+    warnings: tuple[str, ...] = ()  # vehicles that fly without a fence, and why
 
     @property
     def failed(self) -> dict[int, str]:
@@ -330,9 +341,14 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
         uploads = _upload(vehicles, planned, settings, ids)
         if live is not None:
             live.missions(planned.world, planned.plan, planned.missions, uploads.vehicles)
+        for line in uploads.warnings:
+            print(f"gcs: WARNING: {line}", file=env.stderr)
         if not args.quiet:
             print(f"uploaded and verified {uploads.verified} of {len(ids)} missions in"
                   f" {uploads.seconds:.2f} s", file=env.stdout)
+            if settings.fence is not None:
+                print(f"fences verified and enabled on {uploads.fenced} of {len(ids)} vehicles"
+                      f" (FENCE_ACTION {settings.fence.name.lower()})", file=env.stdout)
         if args.fly and not uploads.failed:
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
                          on_position=live.position if live is not None else None)
@@ -410,7 +426,8 @@ def _settings(args, env: Env) -> Settings | ExitStatus:
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls)
+    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls,
+                    fence=None if args.no_fence else ACTIONS[args.fence_action])
 
 
 def _planned(args, env: Env) -> Planned | ExitStatus:
@@ -447,7 +464,8 @@ def _planned(args, env: Env) -> Planned | ExitStatus:
 
 def _upload(vehicles: _Vehicles, planned: Planned, settings: Settings,
             ids: list[int]) -> Uploads:
-    """Upload every reachable vehicle's mission concurrently, verified by download."""
+    """Upload every reachable vehicle's mission concurrently, verified by download; then the
+    fence of each that has its mission (gcs.fence)."""
     missions = {m.id: m for m in planned.missions.missions}
     live = [vid for vid in ids if vid in vehicles.links]
     t0 = time.monotonic()
@@ -456,10 +474,20 @@ def _upload(vehicles: _Vehicles, planned: Planned, settings: Settings,
         upload_all, vehicles.clients,
         [vehicles.links[vid].dialect.mission(missions[vid].items) for vid in live],
         started=vehicles.helpers)
-    return Uploads(vehicles=[VehicleUpload(id=vid, ok=o.ok, items=o.items,
-                                           error=None if o.ok else str(o.error))
-                             for vid, o in zip(live, outcomes)],
-                   seconds=time.monotonic() - t0)
+    done = [VehicleUpload(id=vid, ok=o.ok, items=o.items, error=None if o.ok else str(o.error))
+            for vid, o in zip(live, outcomes)]
+    seconds = time.monotonic() - t0
+    if settings.fence is None:
+        return Uploads(vehicles=done, seconds=seconds)
+    fence_ids = [u.id for u in done if u.ok]
+    fences = {f.id: f for f in _interruptible(
+        lambda: upload_fences([c for c, u in zip(vehicles.clients, done) if u.ok], fence_ids,
+                              planned.world, action=settings.fence), started=vehicles.helpers)}
+    return Uploads(
+        vehicles=[VehicleUpload(id=u.id, ok=False, items=u.items, error=fences[u.id].error)
+                  if u.id in fences and fences[u.id].error else u for u in done],
+        seconds=seconds, fenced=sum(f.ok for f in fences.values()),
+        warnings=tuple(f.warning for f in fences.values() if f.warning))
 
 
 def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[int]) -> Uploads:
@@ -469,7 +497,7 @@ def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[
     unreachable = {vid: VehicleUpload(id=vid, ok=False, error=why) for vid, why in errors.items()}
     return Uploads(vehicles=[unreachable.get(vid) or done[vid] for vid in ids
                              if vid in unreachable or vid in done],
-                   seconds=uploads.seconds)
+                   seconds=uploads.seconds, fenced=uploads.fenced, warnings=uploads.warnings)
 
 
 def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None) -> Flown:
@@ -494,9 +522,11 @@ def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
         print(flight_table(report), file=env.stdout)
     if flown.flight.aborted:
         return ExitStatus.INTERRUPTED
+    for line in breach_lines(report):
+        env.error(line)
     if not report.ok:
         bad = [v.id for v in report.vehicles if not v.reached_goal or v.crashed
-               or v.min_clearance < report.radius]
+               or v.min_clearance < report.radius or v.breaches]
         env.error("the flight did not go as planned"
                   + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
                   + ("" if report.separated else "; separation violated"))

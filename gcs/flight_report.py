@@ -1,14 +1,15 @@
 """What a flight achieved, from the telemetry: per vehicle whether it reached its goal, flight
 time, flown against planned length, largest deviation from the planned trajectory, min
-clearance to obstacles; and the min pairwise separation over the whole flight."""
+clearance to obstacles, fence breaches; and the min pairwise separation over the whole
+flight. A fence breach makes the flight not OK."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gcs.flight_telemetry import Flight
+from gcs.flight_telemetry import Breach, Flight
 from gcs.mission_build import MissionSet, lift
 from geometry import ObstacleSet
 from missions import World
@@ -50,6 +51,7 @@ class VehicleReport:
     max_timed_deviation: float  # [map units] ... from where the trajectory is at that time
     min_clearance: float  # [map units] to any obstacle, along the flown track
     final_error: float  # [map units] distance from the goal at the end
+    breaches: tuple[Breach, ...] = ()  # fence breaches, t [s] from the synchronised start
 
 
 @dataclass(kw_only=True, eq=False)
@@ -74,7 +76,7 @@ class FlightReport:
     def ok(self) -> bool:
         return (not self.aborted and self.separated
                 and all(v.reached_goal and not v.crashed and v.min_clearance >= self.radius
-                        for v in self.vehicles))
+                        and not v.breaches for v in self.vehicles))
 
 
 def departure_clock(flight: Flight, missions: MissionSet) -> float | None:
@@ -137,6 +139,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
             max_deviation=dev, max_timed_deviation=lag,
             min_clearance=float(min(min_c, c.min() if len(c) else np.inf)),
             final_error=final,
+            breaches=tuple(replace(b, t=b.t - t0) for b in vf.breaches),
         ))
     usable = [(vid, tr) for vid, tr in tracks.items() if len(tr[0]) > 1]
     if len(usable) > 1:
@@ -170,8 +173,15 @@ def format_table(r: FlightReport) -> str:
     rows.append("map units; dev: largest distance from the planned trajectory, dev@t: from the"
                 " planned position at that moment,")
     rows.append(f"clear: least distance to an obstacle (vehicle radius {r.radius:g})")
+    rows += breach_lines(r)
     if r.aborted:
         rows.append("flight ABORTED by the operator: vehicles told to hold (LOITER)")
     if r.timed_out:
         rows.append("flight TIMED OUT: not every vehicle finished")
     return "\n".join(rows)
+
+
+def breach_lines(r: FlightReport) -> list[str]:
+    """One line per fence breach, in time order."""
+    found = sorted(((b, v.id) for v in r.vehicles for b in v.breaches), key=lambda e: e[0].t)
+    return [f"FENCE BREACH uav{vid} at t={b.t:.1f} s ({b.kind}): {b.text}" for b, vid in found]

@@ -1,7 +1,14 @@
 """What the vehicles say during a flight, as data: `VehicleFlight` per vehicle (track,
-mode, armed, mission progress, events) and `Flight`, filled by `observe` from HEARTBEAT,
-GLOBAL_POSITION_INT, MISSION_CURRENT, MISSION_ITEM_REACHED and STATUSTEXT. Nothing here
-sends or prints (commanding: gcs.fly; terminal output: gcs.flight_progress).
+mode, armed, mission progress, events, fence breaches) and `Flight`, filled by `observe` from
+HEARTBEAT, GLOBAL_POSITION_INT, MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT and
+FENCE_STATUS. Nothing here sends or prints (commanding: gcs.fly; terminal output:
+gcs.flight_progress).
+
+Fence breaches: a STATUSTEXT "... fence breached ..." is one (its kind from the words:
+"exclusion", "Max Alt", else "inclusion"); FENCE_STATUS.breach_count counts them on the
+vehicle, so breaches it counts that no text announced (a lost STATUSTEXT, a vehicle that
+sends none) are added from breach_type (MAXALT: "altitude"; BOUNDARY cannot say inclusion
+from exclusion: "inclusion").
 
 Times are the vehicles' own clocks (GLOBAL_POSITION_INT.time_boot_ms): for our simulator that
 is simulation time, shared by all vehicles of one `sim serve`.
@@ -9,6 +16,7 @@ is simulation time, shared by all vehicles of one `sim serve`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +24,24 @@ import numpy as np
 from gcs.link import VehicleLink, is_armed
 from missions import World, from_geodetic
 from missions.mavlink import MissionState, Severity
+
+BREACH_TEXT = re.compile(r"fence breach", re.IGNORECASE)
+FENCE_BREACH_MINALT, FENCE_BREACH_MAXALT = 1, 2  # FENCE_STATUS.breach_type
+
+
+@dataclass(frozen=True, kw_only=True)
+class Breach:
+    """A fence breach: when (vehicle clock [s]), which kind ("inclusion" | "exclusion" |
+    "altitude"), and what the vehicle said."""
+
+    t: float
+    kind: str
+    text: str
+
+
+def breach_kind(text: str) -> str:
+    low = text.lower()
+    return "exclusion" if "exclusion" in low else "altitude" if "alt" in low else "inclusion"
 
 
 @dataclass(kw_only=True, eq=False)
@@ -35,6 +61,9 @@ class VehicleFlight:
     complete: bool = False
     crashed: bool = False
     events: list[tuple[float, str]] = field(default_factory=list)  # (t [s], text)
+    breaches: list[Breach] = field(default_factory=list)
+    fence_base: int | None = None  # FENCE_STATUS.breach_count before the first breach seen
+    untold: int = 0  # trailing breaches known from FENCE_STATUS only, awaiting their text
 
     @property
     def track(self) -> tuple[np.ndarray, np.ndarray]:
@@ -103,6 +132,22 @@ def observe(v: VehicleFlight, m, world: World, link: VehicleLink) -> None:
         text = m.text if isinstance(m.text, str) else m.text.decode(errors="replace")
         text = text.rstrip("\x00")
         v.events.append((v.now, f"STATUSTEXT: {text}"))
+        if BREACH_TEXT.search(text):
+            told = Breach(t=v.now, kind=breach_kind(text), text=text)
+            if v.untold:  # FENCE_STATUS came first: this is the text of that breach
+                v.breaches[-v.untold] = told
+                v.untold -= 1
+            else:
+                v.breaches.append(told)
         low = text.lower()
         if m.severity <= Severity.CRITICAL and ("crash" in low or "collision" in low):
             v.crashed = True
+    elif t == "FENCE_STATUS":
+        if v.fence_base is None:
+            v.fence_base = m.breach_count - max(len(v.breaches), int(bool(m.breach_status)))
+        for _ in range(m.breach_count - v.fence_base - len(v.breaches)):
+            kind = "altitude" if m.breach_type in (FENCE_BREACH_MINALT, FENCE_BREACH_MAXALT) \
+                else "inclusion"
+            v.breaches.append(Breach(t=v.now, kind=kind, text=(
+                f"FENCE_STATUS: breach {m.breach_count} (type {m.breach_type}), no text")))
+            v.untold += 1

@@ -19,6 +19,7 @@ DEFAULT_CRUISE_SPEED = 5.0  # [m/s] WPNAV_SPEED / 100
 DEFAULT_LAND_SPEED = 50  # [cm/s] ArduCopter LAND_SPEED
 DEFAULT_WP_RADIUS = 2.0  # [m] reported only: the point mass passes exactly through waypoints
 DEFAULT_RTL_ALT = 1500  # [cm] ArduCopter RTL_ALT
+DEFAULT_FENCE_ALT_MAX = 100.0  # [m] ArduCopter FENCE_ALT_MAX
 
 
 class ParamType(IntEnum):
@@ -52,8 +53,12 @@ PARAMS = (
           doc="[cm] RTL climbs to at least this height above home before flying home"),
     Param(name="ARMING_CHECK", type=ParamType.INT32, lo=0, hi=2**31 - 1,
           doc="bitmask; reported only (the simulated vehicle has nothing to check)"),
-    Param(name="FENCE_ENABLE", type=ParamType.INT8, lo=0, hi=1, doc="reported only"),
-    Param(name="FENCE_ACTION", type=ParamType.INT8, lo=0, hi=7, doc="reported only"),
+    Param(name="FENCE_ENABLE", type=ParamType.INT8, lo=0, hi=1,
+          doc="1: the fence list and FENCE_ALT_MAX are enforced (sim.fence)"),
+    Param(name="FENCE_ACTION", type=ParamType.INT8, lo=0, hi=5,
+          doc="on a breach: 0 report only, 1 RTL, 2 land, 3 RTL (no SmartRTL), 4 brake,"
+              " 5 land (no SmartRTL), as ArduCopter's"),
+    Param(name="FENCE_ALT_MAX", lo=0, hi=10000, doc="[m] ceiling above home"),
     Param(name="SYSID_THISMAV", type=ParamType.INT8, read_only=True,
           doc="the vehicle's system id (read-only here)"),
     Param(name="SIM_SPEEDUP", read_only=True, doc="sim serve --speedup (read-only here)"),
@@ -72,7 +77,8 @@ class Parameters:
         self.values: dict[str, float] = {
             "WPNAV_SPEED": DEFAULT_CRUISE_SPEED * 100, "WPNAV_RADIUS": DEFAULT_WP_RADIUS * 100,
             "LAND_SPEED": DEFAULT_LAND_SPEED, "RTL_ALT": DEFAULT_RTL_ALT, "ARMING_CHECK": 1,
-            "FENCE_ENABLE": 0, "FENCE_ACTION": 1, "SYSID_THISMAV": sysid,
+            "FENCE_ENABLE": 0, "FENCE_ACTION": 1, "FENCE_ALT_MAX": DEFAULT_FENCE_ALT_MAX,
+            "SYSID_THISMAV": sysid,
             "SIM_SPEEDUP": speedup, "SIM_VEH_RADIUS": radius_m,
         }
 

@@ -15,10 +15,12 @@ import numpy as np
 
 from missions import World, to_geodetic
 
+from .fence import FenceState
 from .protocol import CopterMode, LandedState, MissionState
 
 if TYPE_CHECKING:
     from .mission import MissionProtocol
+    from .params import Parameters
     from .personality import PX4, ArduPilot
 
 
@@ -27,6 +29,7 @@ class VehicleState:
     mode and mission progress. Positions in map units, times in sim seconds."""
 
     protocol: MissionProtocol  # the stored missions (set by the vehicle)
+    params: Parameters  # (set by the vehicle)
 
     def __init__(self, *, vid: int, world: World, send: Callable[..., None],
                  personality: ArduPilot | PX4):
@@ -52,6 +55,7 @@ class VehicleState:
         self.mission_state = MissionState.NO_MISSION
         self.personality = personality
         self.first = personality.first_item  # seq of the first flown item (0 or 1)
+        self.fence = FenceState()  # the fence list's zones and the breaches (sim.fence)
 
     def geodetic(self, xyz=None) -> tuple[float, float, float]:
         return to_geodetic(self.world.geo, self.pos if xyz is None else xyz)

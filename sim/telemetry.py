@@ -46,7 +46,7 @@ class Telemetry:
             "MISSION_CURRENT": 1.0, "HOME_POSITION": HOME_INTERVAL,
             "GLOBAL_POSITION_INT": 1.0 / rate, "LOCAL_POSITION_NED": 1.0 / rate,
             "ATTITUDE": 1.0 / rate, "GPS_RAW_INT": 0.5, "VFR_HUD": 0.5, "BATTERY_STATUS": 1.0,
-            "SYSTEM_TIME": 1.0,
+            "SYSTEM_TIME": 1.0, "FENCE_STATUS": 1.0,
         }
         self.intervals = dict(self.defaults)
         self.due = dict.fromkeys(self.intervals, 0.0)
@@ -141,9 +141,14 @@ class Telemetry:
         health = SENSORS
         if v.crashed:  # motors and arming checks are honestly not healthy after a crash
             health &= ~(Sensor.MOTOR_OUTPUTS | Sensor.PREARM_CHECK)
+        if not v.fence.breached:
+            health |= Sensor.GEOFENCE
+        enabled = SENSORS  # the fence as ArduPilot's sys_status_enabled(): not report-only
+        if v.params["FENCE_ENABLE"] and v.params["FENCE_ACTION"]:
+            enabled |= Sensor.GEOFENCE
         v.send("sys_status", onboard_control_sensors_present=int(SENSORS | Sensor.GEOFENCE),
-               onboard_control_sensors_enabled=int(SENSORS),
-               onboard_control_sensors_health=int(health | Sensor.GEOFENCE),
+               onboard_control_sensors_enabled=int(enabled),
+               onboard_control_sensors_health=int(health),
                load=min(int(self.load), 1000), voltage_battery=BATTERY_MV,
                current_battery=self._current_ca, battery_remaining=self._remaining,
                drop_rate_comm=0,
@@ -232,6 +237,17 @@ class Telemetry:
         v.send("vfr_hud", airspeed=ground, groundspeed=ground, heading=round(v.heading) % 360,
                throttle=50 if flying else 0, alt=float(v.geodetic()[2]),
                climb=float(v.vel[2] * v.scale))
+
+    def fence_status(self) -> None:
+        """FENCE_STATUS while FENCE_ENABLE (ArduCopter sends it only then), and at once on a
+        breach."""
+        v = self.v
+        if not v.params["FENCE_ENABLE"]:
+            return
+        f = v.fence
+        v.send("fence_status", breach_status=int(bool(f.breached)),
+               breach_count=min(f.count, 0xFFFF), breach_type=f.breach_type,
+               breach_time=f.time_ms & 0xFFFFFFFF)
 
     def system_time(self) -> None:
         self.v.send("system_time", time_unix_usec=int(time.time() * 1e6), time_boot_ms=self._ms)

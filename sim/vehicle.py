@@ -20,6 +20,7 @@ from geometry import support_height
 from missions import World, from_geodetic, to_int
 
 from . import executor, inbox, limits
+from .fence import FenceError, zones
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
 from .params import Parameters
 from .personality import PX4, PX4_MIS_TAKEOFF_ALT, ArduPilot, ModeRequest
@@ -44,6 +45,10 @@ log = logging.getLogger(__name__)
 REFUSAL_WINDOW = 1.0  # [s wall]
 REFUSAL_BURST = 10  # [STATUSTEXTs] at most this many refusal texts per window
 LAND_CLEARANCE = 1e-4  # [map units] gap kept between a landed sphere and the surface
+FENCE_MARGIN = 2.0  # [m] RTL stays this far below FENCE_ALT_MAX (ArduCopter's FENCE_MARGIN)
+# FENCE_ACTION -> the mode a breach switches to (ArduCopter; no SmartRTL here: 3 is RTL, 5 land)
+FENCE_MODES = {1: CopterMode.RTL, 2: CopterMode.LAND, 3: CopterMode.RTL, 4: CopterMode.BRAKE,
+               5: CopterMode.LAND}
 
 
 class TaskKind(Enum):
@@ -192,6 +197,8 @@ class Vehicle(VehicleState):
             self.substep = 0.0
         self.time += dt
         self.settle(dt)
+        if self.armed and not self.crashed and self.landed_state != LandedState.ON_GROUND:
+            self._check_fence()
 
     def settle(self, dt: float) -> None:
         """Velocity and heading from this step's motion (again after a crash moved us)."""
@@ -309,11 +316,47 @@ class Vehicle(VehicleState):
         home at that height, descend onto the home pad at LAND_SPEED, land and disarm."""
         z = max(float(self.pos[2]),
                 float(self.home[2]) + self.params["RTL_ALT"] / 100.0 / self.scale)
+        if self.ceiling is not None:  # ArduCopter keeps RTL's altitude below the fence
+            z = min(z, self.ceiling - FENCE_MARGIN / self.scale)
         if z > self.pos[2] + EPS:
             self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.pos[:2], z])))
         self.tasks.append(Task(kind=TaskKind.GOTO, target=np.array([*self.home[:2], z])))
         self.tasks.append(Task(kind=TaskKind.DESCEND, target=self.home.copy(),
                                reach_seq=reach_seq, landed=True))
+
+    # --- the fence (sim.fence) -----------------------------------------------------------
+    @property
+    def ceiling(self) -> float | None:
+        """FENCE_ALT_MAX as a map z while the fence is enabled, else None."""
+        if not self.params["FENCE_ENABLE"]:
+            return None
+        return float(self.home[2]) + self.params["FENCE_ALT_MAX"] / self.scale
+
+    def _load_fence(self) -> None:
+        try:
+            self.fence.zones = zones(self.protocol.lists[MissionType.FENCE], self.point,
+                                     self.scale)
+        except FenceError as e:
+            self.fence.zones = []
+            self.statustext(f"Polygon fence(s) invalid: {e}"[:50], Severity.WARNING)
+        self.event(f"fence_replaced {len(self.fence.zones)}")
+
+    def _check_fence(self) -> None:
+        """ArduCopter's fence_check: each new breach is a STATUSTEXT and a flight-log event,
+        then FENCE_STATUS, then the FENCE_ACTION mode."""
+        if self.ceiling is None:
+            self.fence.breached.clear()
+            return
+        new = self.fence.check(self.pos, ceiling=self.ceiling, now_ms=round(self.time * 1000))
+        if not new:
+            return
+        for text in new:
+            self.statustext(text, Severity.CRITICAL)
+            self.event(f"fence breach: {text}")
+        self.telemetry.fence_status()
+        mode = FENCE_MODES.get(int(self.params["FENCE_ACTION"]))
+        if mode is not None and mode != self.mode:
+            self.set_mode(mode)
 
     # --- crashes -----------------------------------------------------------------------
     def crash(self, where: np.ndarray, text: str, event: str) -> None:
@@ -494,6 +537,8 @@ class Vehicle(VehicleState):
         return Result.ACCEPTED
 
     def _mission_replaced(self, mission_type: int) -> None:
+        if mission_type == MissionType.FENCE:
+            self._load_fence()
         if mission_type != MissionType.MISSION:
             return
         n = len(self.protocol.mission)

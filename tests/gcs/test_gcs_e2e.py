@@ -62,6 +62,15 @@ def test_all_five_reach_their_goals_without_collision(flown):
         assert np.linalg.norm(final[v.id][1][-1] - np.asarray(v.goal)) < 0.02
 
 
+def test_fences_were_uploaded_enabled_and_never_breached(flown):
+    code, out, err, log, _ = flown
+    assert "fences verified and enabled on 5 of 5 vehicles (FENCE_ACTION brake)" in out
+    events = [r.get("event", "") for r in log]
+    assert events.count("fence_replaced 8") == 5  # the bounds and map 2's seven walls
+    assert not [e for e in events if "fence breach" in e]
+    assert "FENCE BREACH" not in err
+
+
 def test_start_was_synchronised(flown):
     starts = {r["t"] for r in flown[3] if r.get("event") == "mission_start"}
     assert len(starts) == 1

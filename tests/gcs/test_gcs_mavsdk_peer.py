@@ -12,6 +12,7 @@ from mavsdk_fleet import mavsdk_fleet
 from gcs.cli import Env, main
 from gcs.dialect import GENERIC
 from gcs.export import to_qgc_plan
+from gcs.fence import fence_items
 from gcs.mission_build import build_missions
 from gcs.mission_items import compare_items
 from missions import load_map
@@ -58,6 +59,10 @@ def test_plan_and_upload_to_five_mavsdk_vehicles(tmp_path, faults):
             want = GENERIC.mission(m.items)  # MAVSDK's autopilot is generic: no home item
             _same_mission(want, got[-1])
             assert len(got[-1]) == len(m.items) - 1
+            # MissionRawServer takes the fence too (verified by download), but has no
+            # parameters: the fence is not enabled, one warning line per vehicle, no failure
+            _same_mission(fence_items(world), fleet.received(i, "fences")[-1])
+        assert err.count("its fence is uploaded but not enabled") == 5, err
 
 
 def test_upload_file_through_20_percent_loss(tmp_path):

@@ -36,12 +36,13 @@ class Fleet:
     outs: list[Path]
     proxy: LossyProxy | None
 
-    def received(self, i: int) -> list[list[MissionItem]]:
-        """Every mission vehicle i (0-based) received, oldest first."""
+    def received(self, i: int, what: str = "missions") -> list[list[MissionItem]]:
+        """Every mission (`what` "fences": fence) vehicle i (0-based) received, oldest
+        first."""
         if not self.outs[i].exists():
             return []
         doc = json.loads(self.outs[i].read_text())
-        return [[MissionItem.from_message(_ItemMsg(f)) for f in m] for m in doc["missions"]]
+        return [[MissionItem.from_message(_ItemMsg(f)) for f in m] for m in doc[what]]
 
 
 @contextlib.contextmanager

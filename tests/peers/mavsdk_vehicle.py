@@ -1,7 +1,8 @@
 """A vehicle we did not write: MAVSDK's own vehicle side (MissionRawServer, ActionServer) as
 an AUTOPILOT component, one process per vehicle. Every mission it receives is written to
---out as JSON (a list of missions, each a list of MISSION_ITEM_INT field dicts), replaced
-atomically, so a test can compare what the vehicle got with what was planned.
+--out as JSON (a list of missions, each a list of MISSION_ITEM_INT field dicts; fences, which
+MissionRawServer hands to the same callback, in a list of their own), replaced atomically, so
+a test can compare what the vehicle got with what was planned.
 
     python tests/peers/mavsdk_vehicle.py --sysid 1 --connect udpout://127.0.0.1:14550 \
         --out got.json [--refuse-arm]
@@ -38,15 +39,19 @@ def main() -> int:
     sdk = Mavsdk(config)
     sdk.add_any_connection(args.connect)
     component = sdk.server_component()
-    missions: list[list[dict]] = []
+    received: dict[str, list[list[dict]]] = {"missions": [], "fences": []}
     lock = threading.Lock()
 
     def on_mission(result, plan, _ud):
         with lock:
-            missions.append([{f: getattr(it, f) for f in FIELDS} for it in plan.mission_items])
+            items = [{f: getattr(it, f) for f in FIELDS} for it in plan.mission_items]
+            if not items:  # a transfer that failed (under loss) is announced empty
+                return
+            fence = items[0]["mission_type"] == 1  # MAV_MISSION_TYPE_FENCE
+            received["fences" if fence else "missions"].append(items)
             tmp = args.out + ".tmp"
             with open(tmp, "w") as f:
-                json.dump({"results": [str(result)], "missions": missions}, f)
+                json.dump({"results": [str(result)], **received}, f)
             os.replace(tmp, args.out)
 
     mission = MissionRawServer(component)

@@ -18,13 +18,15 @@ from sim.server import ServeConfig, Server
 
 @contextlib.contextmanager
 def memory_sim(map_name: str, vehicles: int | None = None, *, speedup: float = 10.0,
-               faults: FaultConfig | None = None, seed: int = 0) -> Iterator[list[VehicleLink]]:
+               faults: FaultConfig | None = None, seed: int = 0,
+               log_path: str | None = None) -> Iterator[list[VehicleLink]]:
     """`with memory_sim("map2") as links:` one link per vehicle (system ids 1..n)."""
     world = load_map(map_name)
     n = vehicles or len(world.vehicles)
     pairs = [memory_pair() for _ in range(n)]
     server = Server(ServeConfig(world=world, vehicles=n, out_addrs=[("127.0.0.1", 0)] * n,
                                 speedup=speedup, faults=faults or FaultConfig(), seed=seed,
+                                log_path=log_path,
                                 sockets=tuple(vehicle for _, vehicle in pairs)))
     stop = threading.Event()
     thread = threading.Thread(target=server.run, args=(stop.is_set,), name="memory-sim",

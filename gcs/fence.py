@@ -20,8 +20,10 @@ the vertex count or radius, and downloads z = 0). Every item of a banded exclusi
 carries its band as param2 = bottom and z = top [m AMSL, frame GLOBAL_INT]; z <= param2 (both
 0 on a 2D map) means a full column. Our simulator reads the band (sim.fence). A vehicle that
 ignores it reads a column containing the banded fence: it breaches at least wherever ours does
-(safe side), but also under or over an obstacle, where map 2's routes fly: such a vehicle
-returns z = 0 on download and the verification says so.
+(safe side), but also under or over an obstacle, where map 2's routes fly. Such a vehicle
+(ArduPilot) returns z = 0, param2 = 0 and frame 0 on download: when it kept everything else,
+a fence without bands is accepted as it is, and one with bands is cleared again, with a
+warning (it would stop correct routes), rather than failing the vehicle.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from gcs.mission_protocol import MissionClient, MissionError, MissionItem, Missi
 from gcs.params import PARAM_TYPE_INT8, PARAM_TYPE_REAL32, ParamError, set_param
 from geometry.shapes import Ball, Box, Convex
 from missions import World, to_geodetic
-from missions.mavlink import Frame, MissionType, deg_e7
+from missions.mavlink import Frame, MissionType, deg_e7, same_f32
 
 log = logging.getLogger(__name__)
 
@@ -187,7 +189,19 @@ def upload_fence(client: MissionClient, vehicle_id: int, items: list[MissionItem
         if e.result in (MissionResult.UNSUPPORTED, MissionResult.UNSUPPORTED_FRAME):
             return FenceOutcome(id=vehicle_id, ok=False, warning=(
                 f"{name} refuses fences ({e.result.name}): it flies without one"))
-        return FenceOutcome(id=vehicle_id, ok=False, error=f"fence: {e}")
+        try:
+            flat = e.result == MissionResult.MISMATCH and _kept_2d(
+                items, client.download(MissionType.FENCE))
+            if flat and any(it.z > it.param2 for it in items):
+                client.clear(MissionType.FENCE)
+                return FenceOutcome(id=vehicle_id, ok=False, warning=(
+                    f"{name} keeps its fence without our altitude bands (2D, as ArduPilot):"
+                    " a wall would stop routes that pass over or under it, so the fence is"
+                    " cleared and it flies without one"))
+        except MissionError as again:
+            e, flat = again, False
+        if not flat:
+            return FenceOutcome(id=vehicle_id, ok=False, error=f"fence: {e}")
     try:
         set_param(client.link, "FENCE_ACTION", int(action), param_type=PARAM_TYPE_INT8)
         set_param(client.link, "FENCE_ALT_MAX", ceiling, param_type=PARAM_TYPE_REAL32)
@@ -196,6 +210,14 @@ def upload_fence(client: MissionClient, vehicle_id: int, items: list[MissionItem
         return FenceOutcome(id=vehicle_id, ok=False, warning=(
             f"{e}: its fence is uploaded but not enabled"))
     return FenceOutcome(id=vehicle_id, ok=True)
+
+
+def _kept_2d(sent: list[MissionItem], got: list[MissionItem]) -> bool:
+    """Did the vehicle keep what a 2D fence store keeps (command, vertex count or radius,
+    latitude and longitude), whatever it did with frame, param2 and z?"""
+    return len(sent) == len(got) and all(
+        a.command == b.command and same_f32(a.param1, b.param1) and abs(a.x - b.x) <= 1
+        and abs(a.y - b.y) <= 1 for a, b in zip(sent, got))
 
 
 def upload_fences(clients: list[MissionClient], ids: list[int], world: World, *,

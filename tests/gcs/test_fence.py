@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import threading
 import time
 
 import numpy as np
 import pytest
 from gcs_synthetic import make_plan
 from memory_sim import memory_sim
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli import Env
 from gcs.cmd_plan_and_upload import Flown, _flight_verdict
@@ -29,6 +34,7 @@ from gcs.fence import (
 from gcs.flight_report import analyse
 from gcs.flight_telemetry import VehicleFlight, observe
 from gcs.fly import fly
+from gcs.link import VehicleLink
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient
 from geometry.shapes import Ball
@@ -231,3 +237,66 @@ def test_a_breach_in_flight_is_a_line_and_a_failed_flight(tmp_path):
     assert code == 1 and len(lines) == 1, err.getvalue()
     assert "uav1" in lines[0] and "(inclusion)" in lines[0]
     assert report.vehicles[0].reached_goal  # report only: it flew on
+
+
+def _fence_store_2d(port: int, stop: threading.Event, stored: list) -> None:
+    """A vehicle that keeps fences as ArduPilot's AC_PolyFence_loader does: command, param1,
+    latitude, longitude; a download returns frame 0, param2 0, z 0. Real pymavlink, a thread."""
+    v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                   source_component=1, dialect="ardupilotmega")
+    pending, count, beat = [], 0, 0.0
+    while not stop.is_set():
+        if time.monotonic() - beat > 0.2:
+            v.mav.heartbeat_send(2, 3, 1, 0, 3)  # QUADROTOR, ARDUPILOTMEGA
+            beat = time.monotonic()
+        m = v.recv_match(blocking=True, timeout=0.05)
+        if m is None or getattr(m, "mission_type", 1) != MissionType.FENCE:
+            continue
+        t = m.get_type()
+        if t == "MISSION_COUNT":
+            pending, count = [], m.count
+            v.mav.mission_request_int_send(255, 190, 0, MissionType.FENCE)
+        elif t == "MISSION_ITEM_INT" and m.seq == len(pending):
+            pending.append((m.command, m.param1, m.x, m.y))
+            if len(pending) < count:
+                v.mav.mission_request_int_send(255, 190, len(pending), MissionType.FENCE)
+            else:
+                stored[:] = pending
+                v.mav.mission_ack_send(255, 190, 0, MissionType.FENCE)
+        elif t == "MISSION_REQUEST_LIST":
+            v.mav.mission_count_send(255, 190, len(stored), MissionType.FENCE)
+        elif t == "MISSION_REQUEST_INT" and m.seq < len(stored):
+            c, p1, x, y = stored[m.seq]
+            v.mav.mission_item_int_send(255, 190, m.seq, 0, c, 0, 0, p1, 0, 0, 0, x, y, 0,
+                                        MissionType.FENCE)
+        elif t == "MISSION_CLEAR_ALL":
+            stored.clear()
+            v.mav.mission_ack_send(255, 190, 0, MissionType.FENCE)
+        elif t == "PARAM_SET":
+            v.mav.param_value_send(m.param_id.encode(), m.param_value, m.param_type, 3, 0)
+    v.close()
+
+
+@pytest.mark.parametrize("name", ["map2", "map2d"])
+def test_a_vehicle_that_drops_the_altitude_bands(name):
+    """Map 2's walls need their bands: a 2D fence store would stop its routes, so the fence is
+    cleared again with a warning. Map 2D has no bands: the 2D store holds all of it."""
+    world = load_map(name)
+    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)
+    stop, stored = threading.Event(), []
+    peer = threading.Thread(target=_fence_store_2d, args=(link.local_port, stop, stored))
+    peer.start()
+    try:
+        link.wait_heartbeat(5)
+        out = upload_fence(MissionClient(link), 1, fence_items(world),
+                           action=FenceAction.BRAKE, ceiling=alt_max(world, 1))
+    finally:
+        stop.set()
+        peer.join()
+        link.close()
+    if name == "map2":
+        assert not out.ok and out.error is None and "altitude bands" in out.warning
+        assert stored == []
+    else:
+        assert out.ok, out
+        assert len(stored) == len(fence_items(world))

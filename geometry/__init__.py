@@ -9,11 +9,11 @@ commands that never measure a distance do not load FCL."""
 
 from .ground import support_height
 from .packed import PackedObstacles, groups, pack
-from .shapes import Ball, Box, Convex, Obstacle, outward
+from .shapes import Ball, Box, Convex, Obstacle, outward, translated
 
 __all__ = [
     "Ball", "Box", "Convex", "Obstacle", "ObstacleSet", "PackedObstacles", "densify", "fcl_object",
-    "fcl_surface", "groups", "outward", "pack", "signed_distance", "support_height",
+    "fcl_surface", "groups", "outward", "pack", "signed_distance", "support_height", "translated",
 ]
 
 _EXACT = {"ObstacleSet", "densify", "fcl_object", "fcl_surface", "signed_distance"}

@@ -113,3 +113,13 @@ def outward(vertices: np.ndarray, simplices: np.ndarray, normals: np.ndarray) ->
 
 
 Obstacle = Box | Ball | Convex
+
+
+def translated(o: Obstacle, offset) -> Obstacle:
+    """The same obstacle moved by `offset` (a moving obstacle where it is at some time)."""
+    d = np.asarray(offset, float)
+    if isinstance(o, Box):
+        return Box(lo=o.lo + d, hi=o.hi + d, name=o.name)
+    if isinstance(o, Ball):
+        return Ball(center=o.center + d, radius=o.radius, name=o.name)
+    return Convex(vertices=o.vertices + d, name=o.name)

@@ -40,24 +40,29 @@ class MapError(ValueError):
 
 def builtin_maps() -> list[str]:
     """Names of the maps shipped in missions/maps."""
+    return shipped("maps")
+
+
+def shipped(folder: str) -> list[str]:
+    """Names of the TOML files shipped in missions/FOLDER (maps, scenarios)."""
     return sorted(
-        p.name[:-5] for p in resources.files("missions").joinpath("maps").iterdir()
+        p.name[:-5] for p in resources.files("missions").joinpath(folder).iterdir()
         if p.name.endswith(".toml")
     )
 
 
-def resolve(name_or_path: str) -> Path:
-    """A shipped map name (`map2`) or a path to a map file."""
+def resolve(name_or_path: str, folder: str = "maps", error: type[ValueError] = MapError) -> Path:
+    """A shipped name (`map2`, from missions/FOLDER) or a path to a file."""
+    what = folder[:-1]
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or "/" in name_or_path:
         if not p.is_file():
-            raise MapError(name_or_path, "", "no such map file")
+            raise error(name_or_path, "", f"no such {what} file")
         return p
-    builtin = resources.files("missions").joinpath("maps", f"{name_or_path}.toml")
+    builtin = resources.files("missions").joinpath(folder, f"{name_or_path}.toml")
     if not builtin.is_file():
-        raise MapError(
-            name_or_path, "", f"unknown map name (shipped maps: {', '.join(builtin_maps())})"
-        )
+        raise error(name_or_path, "",
+                    f"unknown {what} name (shipped {folder}: {', '.join(shipped(folder))})")
     return Path(str(builtin))
 
 
@@ -100,32 +105,40 @@ def load_map(name_or_path: str) -> World:
     """Load and validate a map by shipped name or by path."""
     path = resolve(name_or_path)
     label = name_or_path if path.name == f"{name_or_path}.toml" else str(path)
-    try:
-        if path.stat().st_size > MAX_FILE:
-            raise MapError(label, "", f"{path.stat().st_size:,} bytes: a map file is at most"
-                                      f" {MAX_FILE:,}")
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise MapError(label, "", "not a text file") from None
-    except OSError as e:
-        raise MapError(label, "", f"cannot read ({e.strerror or e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise MapError(label, "", f"malformed TOML ({e})") from None
-    except RecursionError:
-        raise MapError(label, "", "malformed TOML (nested too deeply)") from None
-    world = parse_map(raw, label, default_name=path.stem)
+    world = parse_map(read_toml(path, label), label, default_name=path.stem)
     if path.name != f"{name_or_path}.toml":  # a path, not a shipped name: stored absolute
         world = replace(world, source=str(path.resolve()))
     validate(world, label)
     return world
 
 
+def read_toml(path: Path, label: str, error: type[ValueError] = MapError,
+              what: str = "map") -> dict:
+    """The parsed TOML document at `path` (at most MAX_FILE bytes); errors name `label`."""
+    try:
+        if path.stat().st_size > MAX_FILE:
+            raise error(label, "", f"{path.stat().st_size:,} bytes: a {what} file is at most"
+                                   f" {MAX_FILE:,}")
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise error(label, "", "not a text file") from None
+    except OSError as e:
+        raise error(label, "", f"cannot read ({e.strerror or e})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise error(label, "", f"malformed TOML ({e})") from None
+    except RecursionError:
+        raise error(label, "", "malformed TOML (nested too deeply)") from None
+
+
 class _Reader:
-    def __init__(self, file: str):
-        self.file = file
+    """Typed reads of a parsed TOML document; every failure raises `error(file, field,
+    reason)` (MapError for maps; missions.scenario passes its ScenarioError)."""
+
+    def __init__(self, file: str, error: type[ValueError] = MapError):
+        self.file, self.error = file, error
 
     def fail(self, field: str, reason: str):
-        raise MapError(self.file, field, reason)
+        raise self.error(self.file, field, reason)
 
     def keys(self, doc: dict, known, prefix: str = "") -> None:
         try:
@@ -220,39 +233,7 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
     if len(raw_obs) > MAX_OBSTACLES:
         r.fail("obstacles", f"{len(raw_obs)} obstacles: at most {MAX_OBSTACLES} are supported")
     for i, o in enumerate(raw_obs):
-        f = f"obstacles[{i}]"
-        if not isinstance(o, dict):
-            r.fail(f, "expected a table")
-        name = r.text(o.get("name", f"obstacle {i + 1}"), f"{f}.name")
-        kind = o.get("type", "box")
-        if kind not in OBSTACLE_KEYS:
-            r.fail(f"{f}.type", f"unknown obstacle type {kind!r} (box, circle, sphere, convex)")
-        r.keys(o, {k for keys in OBSTACLE_KEYS.values() for k in keys}, f"{f}.")  # typos first
-        if "type" not in o and set(o) - set(OBSTACLE_KEYS["box"]):
-            r.fail(f"{f}.type", "missing (box is the default, but this obstacle has"
-                                f" {', '.join(sorted(set(o) - set(OBSTACLE_KEYS['box'])))})")
-        r.keys(o, OBSTACLE_KEYS[kind], f"{f}.")
-        if kind == "box":
-            blo = r.point(o.get("min"), f"{f}.min", dim)
-            bhi = r.point(o.get("max"), f"{f}.max", dim)
-            for a in range(dim):
-                if blo[a] >= bhi[a]:
-                    r.fail(f, f"min {blo[a]:g} >= max {bhi[a]:g} on axis {'xyz'[a]}")
-            obstacles.append(Box(lo=blo, hi=bhi, name=name))
-        elif kind in ("circle", "sphere", "ball"):
-            c = r.point(o.get("center"), f"{f}.center", dim)
-            rad = r.number(o.get("radius"), f"{f}.radius", 0.0, MAX_EXTENT, lo_open=True)
-            obstacles.append(Ball(center=c, radius=rad, name=name))
-        else:
-            verts = r.points(o.get("vertices"), f"{f}.vertices", dim, MAX_VERTICES, "vertices")
-            if len(verts) < dim + 1:
-                r.fail(f"{f}.vertices", f"need at least {dim + 1} vertices, got {len(verts)}")
-            cv = Convex(vertices=verts, name=name)
-            try:
-                cv.hull  # noqa: B018 - builds and checks the hull
-            except Exception:
-                r.fail(f"{f}.vertices", "vertices are degenerate (flat or repeated): no volume")
-            obstacles.append(cv)
+        obstacles.append(parse_obstacle(r, o, f"obstacles[{i}]", dim, f"obstacle {i + 1}"))
 
     geo_raw = r.table(raw, "geo", required=False)
     home = geo_raw.get("home", None)
@@ -296,6 +277,42 @@ def parse_map(raw: dict, file: str, default_name: str = "map") -> World:
     )
     _check_geodetic(world, r)
     return world
+
+
+def parse_obstacle(r: _Reader, o, f: str, dim: int, default_name: str):
+    """One obstacle table in the map file's syntax (`f` names it in errors): a Box, Ball or
+    Convex of dimension `dim` (also the shapes of missions.scenario's events)."""
+    if not isinstance(o, dict):
+        r.fail(f, "expected a table")
+    name = r.text(o.get("name", default_name), f"{f}.name")
+    kind = o.get("type", "box")
+    if kind not in OBSTACLE_KEYS:
+        r.fail(f"{f}.type", f"unknown obstacle type {kind!r} (box, circle, sphere, convex)")
+    r.keys(o, {k for keys in OBSTACLE_KEYS.values() for k in keys}, f"{f}.")  # typos first
+    if "type" not in o and set(o) - set(OBSTACLE_KEYS["box"]):
+        r.fail(f"{f}.type", "missing (box is the default, but this obstacle has"
+                            f" {', '.join(sorted(set(o) - set(OBSTACLE_KEYS['box'])))})")
+    r.keys(o, OBSTACLE_KEYS[kind], f"{f}.")
+    if kind == "box":
+        blo = r.point(o.get("min"), f"{f}.min", dim)
+        bhi = r.point(o.get("max"), f"{f}.max", dim)
+        for a in range(dim):
+            if blo[a] >= bhi[a]:
+                r.fail(f, f"min {blo[a]:g} >= max {bhi[a]:g} on axis {'xyz'[a]}")
+        return Box(lo=blo, hi=bhi, name=name)
+    if kind in ("circle", "sphere", "ball"):
+        c = r.point(o.get("center"), f"{f}.center", dim)
+        rad = r.number(o.get("radius"), f"{f}.radius", 0.0, MAX_EXTENT, lo_open=True)
+        return Ball(center=c, radius=rad, name=name)
+    verts = r.points(o.get("vertices"), f"{f}.vertices", dim, MAX_VERTICES, "vertices")
+    if len(verts) < dim + 1:
+        r.fail(f"{f}.vertices", f"need at least {dim + 1} vertices, got {len(verts)}")
+    cv = Convex(vertices=verts, name=name)
+    try:
+        cv.hull  # noqa: B018 - builds and checks the hull
+    except Exception:
+        r.fail(f"{f}.vertices", "vertices are degenerate (flat or repeated): no volume")
+    return cv
 
 
 def _check_geodetic(world: World, r: _Reader) -> None:

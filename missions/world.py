@@ -73,40 +73,41 @@ class World:
     def boxes(self) -> tuple[Box, ...]:
         return tuple(o for o in self.obstacles if isinstance(o, Box))
 
+    def embed(self, o: Obstacle) -> Obstacle:
+        """Obstacle `o` of this world as `embedded()` has it: a 2D one as a vertical prism
+        z in [0, 2*altitude] (a circle as its circumscribed 64-sided prism); 3D: itself."""
+        return o if self.dim == 3 else _prism(o, 2.0 * self.altitude)
+
     def embedded(self) -> World:
         """This world in 3D: a 2D world becomes a slab of height 2*altitude with its
         obstacles extruded to vertical prisms (circles to circumscribed 64-sided prisms,
         at most 0.12 % of the radius wider than the cylinder)."""
         if self.dim == 3:
             return self
-        top = 2.0 * self.altitude
-
-        def lift(o: Obstacle) -> Obstacle:
-            if isinstance(o, Box):
-                return Box(lo=[*o.lo, 0.0], hi=[*o.hi, top], name=o.name)
-            if isinstance(o, Ball):
-                n = 64
-                ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
-                # circumscribed polygon so the prism contains the cylinder
-                r = o.radius / np.cos(np.pi / n)
-                ring = o.center + r * np.c_[np.cos(ang), np.sin(ang)]
-                verts = np.r_[np.c_[ring, np.zeros(n)], np.c_[ring, np.full(n, top)]]
-                return Convex(vertices=verts, name=o.name)
-            ring = o.vertices[o.hull.vertices]
-            n = len(ring)
-            return Convex(
-                vertices=np.r_[np.c_[ring, np.zeros(n)], np.c_[ring, np.full(n, top)]],
-                name=o.name,
-            )
-
         lift_pt = lambda p: (*p, self.altitude)  # noqa: E731
         return replace(
             self,
             lo=[*self.lo, 0.0],
-            hi=[*self.hi, top],
-            obstacles=tuple(lift(o) for o in self.obstacles),
+            hi=[*self.hi, 2.0 * self.altitude],
+            obstacles=tuple(self.embed(o) for o in self.obstacles),
             vehicles=tuple(
                 Vehicle(id=v.id, start=lift_pt(v.start), goal=lift_pt(v.goal))
                 for v in self.vehicles
             ),
         )
+
+
+def _prism(o: Obstacle, top: float) -> Obstacle:
+    if isinstance(o, Box):
+        return Box(lo=[*o.lo, 0.0], hi=[*o.hi, top], name=o.name)
+    if isinstance(o, Ball):
+        n = 64
+        ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        r = o.radius / np.cos(np.pi / n)  # circumscribed: the prism contains the cylinder
+        ring = o.center + r * np.c_[np.cos(ang), np.sin(ang)]
+        verts = np.r_[np.c_[ring, np.zeros(n)], np.c_[ring, np.full(n, top)]]
+        return Convex(vertices=verts, name=o.name)
+    ring = o.vertices[o.hull.vertices]
+    n = len(ring)
+    return Convex(vertices=np.r_[np.c_[ring, np.zeros(n)], np.c_[ring, np.full(n, top)]],
+                  name=o.name)

@@ -45,7 +45,9 @@ class RouteSpec(NamedTuple):
 
 class TrafficGrid(NamedTuple):
     """Other vehicles' positions pos (n, T, dim) every dt [s], valid where mask (n, T), and
-    their bounding boxes blk_lo, blk_hi (n, blocks, dim) per `block` steps (traffic_blocks)."""
+    their bounding boxes blk_lo, blk_hi (n, blocks, dim) per `block` steps (traffic_blocks).
+    Row v asks for the route's separation plus extra[v] (0 for a vehicle; a moving obstacle's
+    centre asks for its radius + the vehicle's radius: extra = that - separation)."""
 
     pos: np.ndarray
     mask: np.ndarray
@@ -53,11 +55,13 @@ class TrafficGrid(NamedTuple):
     blk_hi: np.ndarray
     block: int
     dt: float
+    extra: np.ndarray  # (n,) [map units]
 
     @classmethod
-    def of(cls, pos, mask, block, dt) -> TrafficGrid:
+    def of(cls, pos, mask, block, dt, extra=None) -> TrafficGrid:
         pos, mask = np.ascontiguousarray(pos, float), np.ascontiguousarray(mask, np.bool_)
-        return cls(pos, mask, *traffic_blocks(pos, mask, int(block)), int(block), float(dt))
+        extra = np.zeros(len(pos)) if extra is None else np.ascontiguousarray(extra, float)
+        return cls(pos, mask, *traffic_blocks(pos, mask, int(block)), int(block), float(dt), extra)
 
 
 # The segment tests take the segment as scalars a0 a1 a2 (start) and d0 d1 d2 (direction),
@@ -323,13 +327,13 @@ def route_costs(x, route, obs, traffic):
     (a TrafficGrid): columns fuel, turning points, gap, collided, separation shortfall (see
     problem.py for their meaning), and their sum weighted by route.weights. The route stops
     at its first obstacle; turning points count up to there; the separation shortfall is the
-    worst (separation - distance) over the traffic's time grid, flying at route.speed after
-    route.delay. A traffic block whose box is no nearer to the route's box over the same steps
-    than the worst approach so far is skipped."""
+    worst (separation + extra[row] - distance) over the traffic's time grid, flying at
+    route.speed after route.delay. A traffic block whose box is not nearer to the route's box
+    over the same steps than it would have to be to make the shortfall worse is skipped."""
     start, goal, cos_turn, weights = route.start, route.goal, route.cos_turn, route.weights
     delay, speed, separation = route.delay, route.speed, route.separation
     pos, mask, blk_lo, blk_hi = traffic.pos, traffic.mask, traffic.blk_lo, traffic.blk_hi
-    block, dt = traffic.block, traffic.dt
+    block, dt, extra = traffic.block, traffic.dt, traffic.extra
     pop = x.shape[0]
     dim = start.shape[0]
     if x.shape[1] % dim != 0:
@@ -388,7 +392,7 @@ def route_costs(x, route, obs, traffic):
                 if c / (SEG[p, i] * SEG[p, i + 1]) < cos_turn:
                     turns += 1
         # separation, block by block of the time grid
-        best2 = separation * separation
+        worst = 0.0
         j = 0
         for blk in range(n_blocks):
             t0 = blk * block
@@ -406,11 +410,15 @@ def route_costs(x, route, obs, traffic):
                     box_hi[k] = max(box_hi[k], R[p, i, k])
             placed = False  # the route's positions over the block's steps, once needed
             for v in range(n_traffic):
+                need = separation + extra[v]  # row v's required distance
+                reach = need - worst  # only a distance below this makes the shortfall worse
+                if reach <= 0.0:
+                    continue
                 gap2 = 0.0
                 for k in range(dim):
                     e = max(blk_lo[v, blk, k] - box_hi[k], box_lo[k] - blk_hi[v, blk, k], 0.0)
                     gap2 += e * e
-                if gap2 >= best2:  # also where nobody is there: an empty box is infinitely far
+                if gap2 >= reach * reach:  # also where nobody is there: an empty box is infinitely far
                     continue
                 if not placed:
                     jj = j
@@ -425,12 +433,14 @@ def route_costs(x, route, obs, traffic):
                         for k in range(dim):
                             e = WHERE[ti - t0, k] - pos[v, ti, k]
                             d2 += e * e
-                        best2 = min(best2, d2)
+                        if d2 < reach * reach:
+                            worst = need - math.sqrt(d2)
+                            reach = need - worst
         out[p, 0] = fuel
         out[p, 1] = turns
         out[p, 2] = gap
         out[p, 3] = 1.0 if first < S else 0.0
-        out[p, 4] = separation - math.sqrt(best2)
+        out[p, 4] = worst
         for c in range(5):
             out[p, 5] += weights[c] * out[p, c]
     return out

@@ -199,6 +199,12 @@ class _Planner:
             with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
                 self.seeds = list(pool.map(search, world.vehicles))
 
+    def traffic(self, tracks, pending, horizon: float) -> Traffic | None:
+        """What plan_one plans against: the tracks, and the starts of those still pending
+        (planner.replan adds moving obstacles and the flight clock)."""
+        return _traffic(tracks, pending, horizon, self.sep * SEPARATION_MARGIN,
+                        self.settings.cruise_speed, self.sampled)
+
     def plan_one(self, idx: int, rng, tracks, pending, delay: float) -> tuple[VehiclePlan, float]:
         """Optimise, smooth and verify one vehicle; also returns the length it would need
         with nobody to give way to (its seed path, else the straight line)."""
@@ -217,8 +223,7 @@ class _Planner:
         margin_sep = self.sep * SEPARATION_MARGIN
         problem = RouteProblem(
             world, v.start, v.goal, k=k, weights=settings.weights, obstacles=self.obstacles,
-            traffic=_traffic(tracks, pending, horizon, margin_sep, settings.cruise_speed,
-                             self.sampled),
+            traffic=self.traffic(tracks, pending, horizon),
             separation=margin_sep, speed=settings.cruise_speed, delay=delay,
         )
         x0 = [problem.straight_line()]
@@ -409,10 +414,11 @@ def plan_routes(
     return best_plan
 
 
-def explain(world: World, plan: Plan, seeds: list | None = None) -> None:
+def explain(world: World, plan: Plan, seeds: list | None = None, narrowest: bool = True) -> None:
     """Set each unsafe vehicle's `failure`: one line saying why (its goal unreachable at this
-    clearance, with the narrowest gap that blocks it; no passage found by the optimizer; its
-    trajectory too close to an obstacle; separation not held, against whom and when)."""
+    clearance, with the narrowest gap that blocks it unless not `narrowest` (a bisection of
+    seed searches); no passage found by the optimizer; its trajectory too close to an
+    obstacle; separation not held, against whom and when)."""
     r = plan.radius
     shrunk: dict[float, World] = {}  # one world per trial radius: their seed graphs are shared
     for i, v in enumerate(plan.vehicles):
@@ -422,7 +428,9 @@ def explain(world: World, plan: Plan, seeds: list | None = None) -> None:
             seed = seeds[i] if seeds is not None else grid.shortest_path(world, v.start, v.goal, r)
             if seed is None:
                 v.failure = (f"its goal is unreachable: no passage leads there for a vehicle of"
-                             f" radius {r:g} (grid search)") + _narrowest(world, v, r, shrunk)
+                             f" radius {r:g} (grid search)")
+                if narrowest:
+                    v.failure += _narrowest(world, v, r, shrunk)
                 complete = grid.adaptive_graph(world, r).complete_to
                 if complete > grid.SEED_CLEARANCE:
                     v.failure += (f" (this map's seed search is complete only to gaps"

@@ -44,13 +44,15 @@ class Weights:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Traffic:
-    """Other vehicles' positions on a time grid: pos (n, T, dim) valid where mask (n, T)."""
+    """Other vehicles' positions on a time grid: pos (n, T, dim) valid where mask (n, T);
+    `extra` (n,): clearance a row asks for beyond the separation (moving obstacles)."""
 
     dt: float  # [s]
     pos: np.ndarray
     mask: np.ndarray
 
     block: int = 32  # grid steps per bounding box (kernels.traffic_blocks)
+    extra: np.ndarray | None = None  # [map units] (None: 0 for every row)
 
     def __post_init__(self):
         object.__setattr__(self, "pos", np.ascontiguousarray(self.pos, float))
@@ -59,7 +61,7 @@ class Traffic:
     @cached_property
     def grid(self) -> kernels.TrafficGrid:
         """As route_costs takes it, with the bounding box of each block of steps."""
-        return kernels.TrafficGrid.of(self.pos, self.mask, self.block, self.dt)
+        return kernels.TrafficGrid.of(self.pos, self.mask, self.block, self.dt, self.extra)
 
     @classmethod
     def none(cls, dim: int) -> Traffic:

@@ -1,0 +1,509 @@
+"""Re-planning in flight (issue 16): which vehicles' remaining planned tracks a change of the
+world makes unsafe (`assess`), and new tracks for them from where they are and when
+(`replan`), in space-time against everyone still flying and the moving obstacles.
+
+The flight clock: t = 0 is the synchronised mission start, as in every plan's tracks. A
+re-planned vehicle holds at positions[id] from `now` until `resume_at` (or a little later, if
+leaving then would conflict), then flies to its goal; its track is on the same clock.
+
+Hazards, and how each is avoided (planning) and checked (independently of the kernels):
+  static   geometry shapes added to the world (a pop-up obstacle): the re-planning world's
+           obstacles; checked with FCL (geometry.ObstacleSet) from `now` on.
+  moving   MovingObstacle, a shape moving at constant velocity (its bounding ball): a row of
+           the optimizer's traffic grid at the ball's centre asking for the ball's radius
+           plus the vehicle radius (kernels.TrafficGrid.extra), so it is dodged in space-time
+           and not by blocking its whole swept path; checked by the exact closest approach of
+           each track to the centre on the common clock (both piecewise linear).
+  gone     a lost vehicle may be anywhere on the vertical segment from its last position down
+           to where it lands (geometry.support_height): every other vehicle keeps the
+           separation from that segment (its column). Planned as traffic rows along the
+           column, checked by the distance of each track to the segment. Its old track is
+           dropped.
+Separation between vehicles: the exact closest approach from `now` on (checks.min_separation).
+
+The re-planning itself is the team planner's (multi._Planner): a copy of the world whose
+vehicles start where the re-planned ones are and whose obstacles include the static hazards,
+one vehicle after another against the others' tracks; departure delay = resume_at gives the
+hold.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import namedtuple
+from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
+
+import numpy as np
+
+from geometry import Ball, Box, ObstacleSet, densify, support_height
+from missions import Vehicle, World
+
+from . import kernels
+from .checks import min_separation, positions_at
+from .multi import (
+    DELAYS,
+    DETOUR_TOLERANCE,
+    MAX_TRAFFIC_DT,
+    SEPARATION_MARGIN,
+    Progress,
+    Settings,
+    _Planner,
+    _priority,
+    _Sampled,
+    explain,
+)
+from .plan import CostBreakdown, Plan, VehiclePlan
+from .problem import Traffic
+
+CHECK_STEP = 0.02  # [map units] spacing of the track points checked against shapes and columns
+COLUMN_STEP = 0.4  # [separations] spacing of the traffic rows that stand for a lost vehicle's column
+MAX_PLANS = 2  # times one vehicle is re-planned in one call (again if it conflicts after the first)
+
+
+@dataclass(frozen=True, eq=False)
+class MovingObstacle:
+    """A shape (geometry Box / Ball / Convex) moving at constant velocity [map units/s]:
+    where it is at time t is the shape translated by velocity * (t - t0), for t0 <= t < until."""
+
+    shape: object
+    velocity: np.ndarray
+    t0: float
+    until: float = math.inf
+
+    def __post_init__(self):
+        object.__setattr__(self, "velocity", np.asarray(self.velocity, float))
+
+    @property
+    def ball(self) -> tuple[np.ndarray, float]:
+        """(centre at t0, radius) of the shape's bounding ball."""
+        s = self.shape
+        if isinstance(s, Ball):
+            return np.asarray(s.center, float), float(s.radius)
+        lo, hi = s.aabb
+        c = (np.asarray(lo, float) + np.asarray(hi, float)) / 2
+        if isinstance(s, Box):
+            return c, float(np.linalg.norm(np.asarray(hi) - c))
+        return c, float(np.linalg.norm(np.asarray(s.vertices) - c, axis=1).max())
+
+    def centre(self, t) -> np.ndarray:
+        """The bounding ball's centre at times t: shape (..., dim)."""
+        c, _ = self.ball
+        return c + np.multiply.outer(np.asarray(t, float) - self.t0, self.velocity)
+
+
+@dataclass(frozen=True)
+class Hazards:
+    """static: shapes added to the world; moving: MovingObstacle."""
+
+    static: tuple = ()
+    moving: tuple = ()
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """Vehicle `vehicle`'s remaining track is unsafe: `cause` (one line) from time `t` [s]."""
+
+    vehicle: int
+    cause: str
+    t: float
+
+
+@dataclass
+class Replanned:
+    """plan: every vehicle still flying (untouched ones keep their VehiclePlan); replanned:
+    the ids given new tracks (beyond replan_ids when the set grew); ok: every track is clear
+    and separated from `now` on; failures: id -> one line for each vehicle that has no safe
+    re-plan (it holds at its position) or is still in conflict."""
+
+    plan: Plan
+    replanned: tuple[int, ...]
+    ok: bool
+    failures: dict[int, str] = field(default_factory=dict)
+    planning_time: float = 0.0  # [s] wall clock
+
+
+_Track = namedtuple("_Track", "id track")  # what _Planner.closest reads of a vehicle
+
+
+def _name(shape, k: int) -> str:
+    return shape.name or f"hazard-{k + 1}"
+
+
+def _from(track, lo: float, hi: float = math.inf) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of a timed track between times lo and hi (positions interpolated at both
+    ends; held before and after, as every track), or None if hi <= lo."""
+    t, xyz = track
+    if not hi > lo:
+        return None
+    hi_t = min(hi, max(float(t[-1]), lo))
+    inner = (t > lo) & (t < hi_t)
+    ts = np.r_[lo, t[inner], hi_t] if hi_t > lo else np.array([lo, lo + 1e-9])
+    return ts, positions_at(ts, t, xyz)
+
+
+def _dense(track, step: float = CHECK_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """The track's positions at most `step` apart, with their times."""
+    t, xyz = track
+    pts = densify(xyz, step)
+    s_track = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xyz, axis=0), axis=1))]
+    s_pts = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    return np.interp(s_pts, s_track, t), pts
+
+
+def _held(vid: int, p: np.ndarray, goal, now: float, failure: str | None = None) -> VehiclePlan:
+    """A vehicle holding at p from `now` on."""
+    p = np.asarray(p, float)
+    return VehiclePlan(
+        id=vid, start=tuple(float(c) for c in p), goal=tuple(goal), waypoints=np.stack([p, p]),
+        t=np.array([now, now + 1.0]), xyz=np.stack([p, p]), departure_delay=now,
+        cost=CostBreakdown(total=0.0, fuel=0.0, divergence=0.0, gap=0.0), length=0.0,
+        turning_points=0, clearance=math.inf, collision_free=failure is None, failure=failure)
+
+
+class _Scene:
+    """What remaining tracks are checked against from `now` on, with no optimizer code: the
+    static hazards (FCL), the moving obstacles (exact closest approach of their bounding
+    ball's centre) and the lost vehicles' columns (distance to the vertical segment)."""
+
+    def __init__(self, world: World, plan: Plan, now: float, hazards: Hazards, gone, positions):
+        self.world, self.now, self.radius = world, float(now), world.radius
+        self.sep = plan.separation
+        self.static = tuple(hazards.static)
+        self.static_set = ObstacleSet(self.static) if self.static else None
+        self.moving = tuple(hazards.moving)
+        by_id = {v.id: v for v in plan.vehicles}
+        self.columns = []  # (vehicle id, bottom, top)
+        for vid in sorted(gone):
+            if positions is not None and vid in positions:
+                p = np.asarray(positions[vid], float)
+            elif vid in by_id:
+                p = positions_at(np.array([now]), *by_id[vid].track)[0]
+            else:
+                raise ValueError(f"lost vehicle {vid}: not in the plan and no position given")
+            bottom = p.copy()
+            if world.dim == 3:
+                bottom[2] = min(p[2], support_height(world.obstacles, p[:2], world.radius,
+                                                    ceiling=p[2], floor=world.lo[2]))
+            self.columns.append((vid, bottom, p))
+
+    def conflict(self, vid: int, track, until: float) -> Conflict | None:
+        """The earliest hazard the part of `track` from now on meets (moving obstacles are
+        followed until `until`, when every vehicle has arrived), or None."""
+        rest = _from(track, self.now)
+        found: list[Conflict] = []
+        t, pts = _dense(rest)
+        if self.static_set is not None:
+            bounds = self.static_set.lower_bounds(pts)
+            for i in np.flatnonzero(bounds.min(axis=1) < self.radius):
+                d, k = self.static_set.point_clearance(pts[i])
+                if d < self.radius:
+                    found.append(Conflict(vid, f"crosses obstacle {_name(self.static[k], k)} at"
+                                               f" t={t[i]:.1f} s", float(t[i])))
+                    break
+        for lost, bottom, top in self.columns:
+            d = self.column_axis(pts, bottom, top)
+            bad = np.flatnonzero(d < self.sep - 1e-9)
+            if len(bad):
+                k = int(np.argmin(d))
+                found.append(Conflict(vid, f"comes {d[k]:.2f} from lost vehicle {lost}'s column"
+                                           f" (where it comes down) at t={t[k]:.1f} s",
+                                      float(t[bad[0]])))
+        for k, m in enumerate(self.moving):
+            c = self.moving_approach(m, track, until)
+            if c is not None and c[0] < m.ball[1] + self.radius - 1e-9:
+                name, gap = _name(m.shape, k), c[0] - m.ball[1]
+                found.append(Conflict(vid, (f"passes through moving obstacle {name}" if gap < 0 else
+                                            f"comes {gap:.2f} from moving obstacle {name}")
+                                      + f" at t={c[1]:.1f} s", c[1]))
+        return min(found, key=lambda c: c.t, default=None)
+
+    def column_axis(self, pts: np.ndarray, bottom: np.ndarray, top: np.ndarray) -> np.ndarray:
+        """Distance of points (n, dim) to the lost vehicle's column: the vertical segment
+        bottom-top (a point in 2D)."""
+        near = np.broadcast_to(top, pts.shape).copy()
+        if len(top) == 3:
+            near[:, 2] = np.clip(pts[:, 2], bottom[2], top[2])
+        return np.linalg.norm(pts - near, axis=1)
+
+    def moving_approach(self, m: MovingObstacle, track, until: float) -> tuple[float, float] | None:
+        """(distance, t): the closest the track comes to the obstacle's bounding-ball centre
+        while it is there, from now on: both move linearly between the track's sample times,
+        so checks.min_separation's closed form per interval is exact."""
+        lo, hi = max(self.now, m.t0), min(m.until, until)
+        mine = _from(track, lo, hi)
+        if mine is None:
+            return None
+        ends = np.array([lo, mine[0][-1]])
+        s = min_separation([mine, (ends, m.centre(ends))])
+        return s.distance, s.t
+
+
+class _Replanner(_Planner):
+    """multi._Planner on the flight clock: the traffic it plans against is valid from `now`
+    on only, the re-planned vehicles not planned yet hold at their positions until resume_at
+    (and a moment after), lost vehicles' columns are rows of constant positions, moving
+    obstacles are rows at their bounding balls' centres asking for more clearance."""
+
+    def __init__(self, world: World, settings: Settings, sep: float, scene: _Scene,
+                 resume_at: float, top_speed: float):
+        super().__init__(world, settings, sep)
+        self.scene, self.resume_at, self.base = scene, resume_at, settings
+        slack = sep * (SEPARATION_MARGIN - 1)
+        # a pair closes in by at most (its two speeds) * dt between samples, half of it to the
+        # nearest sample: dt keeps that inside the planning margin (as multi._traffic)
+        fastest = max([top_speed] + [float(np.linalg.norm(m.velocity)) for m in scene.moving])
+        self.sampled = _Sampled(min(MAX_TRAFFIC_DT, 2 * slack / (top_speed + fastest)))
+        step = COLUMN_STEP * sep
+        self.column_rows = []
+        for _, bottom, top in scene.columns:
+            n = 1 if len(top) == 2 else max(1, int(np.ceil((top[2] - bottom[2]) / step))) + 1
+            self.column_rows += list(np.linspace(bottom, top, n)) if n > 1 else [top]
+
+    def plan_at(self, idx: int, speed: float, rng, tracks, pending, delay: float):
+        """plan_one at this vehicle's own cruise speed."""
+        self.settings = replace(self.base, cruise_speed=speed)
+        try:
+            return self.plan_one(idx, rng, tracks, pending, delay)
+        finally:
+            self.settings = self.base
+
+    def traffic(self, tracks, pending, horizon: float) -> Traffic | None:
+        dt, now = self.sampled.dt, self.scene.now
+        grid_t = np.arange(0.0, horizon + dt, dt)
+        live = grid_t >= now - 1e-9
+        pos, mask, extra = [], [], []
+
+        def row(p, valid, more=0.0):
+            pos.append(np.broadcast_to(p, (len(grid_t), self.world.dim)))
+            mask.append(valid)
+            extra.append(more)
+
+        for track in tracks:
+            row(self.sampled(track, len(grid_t)), live)
+        leave = self.resume_at + 2.0 * self.sep / self.base.cruise_speed
+        for p in pending:
+            row(np.asarray(p, float), live & (grid_t <= leave))
+        for p in self.column_rows:
+            row(p, live)
+        for m in self.scene.moving:
+            row(m.centre(grid_t), live & (grid_t >= m.t0) & (grid_t < m.until),
+                m.ball[1] + self.world.radius - self.sep)
+        if not pos:
+            return None
+        return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask), extra=np.array(extra))
+
+
+def _tracks_end(vehicles) -> float:
+    return max((float(v.t[-1]) for v in vehicles), default=0.0)
+
+
+def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=frozenset(),
+           positions: dict | None = None) -> list[Conflict]:
+    """Which still-flying vehicles' remaining planned tracks (t >= now) are no longer safe:
+    through a static hazard, within its radius (plus the vehicle's) of a moving obstacle when
+    they would be there, not separated from a lost vehicle's column (`positions[id]` of the
+    lost, else its planned position at now). One Conflict per vehicle (the earliest cause),
+    in vehicle order."""
+    scene = _Scene(world, plan, now, hazards, gone, positions)
+    flying = [v for v in plan.vehicles if v.id not in gone]
+    until = max(_tracks_end(flying), now)
+    return [c for v in flying if (c := scene.conflict(v.id, v.track, until)) is not None]
+
+
+def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions: dict,
+           replan_ids, hazards: Hazards, gone=frozenset(), speeds: dict | None = None,
+           seed: int = 0, progress: Progress | None = None) -> Replanned:
+    """New tracks for the vehicles `replan_ids` and those assess finds unsafe: each from
+    positions[id] (its planned position at now if not given), holding there from now until
+    resume_at, then at speeds[id] (default: the plan's cruise speed) to its goal. A vehicle
+    with no safe re-plan holds where it is; an untouched vehicle whose track conflicts with a
+    held one is re-planned too (held at its position from now), and the held one tried once
+    more. Lost vehicles (`gone`) are dropped. See the module docstring."""
+    t_start = time.perf_counter()
+    if resume_at < now:
+        raise ValueError(f"resume_at {resume_at:g} s is before now {now:g} s")
+    gone, speeds = frozenset(gone), dict(speeds or {})
+    by_id = {v.id: v for v in plan.vehicles}
+    unknown = sorted(set(replan_ids) - set(by_id))
+    if unknown:
+        raise ValueError(f"vehicle {unknown[0]} is not in the plan")
+    if not kernels.loaded():
+        if progress:
+            progress("loading the compiled planner")
+        kernels.load()
+    scene = _Scene(world, plan, now, hazards, gone, positions)
+    current = {v.id: v for v in plan.vehicles if v.id not in gone}  # every track as it stands
+    until = max(_tracks_end(current.values()), now)
+
+    def where(vid: int) -> np.ndarray:
+        if positions is not None and vid in positions:
+            return np.asarray(positions[vid], float)
+        return positions_at(np.array([now]), *by_id[vid].track)[0]
+
+    unsafe = {v.id for v in current.values() if scene.conflict(v.id, v.track, until)}
+    top_speed = max([plan.cruise_speed] + list(speeds.values()))
+    settings = Settings(cruise_speed=plan.cruise_speed)
+    planned: dict[int, int] = {}  # id -> times planned
+    failures: dict[int, str] = {}
+    queue = sorted((set(replan_ids) - gone) | unsafe)
+    while queue:
+        sub = _sub_world(world, scene, queue, where, by_id)
+        planner = _Replanner(sub, settings, plan.separation, scene, resume_at, top_speed)
+        order = [sub.vehicles[i].id for i in _priority(sub)]
+        for n, vid in enumerate(order):
+            planned[vid] = planned.get(vid, 0) + 1
+            others = [current[o] for o in current if o != vid and o not in order[n:]]
+            vp, why = _plan_vehicle(planner, queue.index(vid), speeds.get(vid, plan.cruise_speed),
+                                    seed, others, [where(o) for o in order[n + 1:]], resume_at,
+                                    until)
+            if vp is None:
+                failures[vid] = f"no safe re-plan ({why}); it holds at {_fmt(where(vid))}"
+                vp = _held(vid, where(vid), by_id[vid].goal, now, failures[vid])
+            else:
+                failures.pop(vid, None)
+            current[vid] = vp
+            until = max(until, float(vp.t[-1]))
+            if progress:
+                progress(f"vehicle {vid}: " + (f"re-planned, length {vp.length:.2f}, leaves at"
+                                                f" t={vp.departure_delay:.1f} s" if vp.id not in failures
+                                                else "holds (no safe re-plan)"))
+        queue = _grown(current, planned, failures, now, plan.separation)
+    vehicles = [current[v.id] for v in plan.vehicles if v.id not in gone]
+    failures.update(_verify(world, scene, vehicles, planned, failures, until))
+    sep = _closest(vehicles, now, plan.separation, top_speed)
+    out = replace(plan, vehicles=vehicles, min_separation=sep.distance,
+                  min_separation_at=(sep.t, sep.i, sep.j))
+    out.planning_time = time.perf_counter() - t_start
+    return Replanned(plan=out, replanned=tuple(sorted(planned)), ok=not failures,
+                     failures=failures, planning_time=out.planning_time)
+
+
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
+
+
+def _sub_world(world: World, scene: _Scene, ids, where, by_id) -> World:
+    """The world the vehicles `ids` are re-planned in: they start where they are, the static
+    hazards are obstacles."""
+    vehicles = tuple(Vehicle(id=i, start=tuple(float(c) for c in where(i)), goal=by_id[i].goal)
+                     for i in ids)
+    return replace(world, obstacles=tuple(world.obstacles) + scene.static, vehicles=vehicles)
+
+
+def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others, pending,
+                  resume_at: float, until: float) -> tuple[VehiclePlan | None, str]:
+    """Plan one vehicle leaving at resume_at, or later (multi.DELAYS after it) when that is
+    not safe or costs a detour of more than multi.DETOUR_TOLERANCE (as multi's
+    deconfliction): the shortest candidate clear of every hazard and separated from the
+    others wins. Returns (plan, "") or (None, why not)."""
+    v = planner.world.vehicles[idx]
+    scene = planner.scene
+    if np.linalg.norm(np.subtract(v.start, v.goal)) < 1e-6:  # arrived: it can only stay
+        vp = _held(v.id, np.asarray(v.start), v.goal, scene.now)
+        c = _check(scene, vp, others, until)
+        return (vp, "") if c is None else (None, f"at its goal, {c.cause}")
+    rng = np.random.default_rng([seed, v.id])
+    best, why = None, ""
+    for extra in (0.0, *DELAYS):
+        vp, unconstrained = planner.plan_at(idx, speed, rng, [o.track for o in others], pending,
+                                            resume_at + extra)
+        if not vp.collision_free:  # blocked by obstacles: no delay helps
+            if best is None:
+                tmp = Plan(map="", map_source="", algorithm="hssa", seed=seed, cruise_speed=speed,
+                           radius=planner.world.radius, separation=planner.sep, vehicles=[vp])
+                explain(planner.world, tmp, [planner.seeds[idx]], narrowest=False)
+                why = vp.failure or "no collision-free route"
+            break
+        vp = _on_clock(vp, scene.now)
+        c = _check(scene, vp, others, max(until, float(vp.t[-1])))
+        if c is None and (best is None or vp.length < best.length):
+            best = vp
+        if best is not None and best.length <= unconstrained * (1 + DETOUR_TOLERANCE):
+            break
+        if c is not None:
+            why = c.cause
+            if c.t <= resume_at:  # while it holds: leaving later cannot help
+                break
+    return best, why
+
+
+def _on_clock(vp: VehiclePlan, now: float) -> VehiclePlan:
+    """plan_one's track waits at its start from t = 0: from `now` instead."""
+    t, xyz = vp.t, vp.xyz
+    if len(t) > 1 and t[0] < now:
+        if t[1] > now:
+            t = np.r_[now, t[1:]]
+        else:  # leaves at now: no wait
+            t, xyz = t[1:], xyz[1:]
+    vp.t, vp.xyz = t, xyz
+    return vp
+
+
+def _check(scene: _Scene, vp: VehiclePlan, others, until: float) -> Conflict | None:
+    """vp's first conflict from now on: a hazard (the earliest), else the closest approach
+    to another vehicle if below the separation."""
+    c = scene.conflict(vp.id, vp.track, until)
+    if c is not None or not others:
+        return c
+    s = _separation(vp, others, scene.now)
+    if s.distance < scene.sep - 1e-9:
+        other = s.i if s.j == vp.id else s.j
+        return Conflict(vp.id, f"{s.distance:.2f} from vehicle {other} at t={s.t:.1f} s"
+                               f" (required {scene.sep:g})", s.t)
+    return None
+
+
+def _separation(vp: VehiclePlan, others, now: float):
+    """Exact closest approach of vp to any of `others` from now on (checks.min_separation)."""
+    rest = [_from(o.track, now) for o in others]
+    return min_separation([*rest, _from(vp.track, now)], ids=[o.id for o in others] + [vp.id],
+                          only=len(rest))
+
+
+def _grown(current: dict, planned: dict, failures: dict, now: float, sep: float) -> list[int]:
+    """What to plan next after a round: the vehicles a held one (no safe re-plan) comes
+    closer than the separation to, if not re-planned yet or with a re-plan left; then, if
+    there are any, the held ones again (with a re-plan left)."""
+    held = [current[h] for h in failures]
+    new = []
+    for o in current.values():
+        if o.id in failures or planned.get(o.id, 0) >= MAX_PLANS or not held:
+            continue
+        if _separation(o, held, now).distance < sep - 1e-9:
+            new.append(o.id)
+    if not new:
+        return []
+    return new + [h for h in failures if planned[h] < MAX_PLANS]
+
+
+def _verify(world: World, scene: _Scene, vehicles, planned, failures, until: float) -> dict[int, str]:
+    """One line for each vehicle unsafe from now on that `failures` does not name yet:
+    re-planned tracks against the world and the static hazards with FCL, every track against
+    the hazards and, exactly, the other vehicles."""
+    out: dict[int, str] = {}
+    fcl_world = ObstacleSet(tuple(world.obstacles) + scene.static)
+    for v in vehicles:
+        if v.id in failures:
+            continue
+        if v.id in planned:
+            clear = fcl_world.path_clearance(_from(v.track, scene.now)[1], step=CHECK_STEP)
+            if clear < world.radius - 1e-9:
+                out[v.id] = (f"its new track comes {clear:.3f} from an obstacle, closer than"
+                             f" the vehicle radius {world.radius:g}")
+                continue
+        c = _check(scene, v, [o for o in vehicles if o.id != v.id], until)
+        if c is not None:
+            out[v.id] = c.cause
+    return out
+
+
+def _closest(vehicles, now: float, sep: float, speed: float):
+    """The plan's closest approach of two vehicles from now on: multi._Planner.closest (a
+    sampled lower bound per pair, exact for the pairs it cannot decide) on the tracks from
+    now, at the fastest vehicle's speed."""
+    rest = [_Track(v.id, _from(v.track, now)) for v in vehicles]
+    dt = min(MAX_TRAFFIC_DT, sep * (SEPARATION_MARGIN - 1) / speed)
+    clock = SimpleNamespace(sampled=_Sampled(dt), settings=Settings(cruise_speed=speed))
+    return _Planner.closest(clock, rest)

@@ -1,0 +1,226 @@
+"""Re-planning in flight (planner.replan) on map 2 and a random cluttered world. What the
+re-plan gives is checked here with geometry of the test's own: FCL clearance to the shapes,
+the exact closest approach to a moving ball's centre and between vehicles (piecewise-linear
+tracks on the common clock), the distance to a lost vehicle's column."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geometry import ObstacleSet, densify
+from missions import Ball, Box, load_map
+from planner import plan_routes
+from planner.checks import min_separation, positions_at
+from planner.replan import Hazards, MovingObstacle, assess, replan
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from worlds import make_world  # noqa: E402
+
+POPUP = Box(lo=[7.5, 2.5, 0.0], hi=[8.5, 5.0, 6.0], name="popup")  # across half of map 2's corridor
+
+
+@pytest.fixture(scope="module")
+def map2():
+    world = load_map("map2")
+    return world, plan_routes(world, seed=0)
+
+
+def where(plan, t: float) -> dict:
+    return {v.id: positions_at(np.array([t]), *v.track)[0] for v in plan.vehicles}
+
+
+def rest(track, lo: float, hi: float = np.inf):
+    """The part of a timed track between lo and hi (ends interpolated)."""
+    t, xyz = track
+    hi = min(hi, max(t[-1], lo + 1e-6))
+    ts = np.r_[lo, t[(t > lo) & (t < hi)], hi]
+    return ts, positions_at(ts, t, xyz)
+
+
+def clearance(shapes, vp, now: float) -> float:
+    return ObstacleSet(shapes).path_clearance(rest(vp.track, now)[1], step=0.02)
+
+
+def closest_pair(vehicles, now: float):
+    return min_separation([rest(v.track, now) for v in vehicles], ids=[v.id for v in vehicles])
+
+
+def closest_to_ball(vp, m: MovingObstacle, now: float, until: float) -> float:
+    """Exact: the track and the ball's centre both move linearly between the track's times."""
+    lo = max(now, m.t0)
+    ends = np.array([lo, until])
+    centre = m.shape.center + np.outer(ends - m.t0, m.velocity)
+    return min_separation([rest(vp.track, lo, until), (ends, centre)]).distance
+
+
+def assert_resumes(vp, start, goal, now: float, resume_at: float):
+    """Holds at `start` from now until at least resume_at, then flies to its goal."""
+    held = positions_at(np.array([now, resume_at]), *vp.track)
+    assert np.allclose(held, start, atol=1e-9), vp.id
+    assert vp.departure_delay >= resume_at and vp.t[0] >= now
+    assert np.allclose(vp.xyz[-1], goal)
+    assert np.linalg.norm(np.diff(vp.xyz, axis=0), axis=1).max() <= 0.05 + 1e-9
+
+
+def assert_safe(world, r, now: float, shapes=()):
+    """Every re-planned track is clear of the world and `shapes`, every remaining track of
+    `shapes`, and every pair separated from now on."""
+    for v in r.plan.vehicles:
+        if shapes:
+            assert clearance(shapes, v, now) >= world.radius - 1e-9, v.id
+        if v.id in r.replanned:
+            assert clearance(world.obstacles, v, now) >= world.radius - 1e-9, v.id
+    s = closest_pair(r.plan.vehicles, now)
+    assert s.distance >= world.separation - 1e-9, s
+    assert r.plan.min_separation == pytest.approx(s.distance)
+
+
+def test_a_box_popped_across_the_corridor_is_flown_around_by_the_vehicles_it_crosses(map2):
+    world, plan = map2
+    now, resume_at = 5.0, 5.5
+    hazards = Hazards(static=(POPUP,))
+    conflicts = assess(world, plan, now=now, hazards=hazards)
+    crossing = {v.id for v in plan.vehicles if clearance([POPUP], v, now) < world.radius}
+    assert {c.vehicle for c in conflicts} == crossing and 0 < len(crossing) < len(plan.vehicles)
+    for c in conflicts:
+        assert c.cause.startswith("crosses obstacle popup at t=") and c.t > now
+    pos = where(plan, now)
+    r = replan(world, plan, now=now, resume_at=resume_at, positions=pos,
+               replan_ids=sorted(crossing), hazards=hazards)
+    assert r.ok and not r.failures and set(r.replanned) == crossing
+    old = {v.id: v for v in plan.vehicles}
+    for v in r.plan.vehicles:
+        if v.id in crossing:
+            assert_resumes(v, pos[v.id], v.goal, now, resume_at)
+        else:
+            assert v is old[v.id]  # untouched: its plan as it was
+    assert_safe(world, r, now, [POPUP])
+    assert assess(world, r.plan, now=now, hazards=hazards) == []
+
+
+def test_a_moving_sphere_crossing_two_routes_is_dodged_in_space_time(map2):
+    world, plan = map2
+    now, resume_at = 10.0, 10.5
+    # at x = 8 across the corridor (-y), where vehicle 3 is at t = 21.1 s and vehicle 2 at 23.2 s
+    ball = Ball(center=[8.0, 6.58, 3.0], radius=0.5, name="ball")
+    m = MovingObstacle(ball, np.array([0.0, -0.3, 0.0]), now)
+    hazards = Hazards(moving=(m,))
+    conflicts = assess(world, plan, now=now, hazards=hazards)
+    assert [c.vehicle for c in conflicts] == [2, 3]
+    assert all(c.cause.startswith("passes through moving obstacle ball") for c in conflicts)
+    pos = where(plan, now)
+    r = replan(world, plan, now=now, resume_at=resume_at, positions=pos, replan_ids=[2, 3],
+               hazards=hazards)
+    assert r.ok and r.replanned == (2, 3)
+    until = max(v.t[-1] for v in r.plan.vehicles)
+    for v in r.plan.vehicles:  # clear of the ball at every instant, every vehicle
+        assert closest_to_ball(v, m, now, until) >= ball.radius + world.radius - 1e-9, v.id
+    assert_safe(world, r, now)
+    # avoiding the whole swept path (the ball's track across the corridor as a static box)
+    # costs both vehicles a longer route than dodging the ball where it is
+    swept = Box(lo=[7.5, 0.0, 2.5], hi=[8.5, 5.0, 3.5], name="swept")
+    s = replan(world, plan, now=now, resume_at=resume_at, positions=pos, replan_ids=[2, 3],
+               hazards=Hazards(static=(swept,)))
+    assert s.ok
+    new = {v.id: v.length for v in r.plan.vehicles}
+    around = {v.id: v.length for v in s.plan.vehicles}
+    for i in (2, 3):
+        assert new[i] < around[i], (i, new[i], around[i])
+
+
+def test_a_lost_vehicle_is_dropped_and_its_column_avoided(map2):
+    world, plan = map2
+    now = 12.0
+    pos = where(plan, now)
+    lost = pos[3]
+    conflicts = assess(world, plan, now=now, hazards=Hazards(), gone={3})
+    assert 4 in {c.vehicle for c in conflicts} and 3 not in {c.vehicle for c in conflicts}
+    c4 = next(c for c in conflicts if c.vehicle == 4)
+    assert "lost vehicle 3's column" in c4.cause
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos,
+               replan_ids=[c.vehicle for c in conflicts], hazards=Hazards(), gone={3})
+    assert r.ok and 4 in r.replanned
+    assert [v.id for v in r.plan.vehicles] == [1, 2, 4, 5]
+    for v in r.plan.vehicles:  # the column: from where it was lost down to the floor
+        pts = densify(rest(v.track, now)[1], 0.02)
+        on_axis = np.c_[np.full((len(pts), 2), lost[:2]), np.clip(pts[:, 2], 0.0, lost[2])]
+        assert np.linalg.norm(pts - on_axis, axis=1).min() >= world.separation - 1e-9, v.id
+    assert_safe(world, r, now)
+
+
+def test_an_untouched_vehicle_that_would_meet_a_held_one_is_replanned_too(map2):
+    world, plan = map2
+    now, resume_at = 20.0, 23.0  # vehicle 5 follows vehicle 4: holding 4 for 3 s blocks it
+    pos = where(plan, now)
+    r = replan(world, plan, now=now, resume_at=resume_at, positions=pos, replan_ids=[4],
+               hazards=Hazards())
+    assert r.ok and r.replanned == (4, 5)
+    for v in r.plan.vehicles:
+        if v.id in (4, 5):
+            assert_resumes(v, pos[v.id], v.goal, now, resume_at)
+    assert_safe(world, r, now)
+
+
+def test_no_safe_replan_holds_the_vehicle_and_says_why(map2):
+    world, plan = map2
+    now = 5.0
+    g = np.array(plan.vehicles[0].goal)  # vehicle 1's goal (19, 0, 5), on the map's edge
+    cage = tuple(Box(lo=g + lo, hi=g + hi, name=f"cage-{k}") for k, (lo, hi) in enumerate([
+        ([-0.7, 0.0, -0.7], [-0.5, 0.7, 0.7]), ([0.5, 0.0, -0.7], [0.7, 0.7, 0.7]),
+        ([-0.7, 0.5, -0.7], [0.7, 0.7, 0.7]), ([-0.7, 0.0, -0.7], [0.7, 0.7, -0.5]),
+        ([-0.7, 0.0, 0.5], [0.7, 0.7, 0.7])]))
+    hazards = Hazards(static=cage)
+    pos = where(plan, now)
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, replan_ids=[1],
+               hazards=hazards)
+    assert not r.ok and set(r.failures) == {1}
+    line = r.failures[1]
+    assert "\n" not in line and "goal is unreachable" in line and "holds at" in line
+    v1 = next(v for v in r.plan.vehicles if v.id == 1)
+    assert np.allclose(v1.xyz, pos[1]) and v1.failure == line and not v1.collision_free
+    assert_safe(world, r, now, list(cage))  # everyone else, and the held vehicle, still safe
+
+
+def test_a_slowed_vehicle_is_replanned_at_the_speed_it_flies(map2):
+    world, plan = map2
+    now, resume_at = 8.0, 8.5
+    pos = where(plan, now)
+    r = replan(world, plan, now=now, resume_at=resume_at, positions=pos, replan_ids=[2],
+               hazards=Hazards(), speeds={2: 0.25})
+    assert r.ok and r.replanned == (2,)
+    v2 = next(v for v in r.plan.vehicles if v.id == 2)
+    assert_resumes(v2, pos[2], v2.goal, now, resume_at)
+    flying = v2.t > v2.departure_delay
+    dt = np.diff(v2.t)[flying[1:]]
+    ds = np.linalg.norm(np.diff(v2.xyz, axis=0), axis=1)[flying[1:]]
+    assert np.allclose(ds / dt, 0.25)
+    assert_safe(world, r, now)
+
+
+def test_a_random_cluttered_world_replans_around_a_popup_box_and_a_moving_ball():
+    world = make_world("boxes", size=20, obstacles=25, vehicles=6, seed=2)
+    plan = plan_routes(world, seed=0)
+    assert plan.ok
+    v = plan.vehicles[0]
+    now = 0.3 * v.t[-1]
+    ahead = positions_at(np.array([now + 6.0]), *v.track)[0]  # where vehicle 1 will be in 6 s
+    box = Box(lo=ahead - 0.5, hi=ahead + 0.5, name="popup")
+    pos = where(plan, now)
+    assert all(ObstacleSet([box]).point_clearance(p)[0] > world.radius for p in pos.values())
+    later = positions_at(np.array([now + 12.0]), *plan.vehicles[1].track)[0]
+    m = MovingObstacle(Ball(center=later - [3.0, 0.0, 0.0], radius=0.6, name="ball"),
+                       np.array([0.25, 0.0, 0.0]), now)  # meets vehicle 2 where it will be in 12 s
+    hazards = Hazards(static=(box,), moving=(m,))
+    conflicts = assess(world, plan, now=now, hazards=hazards)
+    assert {1, 2} <= {c.vehicle for c in conflicts}
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos,
+               replan_ids=[c.vehicle for c in conflicts], hazards=hazards)
+    assert r.ok, r.failures
+    until = max(x.t[-1] for x in r.plan.vehicles)
+    for x in r.plan.vehicles:
+        assert closest_to_ball(x, m, now, until) >= m.shape.radius + world.radius - 1e-9, x.id
+        if x.id in r.replanned:
+            assert_resumes(x, pos[x.id], x.goal, now, now + 0.5)
+    assert_safe(world, r, now, [box])

@@ -36,7 +36,7 @@ from gcs.options import (
     timeouts_from,
 )
 from gcs.recording import DEFAULT_LIVE_URL
-from missions import World, load_map
+from missions import Scenario, World, load_map, load_scenario
 from planner import Plan, save_plan
 
 log = logging.getLogger(__name__)
@@ -65,6 +65,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="extra arguments for the embedded simulator, e.g. '--loss 0.2' (default: none)")
     g.add_argument("--sim-log", type=output_file, metavar="FILE",
                    help="embedded simulator: write its flight log (JSON lines) here")
+    g.add_argument("--scenario", metavar="FILE",
+                   help="timed events during the flight (README \"Scenario file format\"): a"
+                        " shipped name (map2-popup, ...) or a path; the embedded simulator plays"
+                        " them")
     add_link_arguments(p)
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
@@ -133,6 +137,7 @@ class Settings:
     key: bytes | None
     sim_extra: list[str]
     urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
+    scenario: Scenario | None = None  # --scenario, checked against the map
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -200,7 +205,8 @@ class _Vehicles:
         if settings.urls is None:
             self.sim = EmbeddedSim(args.map, [lk.local_port for lk in self.links.values()],
                                    speedup=args.speedup, signing_key=args.signing_key,
-                                   log_path=args.sim_log, extra=settings.sim_extra)
+                                   log_path=args.sim_log, scenario=args.scenario,
+                                   extra=settings.sim_extra)
             self.sim.start()
         deadline = time.monotonic() + args.timeout
         for vid, lk in list(self.links.items()):
@@ -406,11 +412,14 @@ def _settings(args, env: Env) -> Settings | ExitStatus:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be > 0")
         sim_extra = shlex.split(args.sim_args)
-        urls = _urls(args, len(load_map(args.map).vehicles))  # MapError is a ValueError
+        world = load_map(args.map)  # MapError and ScenarioError are ValueErrors
+        urls = _urls(args, len(world.vehicles))
+        scenario = load_scenario(args.scenario, world) if args.scenario else None
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls)
+    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls,
+                    scenario=scenario)
 
 
 def _planned(args, env: Env) -> Planned | ExitStatus:

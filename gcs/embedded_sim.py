@@ -33,6 +33,7 @@ class EmbeddedSim:
         speedup: float = 10.0,
         signing_key: str | None = None,
         log_path: str | None = None,
+        scenario: str | None = None,
         extra: list[str] | None = None,
         ready_timeout: float = 20.0,
     ):
@@ -44,6 +45,8 @@ class EmbeddedSim:
             self.argv += ["--signing-key", signing_key]
         if log_path:
             self.argv += ["--log", log_path]
+        if scenario:
+            self.argv += ["--scenario", scenario]
         self.argv += extra or []
         self.ready_timeout = ready_timeout
         self.proc: subprocess.Popen | None = None

@@ -9,7 +9,7 @@ import sys
 from enum import IntEnum
 from typing import TYPE_CHECKING, TextIO
 
-from missions import MapError, load_map
+from missions import MapError, ScenarioError, load_map, load_scenario
 from missions.mavlink import read_signing_key
 
 from .faults import FaultConfig
@@ -84,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
                         " next to the key file)")
     s.add_argument("--autopilot", choices=["ardupilot", "px4"], default="ardupilot",
                    help="which autopilot the vehicles behave as (HEARTBEAT, modes, missions)")
+    s.add_argument("--scenario", default=None, metavar="FILE",
+                   help="timed events (obstacles appear, vehicles lost or slowed) on the flight"
+                        " clock: a shipped scenario name (map2-popup, ...) or a path")
     s.add_argument("--duration", type=float, default=None, help="stop after this many sim s")
     s.add_argument("--idle-cancel", type=float, default=IDLE_CANCEL, metavar="S",
                    help="cancel a mission upload that gets no item for this long [s wall]"
@@ -157,12 +160,27 @@ def serve_config(args: argparse.Namespace) -> ServeConfig:
                              latency=args.latency / 1000.0)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    scenario = _scenario(args.scenario, world, n) if args.scenario else None
     key = read_key(args.signing_key) if args.signing_key else None
     state = args.signing_state or (f"{args.signing_key}.state.json" if key else None)
     return ServeConfig(world=world, vehicles=n, out_addrs=[(args.host, p) for p in ports[:n]],
                        host=args.host, speedup=args.speedup, rate=args.rate, log_path=args.log,
                        seed=args.seed, faults=faults, signing_key=key, signing_state=state,
-                       autopilot=args.autopilot, idle_cancel=args.idle_cancel)
+                       autopilot=args.autopilot, idle_cancel=args.idle_cancel,
+                       scenario=scenario)
+
+
+def _scenario(path: str, world, n: int):
+    """--scenario, checked against the map and the vehicles served (UsageError)."""
+    try:
+        scenario = load_scenario(path, world)
+    except ScenarioError as e:
+        raise UsageError(f"--scenario: {e}") from None
+    for e in (*scenario.lost, *scenario.slow):
+        if e.vehicle > n:
+            raise UsageError(f"--scenario: {path}: its {e.kind} event at t={e.at:g} s is for"
+                             f" vehicle {e.vehicle}, but only {n} are served (--vehicles {n})")
+    return scenario
 
 
 def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:

@@ -1,6 +1,8 @@
 """Continuous collision checks with python-fcl: the vehicle is a sphere swept along each
 physics step (a capsule), tested against every obstacle's FCL object (geometry.ObstacleSet);
-vehicle against vehicle by the exact closest approach of two linear motions over the step.
+an obstacle that appears, moves at a constant velocity and goes (a scenario's) the same way
+in its own frame, over the part of the step it is there; vehicle against vehicle by the exact
+closest approach of two linear motions over the step.
 
 A cheap numpy AABB test picks the obstacles a step can touch; the probes are built once and
 moved with setTranslation/setRotation (creating FCL objects leaks memory).
@@ -97,6 +99,30 @@ class SweptSphere:
             else:
                 lo = mid
         return lo
+
+
+class TimedObstacle:
+    """An obstacle that is there for t_on <= t < t_off, at `shape` translated by
+    velocity x (t - t_on) (times on any one clock, the caller's)."""
+
+    def __init__(self, shape, radius: float, *, velocity, t_on: float, t_off: float = np.inf):
+        self.shape, self.t_on, self.t_off = shape, float(t_on), float(t_off)
+        self.velocity = np.asarray(velocity, float)
+        self.moving = bool(np.any(self.velocity != 0))
+        self._swept = SweptSphere([shape], radius)
+
+    def hits(self, t0: float, dt: float, p0: np.ndarray,
+             p1: np.ndarray) -> list[tuple[int, float]]:
+        """For K moves p0[k] -> p1[k] during [t0, t0 + dt]: (k, contact time in [0, 1] of the
+        step) of each that touches it. In its frame a move is still a straight line, so this
+        is the static sweep over the part of the step it is there."""
+        lo, hi = max(t0, self.t_on), min(t0 + dt, self.t_off)
+        if hi <= lo or len(p0) == 0:
+            return []
+        a, b = (lo - t0) / dt, (hi - t0) / dt
+        q0 = p0 + a * (p1 - p0) - self.velocity * (lo - self.t_on)
+        q1 = p0 + b * (p1 - p0) - self.velocity * (hi - self.t_on)
+        return [(k, a + s * (b - a)) for k, _, s in self._swept.hits(q0, q1)]
 
 
 _PAIRS: dict[int, tuple[np.ndarray, np.ndarray]] = {}

@@ -1,8 +1,29 @@
-"""The flight log: JSON lines, one object per line.
+"""The flight log: JSON lines, one object per line, in the order things happened.
 
-{"t": sim seconds, "id": vehicle id, "xyz": [map coords], "mode": "AUTO", "armed": true,
- "event": "takeoff"}  -- "event" only on event records (one per event), position records come
-for every vehicle at the telemetry rate.
+Vehicles, at the telemetry rate (every vehicle) and once per event (with "event"):
+  {"t": 12.34, "id": 1, "xyz": [2.0, 10.5, 2.0], "mode": "AUTO", "armed": true,
+   "event": "item_reached 3"}
+  "t" sim seconds since start, "xyz" map coordinates (2D maps embedded in 3D). Scenario
+  events of a vehicle are such lines too: "scenario lost silent", "scenario lost land",
+  "scenario slow 0.5" (factor), with "at" (the event's flight-clock time) beside.
+
+A scenario's own lines (sim/scenario.py) have no "id":
+  {"t": 3.42, "event": "scenario clock starts", "scenario": "map2-popup"}
+      the flight clock's t = 0 in sim time; scenario times `at` are t - 3.42
+  {"t": 11.42, "at": 8.0, "event": "scenario obstacle popup appears", "obstacle": "popup",
+   "shape": SHAPE, "velocity": [0.0, 0.2, 0.0]}
+      SHAPE where it is when it appears; "velocity" [map units/s] only for a moving one
+  {"t": 43.42, "at": 40.0, "event": "scenario obstacle popup gone", "obstacle": "popup"}
+  {"t": 11.5, "obstacle": "popup", "shape": SHAPE}
+      at the telemetry rate (with the vehicles' lines), every obstacle present, where it is
+  SHAPE is the map file's obstacle syntax in the simulator's 3D coordinates:
+  {"type": "box", "min": [..], "max": [..]}, {"type": "sphere", "center": [..], "radius": r}
+  or {"type": "convex", "vertices": [[..], ..]}; a moving obstacle at time t is its shape
+  of the "appears" line translated by velocity x (t - that line's t), for appears <= t < gone.
+  Collisions with one are vehicle events "collision obstacle NAME" (map obstacles: "collision
+  obstacle N", N the 1-based index in the map file; names never are numbers).
+
+Numbers are rounded to 6 decimals.
 """
 
 from __future__ import annotations
@@ -11,20 +32,43 @@ import json
 from pathlib import Path
 from typing import IO
 
+from geometry.shapes import Ball, Box, Obstacle
+
+
+def _r(x) -> float:
+    return round(float(x), 6)
+
+
+def shape_record(o: Obstacle) -> dict:
+    """An obstacle as the log writes it (the map file's syntax)."""
+    if isinstance(o, Box):
+        return {"type": "box", "min": [_r(c) for c in o.lo], "max": [_r(c) for c in o.hi]}
+    if isinstance(o, Ball):
+        return {"type": "sphere", "center": [_r(c) for c in o.center], "radius": _r(o.radius)}
+    return {"type": "convex", "vertices": [[_r(c) for c in p] for p in o.vertices]}
+
 
 class FlightLog:
     def __init__(self, path: str | Path | None):
         self._f: IO[str] | None = open(path, "w", encoding="utf-8") if path else None  # noqa: SIM115
 
     def write(self, *, t: float, vid: int, xyz, mode: str, armed: bool,
-              event: str | None = None) -> None:
+              event: str | None = None, **extra) -> None:
+        """A vehicle's line (its position; an event when `event` is given)."""
         if self._f is None:
             return
-        rec = {"t": round(t, 6), "id": vid, "xyz": [round(float(c), 6) for c in xyz],
-               "mode": mode, "armed": armed}
+        rec = {"t": round(t, 6), "id": vid, "xyz": [_r(c) for c in xyz], "mode": mode,
+               "armed": armed}
         if event is not None:
             rec["event"] = event
+        rec.update(extra)
         self._f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+
+    def record(self, *, t: float, **fields) -> None:
+        """Any other line (the scenario's)."""
+        if self._f is None:
+            return
+        self._f.write(json.dumps({"t": round(t, 6), **fields}, separators=(",", ":")) + "\n")
 
     def flush(self) -> None:
         if self._f is not None:

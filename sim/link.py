@@ -97,6 +97,7 @@ class Link:
         self.peer: tuple[str, int] | None = None
         self.tx, self.rx = tx, rx
         self.stats = LinkStats()
+        self.silent = False  # a lost vehicle (sim.scenario): sends nothing, hears nothing
         self.connected = sock is not None  # a connected socket: no addresses
         if sock is None:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -149,6 +150,8 @@ class Link:
                 log.debug("sysid %d recv error %s", self.sysid, e)
                 break
             self.stats.datagrams_in += 1
+            if self.silent:
+                continue
             for d, a in self.rx.push((data, addr), now):
                 yield self._decode(d, a)
         for d, a in self.rx.pop_ready(now):
@@ -188,6 +191,8 @@ class Link:
     # --- send --------------------------------------------------------------------------
     def send(self, name: str, **fields: Any) -> None:
         """Send message `name` (e.g. "heartbeat") with pymavlink's field names."""
+        if self.silent:
+            return
         if self.signed:  # keep signing time with the wall clock (pymavlink only counts up),
             s = self.mav.signing  # or a ground station joining later rejects us as stale
             s.timestamp = max(s.timestamp, signing_timestamp())

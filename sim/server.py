@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from missions import World
+from missions.scenario import Scenario
 
 from .collision import SweptSphere, vehicle_contacts
 from .faults import FaultConfig, FaultyChannel
@@ -22,6 +23,7 @@ from .flightlog import FlightLog
 from .link import Link
 from .mission import IDLE_CANCEL
 from .personality import personality
+from .scenario import ScenarioPlayer
 from .signing_state import STORE_INTERVAL, SigningState
 from .vehicle import Vehicle
 
@@ -56,6 +58,7 @@ class ServeConfig:
     idle_cancel: float = IDLE_CANCEL  # [s wall] an upload idle this long is cancelled
     sockets: tuple | None = None  # one connected datagram socket per vehicle (an in-memory
     # ground station in this process) instead of UDP sockets bound on `host`
+    scenario: Scenario | None = None  # timed events (sim.scenario), checked against `world`
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -97,6 +100,8 @@ class Server:
             v.protocol.idle_cancel = config.idle_cancel
             self.vehicles.append(v)
             self.selector.register(link.sock, selectors.EVENT_READ, i)
+        self.scenario = ScenarioPlayer(config.scenario, config.world, self.vehicles, self.links,
+                                       self.flightlog, self.radius) if config.scenario else None
         self._log_due = 0.0
         self._flushed = self._stored = time.monotonic()
         self._last_cmd = 0.0  # [s wall] when the last command was handled
@@ -119,6 +124,8 @@ class Server:
         for v in self.vehicles:
             self.flightlog.write(t=self.time, vid=v.id, xyz=v.pos, mode=v.mode.name,
                                  armed=v.armed)
+        if self.scenario is not None:
+            self.scenario.log_positions(self.time)
         nxt = self._log_due + 1.0 / self.config.rate
         self._log_due = nxt if nxt > self.time else self.time + 1.0 / self.config.rate
 
@@ -191,6 +198,8 @@ class Server:
     def step(self) -> None:
         """One physics step for every vehicle, then collisions, telemetry and the log."""
         dt = self.dt
+        if self.scenario is not None:
+            self.scenario.tick(self.time, dt)
         for i, v in enumerate(self.vehicles):
             try:
                 v.step(dt)
@@ -226,7 +235,7 @@ class Server:
         p0 = np.array([v.prev for v in self.vehicles])
         p1 = np.array([v.pos for v in self.vehicles])
         moving = np.any(p0 != p1, axis=1)
-        if not moving.any():
+        if not moving.any() and self.scenario is None:
             return
         first: dict[int, tuple[float, str, str]] = {}
 
@@ -237,6 +246,10 @@ class Server:
         idx = np.flatnonzero(moving)
         for k, j, t in self.obstacles.hits(p0[idx], p1[idx]):
             note(int(idx[k]), t, f"Collision with obstacle {j + 1}", f"collision obstacle {j + 1}")
+        if self.scenario is not None:  # its obstacles where they are, moving ones too
+            alive = np.array([not v.crashed for v in self.vehicles])
+            for k, name, t in self.scenario.hits(self.time - self.dt, self.dt, p0, p1, alive):
+                note(k, t, f"Collision with obstacle {name}", f"collision obstacle {name}")
         for i, j, t in vehicle_contacts(p0, p1, moving, self.radius):
             note(i, t, f"Collision with vehicle {j + 1}", f"collision vehicle {j + 1}")
             note(j, t, f"Collision with vehicle {i + 1}", f"collision vehicle {i + 1}")

@@ -85,14 +85,15 @@ class Vehicle(VehicleState):
                                         on_replaced=self._mission_replaced,
                                         check_position=self._check_item)
         self.telemetry = Telemetry(self, rate=rate)
+        self.speed_factor = 1.0  # a slowed vehicle (sim.scenario) flies at this x commanded
         self.refusals = 0  # commands and messages refused by sim.limits
         self._refusal_window, self._refusal_sent = 0.0, 0
 
     # --- geometry ----------------------------------------------------------------------
     @property
     def speed(self) -> float:
-        """Cruise speed [map units/s]."""
-        return self.params["CRUISE_SPEED"] / self.scale
+        """Cruise speed [map units/s] (a slowed vehicle's: capped at speed_factor x it)."""
+        return self.params["CRUISE_SPEED"] / self.scale * self.speed_factor
 
     def home_item(self) -> MissionItem:
         lat, lon, alt = self.geodetic(self.home)

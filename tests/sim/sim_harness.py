@@ -326,5 +326,5 @@ def read_log(sim) -> list[dict]:
 
 
 def events(recs, vid, prefix=""):
-    return [r for r in recs if r["id"] == vid and r.get("event", "").startswith(prefix)
+    return [r for r in recs if r.get("id") == vid and r.get("event", "").startswith(prefix)
             and "event" in r]

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from flight_checks import check_flight
 from sim_harness import (
     ARENA,
     command,
@@ -114,6 +115,9 @@ def test_clock_starts_with_the_mission_and_a_popup_in_front_is_a_collision(arena
     assert start + 3.9 / SPEED <= hit["t"] <= start + 3.9 / SPEED + 0.02 + 1e-9
     assert hit["xyz"] == pytest.approx([4.9, 5, 2], abs=2e-3)  # 1e-7 deg rounding: 1.1 cm
     assert events(recs, 1, "disarmed")
+    check = check_flight(tmp_path / "flight.jsonl", arena)  # touching: centre 1 radius away
+    assert check.scenario_clearance[1].other == "wall"
+    assert check.scenario_clearance[1].distance == pytest.approx(0.1, abs=1e-4)
 
 
 def test_no_collision_with_a_popup_that_appears_behind_the_vehicle(arena, tmp_path):
@@ -128,6 +132,9 @@ def test_no_collision_with_a_popup_that_appears_behind_the_vehicle(arena, tmp_pa
     recs = log(tmp_path)
     assert scenario_lines(recs, "scenario obstacle wall appears")
     assert not events(recs, 1, "collision")
+    c = check_flight(tmp_path / "flight.jsonl", arena).scenario_clearance[1]
+    start = scenario_lines(recs, "scenario clock starts")[0]["t"]
+    assert c.distance == pytest.approx(0.5, abs=2e-3) and c.t == pytest.approx(start + 10)
 
 
 def test_a_moving_sphere_hits_a_vehicle_standing_still_when_it_reaches_it(arena, tmp_path):

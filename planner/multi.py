@@ -185,19 +185,23 @@ class _Planner:
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         if settings.algorithm == "hssa":
-            # the hybrid's deterministic any-angle paths (None: cut off); the grid search
-            # releases the GIL, so the vehicles' searches share the cores
-            h = grid.cell_size(world) if settings.seed_search == "uniform" else None
-            if h is None:
-                grid.adaptive_graph(world, world.radius)
-            else:
-                grid.voxel_graph(world, world.radius, h)
+            self.seeds = self.seed_paths(world.vehicles)
 
-            def search(v):
-                return grid.shortest_path(world, v.start, v.goal, world.radius, h=h)
+    def seed_paths(self, vehicles) -> list[np.ndarray | None]:
+        """The hybrid's deterministic any-angle paths (None: cut off); the grid search
+        releases the GIL, so the vehicles' searches share the cores."""
+        world = self.world
+        h = grid.cell_size(world) if self.settings.seed_search == "uniform" else None
+        if h is None:
+            grid.adaptive_graph(world, world.radius)
+        else:
+            grid.voxel_graph(world, world.radius, h)
 
-            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-                self.seeds = list(pool.map(search, world.vehicles))
+        def search(v):
+            return grid.shortest_path(world, v.start, v.goal, world.radius, h=h)
+
+        with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            return list(pool.map(search, vehicles))
 
     def traffic(self, tracks, pending, horizon: float) -> Traffic | None:
         """What plan_one plans against: the tracks, and the starts of those still pending

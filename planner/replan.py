@@ -40,8 +40,8 @@ import numpy as np
 from geometry import Ball, Box, ObstacleSet, densify, support_height
 from missions import Vehicle, World
 
-from . import kernels
-from .checks import min_separation, positions_at
+from . import grid, kernels
+from .checks import Separation, min_separation, positions_at
 from .multi import (
     DELAYS,
     DETOUR_TOLERANCE,
@@ -55,7 +55,7 @@ from .multi import (
     explain,
 )
 from .plan import CostBreakdown, Plan, VehiclePlan
-from .problem import Traffic
+from .problem import ObstacleArrays, Traffic
 
 CHECK_STEP = 0.02  # [map units] spacing of the track points checked against shapes and columns
 COLUMN_STEP = 0.4  # [separations] spacing of the traffic rows that stand for a lost vehicle's column
@@ -165,11 +165,13 @@ def _held(vid: int, p: np.ndarray, goal, now: float, failure: str | None = None)
 class _Scene:
     """What remaining tracks are checked against from `now` on, with no optimizer code: the
     static hazards (FCL), the moving obstacles (exact closest approach of their bounding
-    ball's centre) and the lost vehicles' columns (distance to the vertical segment)."""
+    ball's centre), the lost vehicles' columns (distance to the vertical segment) and the
+    other vehicles (exact closest approach, checks.min_separation)."""
 
-    def __init__(self, world: World, plan: Plan, now: float, hazards: Hazards, gone, positions):
+    def __init__(self, world: World, plan: Plan, now: float, hazards: Hazards, gone, positions,
+                 speed: float):
         self.world, self.now, self.radius = world, float(now), world.radius
-        self.sep = plan.separation
+        self.sep, self.speed = plan.separation, speed  # speed: of the fastest vehicle
         self.static = tuple(hazards.static)
         self.static_set = ObstacleSet(self.static) if self.static else None
         self.moving = tuple(hazards.moving)
@@ -187,40 +189,60 @@ class _Scene:
                 bottom[2] = min(p[2], support_height(world.obstacles, p[:2], world.radius,
                                                     ceiling=p[2], floor=world.lo[2]))
             self.columns.append((vid, bottom, p))
+        self.sampled = _Sampled(MAX_TRAFFIC_DT)  # tracks from now on, times from now
+        self._rest: dict[int, tuple] = {}
 
-    def conflict(self, vid: int, track, until: float) -> Conflict | None:
-        """The earliest hazard the part of `track` from now on meets (moving obstacles are
-        followed until `until`, when every vehicle has arrived), or None."""
-        rest = _from(track, self.now)
+    def rest(self, vp: VehiclePlan) -> tuple:
+        """(vp's track from now on, the same with times counted from now), cached."""
+        got = self._rest.get(id(vp))
+        if got is None or got[0] is not vp:
+            t, xyz = _from(vp.track, self.now)
+            got = self._rest[id(vp)] = (vp, (t, xyz), (t - self.now, xyz))
+        return got[1], got[2]
+
+    def conflict(self, vp: VehiclePlan, until: float) -> Conflict | None:
+        """The earliest hazard vp's track meets from now on (moving obstacles are followed
+        until `until`, when every vehicle has arrived), or None."""
+        (t, xyz), _ = self.rest(vp)
+        lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+
+        def near(a, b, margin):  # the track's bounding box comes within margin of [a, b]
+            return np.all(lo - margin <= b) and np.all(a <= hi + margin)
+
         found: list[Conflict] = []
-        t, pts = _dense(rest)
-        if self.static_set is not None:
-            bounds = self.static_set.lower_bounds(pts)
+        dense = None
+        if self.static_set is not None and any(near(*o.aabb, self.radius) for o in self.static):
+            dense = _dense((t, xyz))
+            bounds = self.static_set.lower_bounds(dense[1])
             for i in np.flatnonzero(bounds.min(axis=1) < self.radius):
-                d, k = self.static_set.point_clearance(pts[i])
+                d, k = self.static_set.point_clearance(dense[1][i])
                 if d < self.radius:
-                    found.append(Conflict(vid, f"crosses obstacle {_name(self.static[k], k)} at"
-                                               f" t={t[i]:.1f} s", float(t[i])))
+                    found.append(Conflict(vp.id, f"crosses obstacle {_name(self.static[k], k)} at"
+                                                 f" t={dense[0][i]:.1f} s", float(dense[0][i])))
                     break
         for lost, bottom, top in self.columns:
-            d = self.column_axis(pts, bottom, top)
+            if not near(bottom, top, self.sep):
+                continue
+            dense = dense or _dense((t, xyz))
+            d = self.column_axis(dense[1], bottom, top)
             bad = np.flatnonzero(d < self.sep - 1e-9)
             if len(bad):
                 k = int(np.argmin(d))
-                found.append(Conflict(vid, f"comes {d[k]:.2f} from lost vehicle {lost}'s column"
-                                           f" (where it comes down) at t={t[k]:.1f} s",
-                                      float(t[bad[0]])))
+                found.append(Conflict(vp.id, f"comes {d[k]:.2f} from lost vehicle {lost}'s column"
+                                             f" (where it comes down) at t={dense[0][k]:.1f} s",
+                                      float(dense[0][bad[0]])))
         for k, m in enumerate(self.moving):
-            c = self.moving_approach(m, track, until)
+            c = self.moving_approach(m, (t, xyz), until)
             if c is not None and c[0] < m.ball[1] + self.radius - 1e-9:
                 name, gap = _name(m.shape, k), c[0] - m.ball[1]
-                found.append(Conflict(vid, (f"passes through moving obstacle {name}" if gap < 0 else
-                                            f"comes {gap:.2f} from moving obstacle {name}")
+                found.append(Conflict(vp.id, (f"passes through moving obstacle {name}" if gap < 0
+                                              else f"comes {gap:.2f} from moving obstacle {name}")
                                       + f" at t={c[1]:.1f} s", c[1]))
         return min(found, key=lambda c: c.t, default=None)
 
-    def column_axis(self, pts: np.ndarray, bottom: np.ndarray, top: np.ndarray) -> np.ndarray:
-        """Distance of points (n, dim) to the lost vehicle's column: the vertical segment
+    @staticmethod
+    def column_axis(pts: np.ndarray, bottom: np.ndarray, top: np.ndarray) -> np.ndarray:
+        """Distance of points (n, dim) to a lost vehicle's column: the vertical segment
         bottom-top (a point in 2D)."""
         near = np.broadcast_to(top, pts.shape).copy()
         if len(top) == 3:
@@ -239,27 +261,72 @@ class _Scene:
         s = min_separation([mine, (ends, m.centre(ends))])
         return s.distance, s.t
 
+    def closest(self, vp: VehiclePlan, others) -> Separation | None:
+        """vp's closest approach to any of `others` from now on if below the separation
+        (exact, checks.min_separation), else None. A pair whose distance every dt on the
+        sampled grid, less speed * dt (the most two vehicles close in towards the nearest
+        sample), keeps the separation is decided by that bound alone."""
+        if not others:
+            return None
+        (mine, mine0), rest = self.rest(vp), [self.rest(o) for o in others]
+        dt = self.sampled.dt
+        n = int(np.ceil(max(float(r[1][0][-1]) for r in [(mine, mine0), *rest]) / dt)) + 2
+        pos = np.stack([self.sampled(r[1], n) for r in rest])
+        bound = np.linalg.norm(pos - self.sampled(mine0, n), axis=-1).min(axis=1) - self.speed * dt
+        close = np.flatnonzero(bound < self.sep)
+        if not len(close):
+            return None
+        s = min_separation([rest[k][0] for k in close] + [mine],
+                           ids=[others[k].id for k in close] + [vp.id], only=len(close))
+        return s if s.distance < self.sep - 1e-9 else None
+
+    def plan_closest(self, vehicles) -> Separation:
+        """The closest approach of any two vehicles from now on: multi._Planner.closest (the
+        same sampled bound per pair, exact where it cannot decide) on the tracks from now."""
+        tracks = [_Track(v.id, self.rest(v)[1]) for v in vehicles]
+        clock = SimpleNamespace(sampled=self.sampled, settings=Settings(cruise_speed=self.speed))
+        s = _Planner.closest(clock, tracks)
+        return replace(s, t=s.t + self.now)
+
 
 class _Replanner(_Planner):
     """multi._Planner on the flight clock: the traffic it plans against is valid from `now`
     on only, the re-planned vehicles not planned yet hold at their positions until resume_at
     (and a moment after), lost vehicles' columns are rows of constant positions, moving
-    obstacles are rows at their bounding balls' centres asking for more clearance."""
+    obstacles are rows at their bounding balls' centres asking for more clearance. `old`:
+    each vehicle's planned positions from now on (its seed, where still clear)."""
 
     def __init__(self, world: World, settings: Settings, sep: float, scene: _Scene,
-                 resume_at: float, top_speed: float):
+                 resume_at: float, old: dict[int, np.ndarray]):
+        self.scene, self.resume_at, self.base, self.old = scene, resume_at, settings, old
         super().__init__(world, settings, sep)
-        self.scene, self.resume_at, self.base = scene, resume_at, settings
         slack = sep * (SEPARATION_MARGIN - 1)
         # a pair closes in by at most (its two speeds) * dt between samples, half of it to the
         # nearest sample: dt keeps that inside the planning margin (as multi._traffic)
-        fastest = max([top_speed] + [float(np.linalg.norm(m.velocity)) for m in scene.moving])
-        self.sampled = _Sampled(min(MAX_TRAFFIC_DT, 2 * slack / (top_speed + fastest)))
+        fastest = max([scene.speed] + [float(np.linalg.norm(m.velocity)) for m in scene.moving])
+        self.sampled = _Sampled(min(MAX_TRAFFIC_DT, 2 * slack / (scene.speed + fastest)))
         step = COLUMN_STEP * sep
         self.column_rows = []
         for _, bottom, top in scene.columns:
             n = 1 if len(top) == 2 else max(1, int(np.ceil((top[2] - bottom[2]) / step))) + 1
             self.column_rows += list(np.linspace(bottom, top, n)) if n > 1 else [top]
+
+    def seed_paths(self, vehicles) -> list[np.ndarray | None]:
+        """Each vehicle's old route from where it is, pulled taut and shortened, where that is
+        still clear of every obstacle (after events that add none: moving obstacles, lost or
+        slowed vehicles); the others' from multi's seed search (the adaptive graph of the
+        changed world: built only then, about a second for a large world)."""
+        obstacles = ObstacleArrays(self.world, self.world.radius)
+        seeds = []
+        for v in vehicles:
+            route = np.vstack([v.start, self.old[v.id]])
+            clear = grid.visible(obstacles, route[:-1], route[1:]).all()
+            seeds.append(grid.shorten(grid.taut(route, obstacles), obstacles) if clear else None)
+        missing = [v for v, p in zip(vehicles, seeds) if p is None]
+        if missing:
+            found = iter(super().seed_paths(missing))
+            seeds = [p if p is not None else next(found) for p in seeds]
+        return seeds
 
     def plan_at(self, idx: int, speed: float, rng, tracks, pending, delay: float):
         """plan_one at this vehicle's own cruise speed."""
@@ -305,11 +372,11 @@ def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=froze
     through a static hazard, within its radius (plus the vehicle's) of a moving obstacle when
     they would be there, not separated from a lost vehicle's column (`positions[id]` of the
     lost, else its planned position at now). One Conflict per vehicle (the earliest cause),
-    in vehicle order."""
-    scene = _Scene(world, plan, now, hazards, gone, positions)
+    in the plan's order."""
+    scene = _Scene(world, plan, now, hazards, gone, positions, plan.cruise_speed)
     flying = [v for v in plan.vehicles if v.id not in gone]
     until = max(_tracks_end(flying), now)
-    return [c for v in flying if (c := scene.conflict(v.id, v.track, until)) is not None]
+    return [c for v in flying if (c := scene.conflict(v, until)) is not None]
 
 
 def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions: dict,
@@ -320,7 +387,8 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
     resume_at, then at speeds[id] (default: the plan's cruise speed) to its goal. A vehicle
     with no safe re-plan holds where it is; an untouched vehicle whose track conflicts with a
     held one is re-planned too (held at its position from now), and the held one tried once
-    more. Lost vehicles (`gone`) are dropped. See the module docstring."""
+    more. Lost vehicles (`gone`) are dropped. The plan's min_separation is from now on. See
+    the module docstring."""
     t_start = time.perf_counter()
     if resume_at < now:
         raise ValueError(f"resume_at {resume_at:g} s is before now {now:g} s")
@@ -333,7 +401,8 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
         if progress:
             progress("loading the compiled planner")
         kernels.load()
-    scene = _Scene(world, plan, now, hazards, gone, positions)
+    top_speed = max([plan.cruise_speed] + list(speeds.values()))
+    scene = _Scene(world, plan, now, hazards, gone, positions, top_speed)
     current = {v.id: v for v in plan.vehicles if v.id not in gone}  # every track as it stands
     until = max(_tracks_end(current.values()), now)
 
@@ -342,16 +411,13 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
             return np.asarray(positions[vid], float)
         return positions_at(np.array([now]), *by_id[vid].track)[0]
 
-    unsafe = {v.id for v in current.values() if scene.conflict(v.id, v.track, until)}
-    top_speed = max([plan.cruise_speed] + list(speeds.values()))
-    settings = Settings(cruise_speed=plan.cruise_speed)
+    unsafe = {v.id for v in current.values() if scene.conflict(v, until)}
     planned: dict[int, int] = {}  # id -> times planned
     failures: dict[int, str] = {}
     queue = sorted((set(replan_ids) - gone) | unsafe)
     while queue:
-        sub = _sub_world(world, scene, queue, where, by_id)
-        planner = _Replanner(sub, settings, plan.separation, scene, resume_at, top_speed)
-        order = [sub.vehicles[i].id for i in _priority(sub)]
+        planner = _replanner(world, scene, queue, where, by_id, plan, resume_at)
+        order = [planner.world.vehicles[i].id for i in _priority(planner.world)]
         for n, vid in enumerate(order):
             planned[vid] = planned.get(vid, 0) + 1
             others = [current[o] for o in current if o != vid and o not in order[n:]]
@@ -366,13 +432,13 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
             current[vid] = vp
             until = max(until, float(vp.t[-1]))
             if progress:
-                progress(f"vehicle {vid}: " + (f"re-planned, length {vp.length:.2f}, leaves at"
-                                                f" t={vp.departure_delay:.1f} s" if vp.id not in failures
-                                                else "holds (no safe re-plan)"))
-        queue = _grown(current, planned, failures, now, plan.separation)
+                progress(f"vehicle {vid}: " + ("holds (no safe re-plan)" if vid in failures else
+                                                f"re-planned, length {vp.length:.2f}, leaves at"
+                                                f" t={vp.departure_delay:.1f} s"))
+        queue = _grown(scene, current, planned, failures)
     vehicles = [current[v.id] for v in plan.vehicles if v.id not in gone]
     failures.update(_verify(world, scene, vehicles, planned, failures, until))
-    sep = _closest(vehicles, now, plan.separation, top_speed)
+    sep = scene.plan_closest(vehicles)
     out = replace(plan, vehicles=vehicles, min_separation=sep.distance,
                   min_separation_at=(sep.t, sep.i, sep.j))
     out.planning_time = time.perf_counter() - t_start
@@ -384,12 +450,16 @@ def _fmt(p) -> str:
     return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
 
 
-def _sub_world(world: World, scene: _Scene, ids, where, by_id) -> World:
-    """The world the vehicles `ids` are re-planned in: they start where they are, the static
-    hazards are obstacles."""
+def _replanner(world: World, scene: _Scene, ids, where, by_id, plan: Plan,
+               resume_at: float) -> _Replanner:
+    """The planner of the vehicles `ids` in a copy of the world where they start where they
+    are and the static hazards are obstacles."""
     vehicles = tuple(Vehicle(id=i, start=tuple(float(c) for c in where(i)), goal=by_id[i].goal)
                      for i in ids)
-    return replace(world, obstacles=tuple(world.obstacles) + scene.static, vehicles=vehicles)
+    sub = replace(world, obstacles=tuple(world.obstacles) + scene.static, vehicles=vehicles)
+    old = {i: scene.rest(by_id[i])[0][1] for i in ids}
+    return _Replanner(sub, Settings(cruise_speed=plan.cruise_speed), plan.separation, scene,
+                      resume_at, old)
 
 
 def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others, pending,
@@ -444,66 +514,50 @@ def _on_clock(vp: VehiclePlan, now: float) -> VehiclePlan:
 def _check(scene: _Scene, vp: VehiclePlan, others, until: float) -> Conflict | None:
     """vp's first conflict from now on: a hazard (the earliest), else the closest approach
     to another vehicle if below the separation."""
-    c = scene.conflict(vp.id, vp.track, until)
-    if c is not None or not others:
+    c = scene.conflict(vp, until)
+    if c is not None:
         return c
-    s = _separation(vp, others, scene.now)
-    if s.distance < scene.sep - 1e-9:
-        other = s.i if s.j == vp.id else s.j
-        return Conflict(vp.id, f"{s.distance:.2f} from vehicle {other} at t={s.t:.1f} s"
-                               f" (required {scene.sep:g})", s.t)
-    return None
+    s = scene.closest(vp, others)
+    if s is None:
+        return None
+    other = s.i if s.j == vp.id else s.j
+    return Conflict(vp.id, f"{s.distance:.2f} from vehicle {other} at t={s.t:.1f} s"
+                           f" (required {scene.sep:g})", s.t)
 
 
-def _separation(vp: VehiclePlan, others, now: float):
-    """Exact closest approach of vp to any of `others` from now on (checks.min_separation)."""
-    rest = [_from(o.track, now) for o in others]
-    return min_separation([*rest, _from(vp.track, now)], ids=[o.id for o in others] + [vp.id],
-                          only=len(rest))
-
-
-def _grown(current: dict, planned: dict, failures: dict, now: float, sep: float) -> list[int]:
+def _grown(scene: _Scene, current: dict, planned: dict, failures: dict) -> list[int]:
     """What to plan next after a round: the vehicles a held one (no safe re-plan) comes
     closer than the separation to, if not re-planned yet or with a re-plan left; then, if
     there are any, the held ones again (with a re-plan left)."""
     held = [current[h] for h in failures]
-    new = []
-    for o in current.values():
-        if o.id in failures or planned.get(o.id, 0) >= MAX_PLANS or not held:
-            continue
-        if _separation(o, held, now).distance < sep - 1e-9:
-            new.append(o.id)
+    if not held:
+        return []
+    new = [o.id for o in current.values() if o.id not in failures
+           and planned.get(o.id, 0) < MAX_PLANS and scene.closest(o, held) is not None]
     if not new:
         return []
     return new + [h for h in failures if planned[h] < MAX_PLANS]
 
 
 def _verify(world: World, scene: _Scene, vehicles, planned, failures, until: float) -> dict[int, str]:
-    """One line for each vehicle unsafe from now on that `failures` does not name yet:
-    re-planned tracks against the world and the static hazards with FCL, every track against
-    the hazards and, exactly, the other vehicles."""
+    """One line for each vehicle unsafe from now on that `failures` does not name yet: a
+    re-planned track against the world and the static hazards with FCL, against the hazards
+    and, exactly, every other vehicle; an untouched one against the hazards (it was safe
+    before, and from the others, untouched ones included)."""
     out: dict[int, str] = {}
     fcl_world = ObstacleSet(tuple(world.obstacles) + scene.static)
     for v in vehicles:
         if v.id in failures:
             continue
-        if v.id in planned:
-            clear = fcl_world.path_clearance(_from(v.track, scene.now)[1], step=CHECK_STEP)
+        if v.id not in planned:
+            c = scene.conflict(v, until)
+        else:
+            clear = fcl_world.path_clearance(scene.rest(v)[0][1], step=CHECK_STEP)
             if clear < world.radius - 1e-9:
                 out[v.id] = (f"its new track comes {clear:.3f} from an obstacle, closer than"
                              f" the vehicle radius {world.radius:g}")
                 continue
-        c = _check(scene, v, [o for o in vehicles if o.id != v.id], until)
+            c = _check(scene, v, [o for o in vehicles if o.id != v.id], until)
         if c is not None:
             out[v.id] = c.cause
     return out
-
-
-def _closest(vehicles, now: float, sep: float, speed: float):
-    """The plan's closest approach of two vehicles from now on: multi._Planner.closest (a
-    sampled lower bound per pair, exact for the pairs it cannot decide) on the tracks from
-    now, at the fastest vehicle's speed."""
-    rest = [_Track(v.id, _from(v.track, now)) for v in vehicles]
-    dt = min(MAX_TRAFFIC_DT, sep * (SEPARATION_MARGIN - 1) / speed)
-    clock = SimpleNamespace(sampled=_Sampled(dt), settings=Settings(cruise_speed=speed))
-    return _Planner.closest(clock, rest)

@@ -95,7 +95,8 @@ class MovingObstacle:
 
 @dataclass(frozen=True)
 class Hazards:
-    """static: shapes added to the world; moving: MovingObstacle."""
+    """static: shapes added to the world (pop-up obstacles); moving: MovingObstacle. A lost
+    vehicle's column comes from replan's and assess's `gone`, not from here."""
 
     static: tuple = ()
     moving: tuple = ()

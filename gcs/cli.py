@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib
 import logging
 import re
@@ -159,10 +160,15 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
     except KeyboardInterrupt:
         env.error("interrupted")
         return ExitStatus.INTERRUPTED
+    finally:
+        if argv is None:  # the program itself (tests pass argv and keep their collector)
+            gc.freeze()  # the exit's collections skip what the command built: 0.3-0.7 s
 
 
 def _main(argv: list[str] | None, env: Env) -> int:
     parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
+    if argv is None:
+        gc.freeze()  # what the imports built lives to the end: later collections skip it
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
             args, rest = parser.parse_known_args(argv)

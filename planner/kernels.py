@@ -629,25 +629,29 @@ def loaded() -> bool:
 
 
 def load() -> float:
-    """Call every kernel once on tiny inputs of the types the planner uses, so that numba's
-    start-up (about 0.4 s on the first compiled call of a process, then a few ms per
-    kernel loaded from the cache) is not counted as planning. Returns the seconds spent
-    (0 once loaded)."""
+    """Load, from numba's cache, the kernels an adaptive-seeded plan calls (seed_kernels'
+    included), each in the types the planner calls it with, by calling it once on tiny inputs:
+    numba's start-up (about 0.4 s on the first compiled call of a process, then 5-30 ms per
+    kernel) is then not counted as planning. grid_astar (the uniform seed search only) loads
+    on first use. Returns the seconds spent (0 once loaded)."""
     global _loaded
     if _loaded:
         return 0.0
+    from . import seed_kernels  # it imports this module's heap
+
     t0 = time.perf_counter()
     d = 3
     obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d)
     a, b = np.zeros((2, d)), np.full((2, d), 3.0)
     first_hits(a, b, obs)
     path = np.array([[0.0, 0.0, 0.0], [1.5, 2.5, 1.5], [3.0, 3.0, 3.0]])
+    tighten_path(path, 2, True, obs)
     polish_path(path, 0.5, 0.25, 2, np.vstack([np.eye(d), -np.eye(d)]), True, obs)
     traffic = TrafficGrid.of(np.zeros((1, 4, d)), np.ones((1, 4), np.bool_), 2, 0.2)
     route_costs(np.ones((2, d)), RouteSpec.of(a[0], b[0], 0.7, np.ones(5), 0.0, 0.5, 0.5), obs, traffic)
-    grid_astar(np.ones(8, np.bool_), np.array([2, 2, 2], np.int64), 1.0, 0, 7)
     X, lb, ub = np.zeros((4, d)), np.zeros(d), np.ones(d)
     salp_chain(X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)
     local_moves(lb, ub, np.zeros((2, d)), np.zeros(2, np.int64), 3, lb, ub, X[:2])
+    seed_kernels.load()
     _loaded = True
     return time.perf_counter() - t0

@@ -100,7 +100,9 @@ class ObstacleArrays:
         enters an obstacle (or leaves a bounded world: 0), or inf where it does not."""
         a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
         shape = a.shape[:-1]
-        flat = [np.ascontiguousarray(x.reshape(-1, a.shape[-1])) for x in (a, b)]
+        # writeable too: a read-only view (np.broadcast_to) would be another compiled
+        # signature to load from numba's cache (20-40 ms)
+        flat = [np.require(x.reshape(-1, a.shape[-1]), requirements="CW") for x in (a, b)]
         return kernels.first_hits(*flat, self.kernel).reshape(shape)
 
 

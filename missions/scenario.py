@@ -188,9 +188,10 @@ def _event(r: _Reader, e, f: str, i: int, world: World) -> Event:
     shape_keys = {k for keys in OBSTACLE_KEYS.values() for k in keys}
     r.keys(e, {k for keys in EVENT_KEYS.values() for k in keys} | shape_keys, f"{f}.")  # typos
     own = set(EVENT_KEYS[kind]) | (shape_keys if kind == "obstacle" else set())
+    article = "an" if kind == "obstacle" else "a"
     for key in e:
         if key not in own:
-            r.fail(f"{f}.{key}", f"not a key of a {kind} event (its keys:"
+            r.fail(f"{f}.{key}", f"not a key of {article} {kind} event (its keys:"
                                  f" {', '.join(sorted(own))})")
     at = r.number(e.get("at"), f"{f}.at", 0.0, None, unit="s")
     if kind == "obstacle":

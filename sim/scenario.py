@@ -55,8 +55,9 @@ class ScenarioPlayer:
         self.obstacles: list[tuple[ObstacleEvent, TimedObstacle]] = []  # 3D, flight clock
         for e in scenario.obstacles:
             v = np.zeros(3) if e.velocity is None else np.r_[e.velocity, [0.0] * (3 - world.dim)]
+            off = np.inf if e.until is None else e.until
             self.obstacles.append((e, TimedObstacle(world.embed(e.shape), radius, velocity=v,
-                                                    t_on=e.at, t_off=e.until or np.inf)))
+                                                    t_on=e.at, t_off=off)))
 
     # --- the clock and the events --------------------------------------------------------
     def tick(self, now: float, dt: float) -> None:

@@ -48,7 +48,7 @@ def refused(tmp_path, text: str, world=MAP2) -> str:
     ('name = "../x"', "name: '../x' is not a usable name"),
     ("events = 3", "events: expected an array of tables ([[events]])"),
     (event(BOX + "velocty = [0, 1, 0]"), "events[0].velocty: unknown key; did you mean velocity?"),
-    (event(BOX + "factor = 0.5"), "events[0].factor: not a key of a obstacle event"),
+    (event(BOX + "factor = 0.5"), "events[0].factor: not a key of an obstacle event"),
     (event('kind = "lost"\nvehicle = 3\nfactor = 0.5'),
      "events[0].factor: not a key of a lost event (its keys: at, how, kind, vehicle)"),
     (event('kind = "fly"'), "events[0].kind: unknown event kind 'fly' (obstacle, lost, slow)"),

@@ -31,6 +31,7 @@ import numpy as np
 
 from geometry import ObstacleSet
 from geometry.shapes import Ball, Box, Convex, translated
+from missions.loader import _Reader, parse_obstacle
 
 STEP = 0.01  # [map units] clearance sampling along a track
 
@@ -127,16 +128,10 @@ class FlightCheck:
         return out
 
 
-def shape_of(rec: dict):
-    """A logged SHAPE (the map file's syntax, 3D) as a geometry shape."""
-    kind = rec["type"]
-    if kind == "box":
-        return Box(lo=rec["min"], hi=rec["max"])
-    if kind == "sphere":
-        return Ball(center=rec["center"], radius=rec["radius"])
-    if kind == "convex":
-        return Convex(vertices=rec["vertices"])
-    raise ValueError(f"unknown shape type {kind!r}")
+def shape_of(rec: dict, name: str = "", file: str = "flight log"):
+    """A logged SHAPE (the map file's syntax, 3D) as a geometry shape, read by the map file's
+    own obstacle parser."""
+    return parse_obstacle(_Reader(file), rec, "shape", 3, name)
 
 
 def read_flight_log(path: str | Path) -> FlightLog:
@@ -168,7 +163,7 @@ def read_flight_log(path: str | Path) -> FlightLog:
                             armed=np.array([r["armed"] for r in rs])[last],
                             events=tuple((r["t"], r["event"]) for r in rs if "event" in r))
     obstacles = tuple(
-        ScenarioObstacle(name=name, shape=shape_of(r["shape"]), t_on=r["t"],
+        ScenarioObstacle(name=name, shape=shape_of(r["shape"], name, str(path)), t_on=r["t"],
                          velocity=np.array(r.get("velocity", [0.0, 0.0, 0.0]), float),
                          t_off=gone.get(name, np.inf))
         for name, r in appears.items())

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from flight_checks import check_flight
+from flight_checks import check_flight, read_flight_log
 from sim_harness import (
     ARENA,
     command,
@@ -156,11 +156,15 @@ def test_a_moving_sphere_hits_a_vehicle_standing_still_when_it_reaches_it(arena,
     (hit,) = events(recs, 2, "collision obstacle ball")
     assert start + 1.0 + 7.2 <= hit["t"] <= start + 1.0 + 7.2 + 0.02 + 1e-9  # its step's end
     assert hit["xyz"] == [9, 5, 2] and not events(recs, 1, "collision")
-    samples = [r for r in recs if r.get("obstacle") == "ball" and "event" not in r]
-    for r in samples:  # where it was at each log sample
-        y = 9 - 0.5 * (r["t"] - start - 1.0)
-        assert r["shape"]["center"] == pytest.approx([9, y, 2], abs=1e-5)
-    assert len(samples) > 50
+    flog = read_flight_log(tmp_path / "flight.jsonl")
+    (ball,) = flog.obstacles
+    assert ball.t_on == pytest.approx(start + 1.0) and ball.t_off == np.inf  # the log ended
+    samples = flog.samples["ball"]
+    for t, shape in samples:  # where it was at each log sample: where its velocity took it
+        assert shape["center"] == pytest.approx([9, 9 - 0.5 * (t - start - 1.0), 2], abs=1e-5)
+        assert shape["center"] == pytest.approx(ball.at(t).center, abs=1e-5)
+    end = max(r["t"] for r in recs)
+    assert len(samples) == pytest.approx((end - ball.t_on) * 10, abs=2)  # 10 Hz while there
 
 
 def test_a_silent_lost_vehicle_stops_answering_yet_is_logged_landing(arena, tmp_path):

@@ -11,7 +11,7 @@ import threading
 from collections.abc import Iterator
 
 from gcs.link import MEMORY, VehicleLink, memory_pair
-from missions import load_map
+from missions import load_map, load_scenario
 from sim.faults import FaultConfig
 from sim.server import ServeConfig, Server
 
@@ -19,14 +19,17 @@ from sim.server import ServeConfig, Server
 @contextlib.contextmanager
 def memory_sim(map_name: str, vehicles: int | None = None, *, speedup: float = 10.0,
                faults: FaultConfig | None = None, seed: int = 0,
-               log_path: str | None = None) -> Iterator[list[VehicleLink]]:
-    """`with memory_sim("map2") as links:` one link per vehicle (system ids 1..n)."""
+               log_path: str | None = None,
+               scenario: str | None = None) -> Iterator[list[VehicleLink]]:
+    """`with memory_sim("map2") as links:` one link per vehicle (system ids 1..n);
+    `scenario`: a scenario name or path the simulator plays (missions.scenario)."""
     world = load_map(map_name)
     n = vehicles or len(world.vehicles)
     pairs = [memory_pair() for _ in range(n)]
     server = Server(ServeConfig(world=world, vehicles=n, out_addrs=[("127.0.0.1", 0)] * n,
                                 speedup=speedup, faults=faults or FaultConfig(), seed=seed,
                                 log_path=log_path,
+                                scenario=load_scenario(scenario, world) if scenario else None,
                                 sockets=tuple(vehicle for _, vehicle in pairs)))
     stop = threading.Event()
     thread = threading.Thread(target=server.run, args=(stop.is_set,), name="memory-sim",

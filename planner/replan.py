@@ -29,6 +29,7 @@ hold.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections import namedtuple
@@ -37,7 +38,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from geometry import Ball, Box, ObstacleSet, densify, support_height
+from geometry import Ball, Box, Obstacle, ObstacleSet, densify, pack, support_height
 from missions import Vehicle, World
 
 from . import grid, kernels
@@ -67,7 +68,7 @@ class MovingObstacle:
     """A shape (geometry Box / Ball / Convex) moving at constant velocity [map units/s]:
     where it is at time t is the shape translated by velocity * (t - t0), for t0 <= t < until."""
 
-    shape: object
+    shape: Obstacle
     velocity: np.ndarray
     t0: float
     until: float = math.inf
@@ -315,14 +316,21 @@ class _Replanner(_Planner):
     def seed_paths(self, vehicles) -> list[np.ndarray | None]:
         """Each vehicle's old route from where it is, pulled taut and shortened, where that is
         still clear of every obstacle (after events that add none: moving obstacles, lost or
-        slowed vehicles); the others' from multi's seed search (the adaptive graph of the
-        changed world: built only then, about a second for a large world)."""
-        obstacles = ObstacleArrays(self.world, self.world.radius)
+        slowed vehicles); else a path in the unchanged world's seed graph (cached since it
+        was planned) without the cells the pop-up shapes reach; else, where that finds none
+        (a passage the graph was not refined for), multi's seed search in the changed world."""
+        r = self.world.radius
+        obstacles = ObstacleArrays(self.world, r)
+        graph = None
         seeds = []
         for v in vehicles:
             route = np.vstack([v.start, self.old[v.id]])
-            clear = grid.visible(obstacles, route[:-1], route[1:]).all()
-            seeds.append(grid.shorten(grid.taut(route, obstacles), obstacles) if clear else None)
+            if not grid.visible(obstacles, route[:-1], route[1:]).all():
+                if graph is None:
+                    graph = _without(grid.adaptive_graph(self.scene.world, r), self.scene.static, r)
+                route = graph.path(v.start, v.goal, obstacles)
+            seeds.append(None if route is None else
+                         grid.shorten(grid.taut(route, obstacles), obstacles))
         missing = [v for v, p in zip(vehicles, seeds) if p is None]
         if missing:
             found = iter(super().seed_paths(missing))
@@ -361,6 +369,22 @@ class _Replanner(_Planner):
         if not pos:
             return None
         return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask), extra=np.array(extra))
+
+
+def _without(graph: grid.AdaptiveGraph, shapes, radius: float) -> grid.AdaptiveGraph:
+    """The seed graph with every node whose cell the shapes grown by `radius` may reach cut
+    off (its edges infinitely long): its nodes stay cells wholly outside every grown
+    obstacle, so its paths stay clear, but it is not refined around the shapes."""
+    if not shapes:
+        return graph
+    dim = graph.xyz.shape[1]
+    circum = np.repeat([graph.h0 / 2**level * np.sqrt(dim) / 2 for level in range(len(graph.cells))],
+                       [len(c) for c in graph.cells])
+    cut = (pack(shapes, dim, radius).lower_bounds(graph.xyz) < circum[:, None]).any(axis=1)
+    edge_from = np.repeat(np.arange(graph.nodes), np.diff(graph.indptr))
+    out = copy.copy(graph)
+    out.weights = np.where(cut[edge_from] | cut[graph.indices], np.inf, graph.weights)
+    return out
 
 
 def _tracks_end(vehicles) -> float:

@@ -53,19 +53,44 @@ def map2_events(plan):
     ]
 
 
-def world_events(plan):
+def world_events(world, plan):
     """A box popped up where vehicle 1 will be in 6 s, a ball meeting vehicle 2 where it will
-    be in 12 s, vehicle 3 lost: each at 30 % of vehicle 1's flight."""
+    be in 12 s, the vehicle lost that another one's remaining track passes closest, a 6 x 6
+    column popped up where most remaining routes cross it (and no vehicle is): each at 30 % of
+    vehicle 1's flight."""
     v1, v2 = plan.vehicles[0], plan.vehicles[1]
     now = 0.3 * float(v1.t[-1])
+    pos = where(plan, now)
+
+    def nearest_pass(v):  # how close another vehicle's remaining track comes to v's position
+        return min(np.linalg.norm(o.xyz[o.t >= now] - pos[v.id], axis=1).min(initial=np.inf)
+                   for o in plan.vehicles if o is not v)
+
+    lost = min(plan.vehicles, key=nearest_pass).id
     ahead = positions_at(np.array([now + 6.0]), *v1.track)[0]
     later = positions_at(np.array([now + 12.0]), *v2.track)[0]
     ball = Ball(center=later - [3.0, 0.0, 0.0], radius=0.6, name="ball")
+    block = max((Box(lo=np.r_[c - 3.0, world.lo[2]], hi=np.r_[c + 3.0, world.hi[2]], name="block")
+                 for c in np.stack(np.meshgrid(*[np.linspace(lo + 6, hi - 6, 7) for lo, hi in
+                                                 zip(world.lo[:2], world.hi[:2])]), -1).reshape(-1, 2)),
+                key=lambda b: crossed(plan, now, pos, b))
     return [
         ("pop-up box", now, Hazards(static=(Box(lo=ahead - 0.5, hi=ahead + 0.5, name="popup"),)), ()),
         ("moving sphere", now, Hazards(moving=(MovingObstacle(ball, np.array([0.25, 0, 0]), now),)), ()),
-        ("lost vehicle", now, Hazards(), (3,)),
+        ("lost vehicle", now, Hazards(), (lost,)),
+        ("pop-up column", now, Hazards(static=(block,)), ()),
     ]
+
+
+def crossed(plan, now: float, pos: dict, box: Box) -> int:
+    """How many remaining routes enter the box (grown by 0.5), -1 if a vehicle or a goal is
+    in it (no re-plan could be safe)."""
+    def inside(p):
+        return np.all((p >= box.lo - 0.5) & (p <= box.hi + 0.5), axis=-1)
+
+    if any(inside(p) for p in [*pos.values(), *(np.array(v.goal) for v in plan.vehicles)]):
+        return -1
+    return sum(bool(inside(v.xyz[v.t >= now]).any()) for v in plan.vehicles)
 
 
 def run(label: str, world, plan, events, repeats: int) -> list[float]:
@@ -104,7 +129,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         plan = plan_routes(world, seed=0)
         print(f"({world.name}: planned in {time.perf_counter() - t0:.1f} s, ok={plan.ok})", file=sys.stderr)
-        run(f"{world.name} ({BIG[3]} vehicles)", world, plan, world_events(plan), a.repeats)
+        run(f"{world.name} ({BIG[3]} vehicles)", world, plan, world_events(world, plan), a.repeats)
     return 0
 
 

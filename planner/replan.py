@@ -499,6 +499,12 @@ def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others
         vp = _held(v.id, np.asarray(v.start), v.goal, scene.now)
         c = _check(scene, vp, others, until)
         return (vp, "") if c is None else (None, f"at its goal, {c.cause}")
+    if scene.static_set is not None:  # a pop-up on top of it or of its goal: nothing to plan
+        for whose, p in (("it is", v.start), ("its goal is", v.goal)):
+            d, k = scene.static_set.point_clearance(p)
+            if d < scene.radius:
+                return None, (f"{whose} {'inside' if d <= 0 else 'within its radius of'} obstacle"
+                              f" {_name(scene.static[k], k)}")
     rng = np.random.default_rng([seed, v.id])
     best, why = None, ""
     for extra in (0.0, *DELAYS):

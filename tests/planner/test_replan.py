@@ -224,3 +224,14 @@ def test_a_random_cluttered_world_replans_around_a_popup_box_and_a_moving_ball()
         if x.id in r.replanned:
             assert_resumes(x, pos[x.id], x.goal, now, now + 0.5)
     assert_safe(world, r, now, [box])
+
+
+def test_a_box_popped_up_on_a_vehicle_holds_it_and_says_so(map2):
+    world, plan = map2
+    now = 5.0
+    pos = where(plan, now)
+    box = Box(lo=pos[2] - 0.3, hi=pos[2] + 0.3, name="lid")
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, replan_ids=[2],
+               hazards=Hazards(static=(box,)))
+    assert not r.ok and set(r.failures) == {2}
+    assert r.failures[2].startswith("no safe re-plan (it is inside obstacle lid); it holds at")

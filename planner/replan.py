@@ -387,6 +387,22 @@ def _without(graph: grid.AdaptiveGraph, shapes, radius: float) -> grid.AdaptiveG
     return out
 
 
+def hazards_of(events, now: float) -> Hazards:
+    """The hazards of obstacle events (missions.scenario.ObstacleEvent) known at `now`: those
+    there at now (appeared, not gone); a moving one as a MovingObstacle (until its `until`), a
+    static one as a shape added to the world (for good: one that goes later is still kept off)."""
+    static, moving = [], []
+    for e in events:
+        if not e.present(now):
+            continue
+        if e.moving:
+            moving.append(MovingObstacle(e.shape, e.velocity, e.at,
+                                         math.inf if e.until is None else e.until))
+        else:
+            static.append(e.shape)
+    return Hazards(static=tuple(static), moving=tuple(moving))
+
+
 def _tracks_end(vehicles) -> float:
     return max((float(v.t[-1]) for v in vehicles), default=0.0)
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from geometry import ObstacleSet, densify
-from missions import Ball, Box, load_map
+from missions import Ball, Box, load_map, load_scenario
 from planner import plan_routes
 from planner.checks import min_separation, positions_at
-from planner.replan import Hazards, MovingObstacle, assess, replan
+from planner.replan import Hazards, MovingObstacle, assess, hazards_of, replan
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from worlds import make_world  # noqa: E402
@@ -235,3 +235,25 @@ def test_a_box_popped_up_on_a_vehicle_holds_it_and_says_so(map2):
                hazards=Hazards(static=(box,)))
     assert not r.ok and set(r.failures) == {2}
     assert r.failures[2].startswith("no safe re-plan (it is inside obstacle lid); it holds at")
+
+
+@pytest.mark.parametrize("name, now, touched", [
+    ("map2-popup", 8.0, {1, 2, 3, 4, 5}), ("map2-moving-sphere", 10.0, {4, 5}),
+    ("map2-lost", 28.0, {2})])
+def test_the_shipped_map2_scenarios_replan_safe_at_their_events(map2, name, now, touched):
+    world, plan = map2
+    scenario = load_scenario(name, world)
+    hazards = hazards_of(scenario.obstacles, now)
+    gone = {e.vehicle for e in scenario.lost if e.at <= now}
+    pos = where(plan, now)
+    conflicts = assess(world, plan, now=now, hazards=hazards, gone=gone, positions=pos)
+    assert {c.vehicle for c in conflicts} == touched
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, gone=gone,
+               replan_ids=sorted(touched), hazards=hazards)
+    assert r.ok and set(r.replanned) == touched, r.failures
+    assert {v.id for v in r.plan.vehicles} == {1, 2, 3, 4, 5} - gone
+    until = max(v.t[-1] for v in r.plan.vehicles)
+    for v in r.plan.vehicles:
+        for m in hazards.moving:
+            assert closest_to_ball(v, m, now, until) >= m.shape.radius + world.radius - 1e-9
+    assert_safe(world, r, now, list(hazards.static))

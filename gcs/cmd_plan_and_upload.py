@@ -36,6 +36,7 @@ from gcs.options import (
     timeouts_from,
 )
 from gcs.recording import DEFAULT_LIVE_URL
+from gcs.replanning import LOST_TIMEOUT, Replan, Replanner
 from missions import World, load_map
 from planner import Plan, save_plan
 
@@ -69,6 +70,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
                    help="arm, AUTO, start all missions at once and follow them to the end")
+    r = p.add_argument_group("re-planning in flight (with --fly)")
+    r.add_argument("--scenario", metavar="FILE",
+                   help="timed events (TOML): the gcs learns of its obstacles at their times"
+                        " and re-plans; the embedded simulator applies all of it")
+    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
+                   metavar="S",
+                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
+                        " other vehicles' clock (real vehicles: wall seconds) is lost"
+                        f" (default {LOST_TIMEOUT:g})")
+    r.add_argument("--no-replan", action="store_true",
+                   help="fly the plan as uploaded whatever happens (no re-planning)")
     o.add_argument("--out", type=output_file, metavar="PLAN.json",
                    help="also write the plan file here (default: none)")
     o.add_argument("--rrd", type=output_file, metavar="PATH",
@@ -133,6 +145,7 @@ class Settings:
     key: bytes | None
     sim_extra: list[str]
     urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
+    scenario: object = None  # missions.scenario.Scenario (--scenario)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -170,11 +183,13 @@ class Uploads:
 
 @dataclass(frozen=True, kw_only=True)
 class Flown:
-    """The flight as telemetry said and the report on it; `error`: a vehicle refused."""
+    """The flight as telemetry said and the report on it; `error`: a vehicle refused;
+    `replans`: the re-plans in flight, in order."""
 
     flight: Flight | None = None
     report: FlightReport | None = None
     error: str | None = None
+    replans: tuple[Replan, ...] = ()
 
 
 class _Vehicles:
@@ -334,8 +349,11 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
             print(f"uploaded and verified {uploads.verified} of {len(ids)} missions in"
                   f" {uploads.seconds:.2f} s", file=env.stdout)
         if args.fly and not uploads.failed:
+            replanner = None if args.no_replan else _replanner(args, env, settings, vehicles,
+                                                               planned)
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
-                         on_position=live.position if live is not None else None)
+                         on_position=live.position if live is not None else None,
+                         replanner=replanner)
             if live is not None and flown.report is not None:
                 live.flight(planned.world, planned.plan, planned.missions, uploads.vehicles,
                             flown.flight, flown.report)
@@ -406,11 +424,20 @@ def _settings(args, env: Env) -> Settings | ExitStatus:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be > 0")
         sim_extra = shlex.split(args.sim_args)
-        urls = _urls(args, len(load_map(args.map).vehicles))  # MapError is a ValueError
+        world = load_map(args.map)  # MapError is a ValueError
+        urls = _urls(args, len(world.vehicles))
+        scenario = None
+        if args.scenario:
+            from missions.scenario import load_scenario
+
+            scenario = load_scenario(args.scenario, world)  # ScenarioError is a ValueError
+            if urls is None:
+                sim_extra = [*sim_extra, "--scenario", args.scenario]
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
-    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls)
+    return Settings(timeouts=timeouts, key=key, sim_extra=sim_extra, urls=urls,
+                    scenario=scenario)
 
 
 def _planned(args, env: Env) -> Planned | ExitStatus:
@@ -472,16 +499,30 @@ def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[
                    seconds=uploads.seconds)
 
 
-def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None) -> Flown:
-    """Fly every mission from one synchronised start and report planned against flown."""
+def _replanner(args, env: Env, settings: Settings, vehicles: _Vehicles,
+               planned: Planned) -> Replanner:
+    """Re-planning in flight (gcs.replanning)."""
+    return Replanner(planned.world, planned.plan, planned.missions,
+                     [vehicles.links[m.id] for m in planned.missions.missions
+                      if m.id in vehicles.links],
+                     scenario=settings.scenario, lost_timeout=args.lost_timeout, tolerance=args.tolerance,
+                     timeouts=settings.timeouts, out=None if args.quiet else env.stdout,
+                     err=env.stderr, seed=args.seed or 0)
+
+
+def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None,
+         replanner: Replanner | None = None) -> Flown:
+    """Fly every mission from one synchronised start and report planned against flown (for
+    re-planned vehicles: the plan as re-planned)."""
     order = [m for m in planned.missions.missions if m.id in vehicles.links]
     try:
         flight = fly([vehicles.links[m.id] for m in order], order, planned.world.embedded(),
-                     progress=progress, on_position=on_position)
+                     progress=progress, on_position=on_position, replanner=replanner)
     except FlightError as e:
         return Flown(error=str(e))
-    return Flown(flight=flight,
-                 report=analyse(flight, planned.missions, planned.plan, planned.world))
+    plan = replanner.flown_plan() if replanner is not None else planned.plan
+    return Flown(flight=flight, report=analyse(flight, planned.missions, plan, planned.world),
+                 replans=tuple(replanner.records) if replanner is not None else ())
 
 
 def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
@@ -494,9 +535,13 @@ def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
         print(flight_table(report), file=env.stdout)
     if flown.flight.aborted:
         return ExitStatus.INTERRUPTED
+    for v in report.vehicles:
+        if v.lost:
+            print(f"gcs: WARNING: vehicle {v.id} was lost in flight: not judged on its goal",
+                  file=env.stderr)
     if not report.ok:
-        bad = [v.id for v in report.vehicles if not v.reached_goal or v.crashed
-               or v.min_clearance < report.radius]
+        bad = [v.id for v in report.vehicles if (not v.reached_goal and not v.lost)
+               or v.crashed or v.min_clearance < report.radius]
         env.error("the flight did not go as planned"
                   + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
                   + ("" if report.separated else "; separation violated"))

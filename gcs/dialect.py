@@ -51,6 +51,7 @@ class Dialect:
     prepare: tuple[Command, ...]  # after arming, in order
     go: Command  # starts the mission: sent to every vehicle in one synchronised burst
     hold: Command
+    resume: Command  # after a hold: fly the mission on from its current item (a re-plan)
     # HEARTBEAT.custom_mode -> "AUTO", "AUTO.MISSION"; a generic vehicle's says nothing to us
     mode_name: Callable[[int], str] = lambda custom_mode: f"custom={custom_mode}"
     # download: requests outstanding at once (1: strictly in order, as MAVSDK's vehicle and
@@ -71,7 +72,8 @@ ARDUPILOT = Dialect(
     prepare=(Command(what="switch to AUTO", command=Cmd.DO_SET_MODE,
                      params=(CUSTOM, CopterMode.AUTO)),),
     go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),
-    hold=Command(what="hold (LOITER)", command=Cmd.DO_SET_MODE, params=(CUSTOM, CopterMode.LOITER)))
+    hold=Command(what="hold (LOITER)", command=Cmd.DO_SET_MODE, params=(CUSTOM, CopterMode.LOITER)),
+    resume=Command(what="resume (AUTO)", command=Cmd.DO_SET_MODE, params=(CUSTOM, CopterMode.AUTO)))
 
 PX4 = Dialect(
     name="PX4", home_item=False, mode_name=px4_mode_name,
@@ -79,13 +81,16 @@ PX4 = Dialect(
     go=Command(what="start the mission (AUTO.MISSION)", command=Cmd.DO_SET_MODE,
                params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.MISSION)),
     hold=Command(what="hold (AUTO.LOITER)", command=Cmd.DO_SET_MODE,
-                 params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.LOITER)))
+                 params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.LOITER)),
+    resume=Command(what="resume (AUTO.MISSION)", command=Cmd.DO_SET_MODE,
+                   params=(CUSTOM, Px4MainMode.AUTO, Px4AutoMode.MISSION)))
 
 GENERIC = Dialect(
     name="generic", home_item=False,
     prepare=(),
     go=Command(what="start the mission", command=Cmd.MISSION_START, params=(0, 0)),
-    hold=Command(what="hold (pause)", command=Cmd.DO_PAUSE_CONTINUE, params=(0,)))
+    hold=Command(what="hold (pause)", command=Cmd.DO_PAUSE_CONTINUE, params=(0,)),
+    resume=Command(what="resume (continue)", command=Cmd.DO_PAUSE_CONTINUE, params=(1,)))
 
 
 def dialect_for(autopilot: int) -> Dialect:

@@ -1,6 +1,9 @@
 """What a flight achieved, from the telemetry: per vehicle whether it reached its goal, flight
 time, flown against planned length, largest deviation from the planned trajectory, min
-clearance to obstacles; and the min pairwise separation over the whole flight."""
+clearance to obstacles; and the min pairwise separation over the whole flight. The plan given
+is the one flown: after a re-plan in flight (gcs.replanning) a vehicle's planned track is the
+old one until the re-plan and the new one after. A lost vehicle is reported lost (its track
+up to then still counts for clearance and separation), not as one that missed its goal."""
 
 from __future__ import annotations
 
@@ -50,6 +53,7 @@ class VehicleReport:
     max_timed_deviation: float  # [map units] ... from where the trajectory is at that time
     min_clearance: float  # [map units] to any obstacle, along the flown track
     final_error: float  # [map units] distance from the goal at the end
+    lost: bool = False  # fell silent or left its mission (gcs.replanning): not judged on its goal
 
 
 @dataclass(kw_only=True, eq=False)
@@ -73,8 +77,8 @@ class FlightReport:
     @property
     def ok(self) -> bool:
         return (not self.aborted and self.separated
-                and all(v.reached_goal and not v.crashed and v.min_clearance >= self.radius
-                        for v in self.vehicles))
+                and all((v.reached_goal or v.lost) and not v.crashed
+                        and v.min_clearance >= self.radius for v in self.vehicles))
 
 
 def departure_clock(flight: Flight, missions: MissionSet) -> float | None:
@@ -136,7 +140,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
             flown_length=flown, planned_length=float(vp.length), mission_length=vm.length,
             max_deviation=dev, max_timed_deviation=lag,
             min_clearance=float(min(min_c, c.min() if len(c) else np.inf)),
-            final_error=final,
+            final_error=final, lost=vf.lost,
         ))
     usable = [(vid, tr) for vid, tr in tracks.items() if len(tr[0]) > 1]
     if len(usable) > 1:
@@ -157,7 +161,8 @@ def format_table(r: FlightReport) -> str:
             f" {'dev@t':>6} {'clear':>6}")
     rows = [head, "-" * len(head)]
     for v in r.vehicles:
-        goal = "CRASH" if v.crashed else ("yes" if v.reached_goal else "NO")
+        goal = "CRASH" if v.crashed else ("yes" if v.reached_goal else
+                                          ("LOST" if v.lost else "NO"))
         ft = f"{v.flight_time:7.2f}" if v.flight_time is not None else f"{'-':>7}"
         rows.append(f"{v.id:>3} {goal:>5} {ft} {v.flown_length:7.3f} {v.planned_length:7.3f}"
                     f" {v.max_deviation:6.3f} {v.max_timed_deviation:6.3f}"

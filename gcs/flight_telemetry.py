@@ -34,6 +34,7 @@ class VehicleFlight:
     goal_time: float | None = None  # [s] vehicle clock when the last item was reached
     complete: bool = False
     crashed: bool = False
+    lost: bool = False  # silent or off its mission on its own (gcs.replanning says when)
     events: list[tuple[float, str]] = field(default_factory=list)  # (t [s], text)
 
     @property
@@ -50,7 +51,7 @@ class VehicleFlight:
 
     @property
     def done(self) -> bool:
-        return self.complete or self.crashed
+        return self.complete or self.crashed or self.lost
 
 
 @dataclass(kw_only=True, eq=False)

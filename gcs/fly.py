@@ -32,8 +32,8 @@ SETTLE = 0.2  # [s wall] telemetry still read after the last goal (the hold at t
 
 Observer = Callable[[VehicleLink, object], None]  # one received message of one link
 
-__all__ = ["ARM", "DISARM", "Flight", "FlightError", "VehicleFlight", "disarm", "fly", "hold",
-           "result_name"]
+__all__ = ["ARM", "DISARM", "Flight", "FlightError", "VehicleFlight", "ack_all", "disarm", "fly",
+           "hold", "result_name"]
 
 
 def result_name(code: int) -> str:
@@ -48,7 +48,7 @@ class FlightError(Exception):
     """A vehicle that refused to arm, change mode or start."""
 
 
-def _ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Command],
+def ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Command],
              timeout: float, observer: Observer | None = None) -> None:
     """Send each link its COMMAND_LONG (`command_for(link)`), re-sending to those that have
     not acknowledged; every message received meanwhile goes to `observer`. Raises
@@ -102,35 +102,44 @@ def start(links: list[VehicleLink], flight: Flight, observer: Observer,
           command_timeout: float) -> None:
     """Arm, the dialects' preparing commands, then the start command to all at once;
     `flight.t0` is the vehicles' clock just before that burst."""
-    _ack_all(links, lambda lk: ARM, command_timeout, observer)
+    ack_all(links, lambda lk: ARM, command_timeout, observer)
     for k in range(max(len(lk.dialect.prepare) for lk in links)):
-        _ack_all([lk for lk in links if len(lk.dialect.prepare) > k],
+        ack_all([lk for lk in links if len(lk.dialect.prepare) > k],
                  lambda lk, k=k: lk.dialect.prepare[k], command_timeout, observer)
     _drain(links, observer)  # the clock at the start: the latest telemetry before the burst
     flight.t0 = max((v.now for v in flight.vehicles), default=0.0)
-    _ack_all(links, lambda lk: lk.dialect.go, command_timeout, observer)
+    ack_all(links, lambda lk: lk.dialect.go, command_timeout, observer)
     for v in flight.vehicles:
         v.events.append((flight.t0, "mission start"))
 
 
 def follow(links: list[VehicleLink], flight: Flight, observer: Observer, *, duration: float,
-           stall_timeout: float, progress: Progress) -> None:
-    """Read telemetry until every vehicle is done (goal or crash), the flight runs far past
-    its planned `duration` [s], or a vehicle falls silent (`flight.timed_out`)."""
+           stall_timeout: float, progress: Progress, replanner=None) -> None:
+    """Read telemetry until every vehicle is done (goal, crash, lost), the flight runs far
+    past its planned `duration` [s], or a vehicle falls silent (`flight.timed_out`).
+    `replanner` (gcs.replanning.Replanner) watches and re-plans; it reads the links of the
+    vehicles it is uploading to itself, and it, not the stall timeout, judges silence."""
     last_news = {lk.sysid: time.monotonic() for lk in links}
     names = {lk.sysid: lk.name for lk in links}
     while True:
-        wait_readable(links, 0.05)
-        for lk in _drain(links, observer):
+        active = [lk for lk in links if replanner is None or not replanner.is_busy(lk.sysid)]
+        wait_readable(active, 0.05)
+        for lk in _drain(active, observer):
             last_news[lk.sysid] = time.monotonic()
-        if all(v.done for v in flight.vehicles):
+        if replanner is not None:
+            replanner.step()
+            duration = max(duration, replanner.duration)
+            if all(replanner.finished(v) for v in flight.vehicles) and replanner.idle:
+                break
+        elif all(v.done for v in flight.vehicles):
             break
         now = flight.now
         if now - flight.t0 > 1.5 * duration + 10.0:
             flight.timed_out = True
             log.warning("vehicles still flying %.0f s after the planned end", now - duration)
             break
-        silent = [names[s] for s, t in last_news.items() if time.monotonic() - t > stall_timeout]
+        silent = [] if replanner is not None else [
+            names[s] for s, t in last_news.items() if time.monotonic() - t > stall_timeout]
         if silent:
             flight.timed_out = True
             log.warning("no position from %s for %g s", ", ".join(silent), stall_timeout)
@@ -151,11 +160,12 @@ def fly(
     command_timeout: float = 5.0,
     stall_timeout: float = 10.0,
     on_position: Callable[[int, float, np.ndarray], None] | None = None,
+    replanner=None,
 ) -> Flight:
     """Arm, AUTO, synchronised start, follow to the end. `world` is the embedded 3D world.
     `on_position(vehicle id, t [s] from the start, xyz)` hears each position after the
-    start (a live view). Raises FlightError if a vehicle refuses; returns with `aborted`
-    set after Ctrl-C."""
+    start (a live view). `replanner` (gcs.replanning.Replanner) re-plans in flight. Raises
+    FlightError if a vehicle refuses; returns with `aborted` set after Ctrl-C."""
     by_sysid = {lk.sysid: VehicleFlight(id=m.id, name=lk.name,
                                         last_seq=len(lk.dialect.mission(m.items)) - 1)
                 for lk, m in zip(links, missions)}
@@ -166,6 +176,8 @@ def fly(
     def observer(lk: VehicleLink, m) -> None:
         v = by_sysid[lk.sysid]
         observe(v, m, world, lk)
+        if replanner is not None:
+            replanner.observe(lk, m)
         if started and on_position is not None and m.get_type() == "GLOBAL_POSITION_INT":
             on_position(v.id, v.t[-1] - flight.t0, v.xyz[-1])
 
@@ -174,8 +186,10 @@ def fly(
     try:
         start(links, flight, observer, command_timeout)
         started = True
+        if replanner is not None:
+            replanner.attach(flight, observer)
         follow(links, flight, observer, duration=max(m.duration for m in missions),
-               stall_timeout=stall_timeout, progress=shown)
+               stall_timeout=stall_timeout, progress=shown, replanner=replanner)
         if flight.timed_out:
             hold(links)
     except KeyboardInterrupt:

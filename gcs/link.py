@@ -20,6 +20,7 @@ import os
 import select
 import socket
 import time
+from collections.abc import Callable
 from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # before any pymavlink import: MAVLink 2 framing
@@ -123,6 +124,9 @@ class VehicleLink:
         self.bad_signatures = 0
         self._pending: list[Any] = []  # received, not yet returned by poll()
         self.closed_by_peer = False  # a TCP vehicle hung up: nothing more will come
+        # sees every message poll() returns: a re-plan uploads to a vehicle in flight from a
+        # helper thread (gcs.replanning) and its telemetry must still reach the flight record
+        self.tap: Callable[[Any], None] | None = None
 
     def _open(self, host: str, port: int) -> socket.socket:
         kind = socket.SOCK_STREAM if self.scheme == "tcp" else socket.SOCK_DGRAM
@@ -210,6 +214,8 @@ class VehicleLink:
                 continue
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == self.compid:
                 self.last_heartbeat = m
+            if self.tap is not None:
+                self.tap(m)
             return m
 
     def recv(self, timeout: float) -> Any:

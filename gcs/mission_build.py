@@ -16,7 +16,8 @@ Mission layout (ArduPilot convention):
     seq 3  MAV_CMD_NAV_DELAY, param1 = departure delay [s] (only if the plan has one)
     then   MAV_CMD_NAV_WAYPOINT per sub-point, the last one the goal.
 The mission ends at the goal with no RTL/LAND item: the vehicle holds (loiters) there, as the
-paper's vehicles stop at their goals.
+paper's vehicles stop at their goals. A mission re-planned in flight (gcs.replanning) starts in
+the air at the vehicle's hold point: `build_resumed_mission`.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from geometry import ObstacleSet
 from missions import World, from_geodetic, to_geodetic, to_int
 from missions.geo import EARTH_RADIUS
 from missions.mavlink import Cmd, Frame
-from planner.checks import Separation, min_separation
+from planner.checks import Separation, min_separation, positions_at
 from planner.plan import Plan, VehiclePlan
 
 log = logging.getLogger(__name__)
@@ -170,21 +171,23 @@ def timed(points: np.ndarray, speed: float, delay: float) -> np.ndarray:
     return delay + np.r_[0.0, np.cumsum(seg)] / speed
 
 
-def build_vehicle_mission(
-    world: World,
-    vp: VehiclePlan,
-    *,
-    cruise_speed: float,
-    tolerance: float = DEFAULT_TOLERANCE,
-    obstacles: ObstacleSet | None = None,
-    relative_alt: bool = False,
-) -> VehicleMission:
-    """Simplify one vehicle's trajectory into a mission (world must be the embedded 3D
-    world). Sub-points are added where the rounded mission passes closer to an obstacle than
-    the vehicle radius, as long as the trajectory itself is clear there."""
-    obstacles = obstacles or ObstacleSet(world.obstacles)
-    samples = dedupe(lift(world, vp.xyz))
-    start = np.asarray(lift(world, np.asarray([vp.start]))[0])
+@dataclass(frozen=True, kw_only=True)
+class _Route:
+    """A trajectory simplified into mission points, rounded as MISSION_ITEM_INT carries them."""
+
+    ints: list[tuple[int, int, float]]  # (lat e7, lon e7, alt float32) per kept sample
+    points: np.ndarray  # (K, 3) the same points back in map coordinates
+    deviation: float  # [map units] largest distance of a sample from its chord, rounded
+    clearance: float  # [map units] of the rounded polyline
+    added: int  # sub-points added where a chord cut a corner
+
+
+def _route(world: World, samples: np.ndarray, tolerance: float,
+           obstacles: ObstacleSet) -> _Route:
+    """Simplify `samples` (deduplicated, 3D) into sub-points so the rounded straight-line
+    mission stays within `tolerance` of them; sub-points are added where the rounded mission
+    passes closer to an obstacle than the vehicle radius, as long as the samples themselves
+    are clear there."""
     margin = rounding_margin(world)
     radius = clearance_radius(world)
     keep = simplify(samples, max(tolerance - 2 * margin, tolerance / 2))
@@ -231,11 +234,34 @@ def build_vehicle_mission(
         dev = max(dev, float(segment_distances(samples[i : j + 1], pts[a], pts[a + 1]).max()))
     clearance = min(chord(keep[a], keep[a + 1]) for a in range(len(keep) - 1)) if len(keep) > 1 \
         else obstacles.point_clearance(pts[0])[0]
+    return _Route(ints=ints, points=pts, deviation=dev, clearance=clearance, added=added)
 
+
+def _frames(world: World, home, relative_alt: bool) -> tuple[tuple[int, int, float], int, float]:
+    """(home as rounded ints, the waypoints' frame, the altitude they are relative to)."""
+    hx, hy, halt = rounded(world, home)
+    return ((hx, hy, halt), Frame.GLOBAL_RELATIVE_ALT_INT if relative_alt else Frame.GLOBAL_INT,
+            halt if relative_alt else 0.0)
+
+
+def build_vehicle_mission(
+    world: World,
+    vp: VehiclePlan,
+    *,
+    cruise_speed: float,
+    tolerance: float = DEFAULT_TOLERANCE,
+    obstacles: ObstacleSet | None = None,
+    relative_alt: bool = False,
+) -> VehicleMission:
+    """Simplify one vehicle's trajectory into a mission (world must be the embedded 3D
+    world). Sub-points are added where the rounded mission passes closer to an obstacle than
+    the vehicle radius, as long as the trajectory itself is clear there."""
+    obstacles = obstacles or ObstacleSet(world.obstacles)
+    samples = dedupe(lift(world, vp.xyz))
+    start = np.asarray(lift(world, np.asarray([vp.start]))[0])
+    r = _route(world, samples, tolerance, obstacles)
     speed_ms = f32(cruise_speed * world.geo.scale)
-    hx, hy, halt = rounded(world, start)
-    ref_alt = halt if relative_alt else 0.0
-    wp_frame = Frame.GLOBAL_RELATIVE_ALT_INT if relative_alt else Frame.GLOBAL_INT
+    (hx, hy, halt), wp_frame, ref_alt = _frames(world, start, relative_alt)
     items = [
         MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT,
                     x=hx, y=hy, z=halt),
@@ -249,16 +275,75 @@ def build_vehicle_mission(
         items.append(MissionItem(seq=3, command=Cmd.NAV_DELAY, frame=Frame.MISSION,
                                  param1=delay, param2=-1.0, param3=-1.0, param4=-1.0))
     first = len(items)
-    for x, y, alt in ints[1:]:  # the vehicle starts at samples[0]
+    for x, y, alt in r.ints[1:]:  # the vehicle starts at samples[0]
         items.append(MissionItem(seq=len(items), command=Cmd.NAV_WAYPOINT, frame=wp_frame,
                                  x=x, y=y, z=f32(alt - ref_alt)))
-    flown = np.r_[start[None, :], pts[1:]]
+    flown = np.r_[start[None, :], r.points[1:]]
     return VehicleMission(
         id=vp.id, items=items, points=flown,
         t=timed(flown, speed_ms / world.geo.scale, delay),
-        departure_delay=delay, cruise_speed=speed_ms / world.geo.scale, deviation=dev,
-        clearance=clearance, length=float(np.linalg.norm(np.diff(flown, axis=0), axis=1).sum()),
-        first_waypoint=first, added_for_clearance=added,
+        departure_delay=delay, cruise_speed=speed_ms / world.geo.scale, deviation=r.deviation,
+        clearance=r.clearance,
+        length=float(np.linalg.norm(np.diff(flown, axis=0), axis=1).sum()),
+        first_waypoint=first, added_for_clearance=r.added,
+    )
+
+
+def build_resumed_mission(
+    world: World,
+    vp: VehiclePlan,
+    *,
+    home,
+    resume_at: float,
+    cruise_speed: float,
+    flown_speed: float | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+    obstacles: ObstacleSet | None = None,
+    relative_alt: bool = False,
+) -> VehicleMission:
+    """The mission of a vehicle re-planned in flight (gcs.replanning): it holds at the first
+    sample of `vp`'s track from `resume_at` on (world: the embedded 3D world) and flies the
+    rest. Layout:
+        seq 0  home (the vehicle's own, unchanged: `home`)
+        seq 1  NAV_TAKEOFF at the hold point (never flown in the air: the current item is
+               set past it; a vehicle on the ground would climb there)
+        seq 2  NAV_WAYPOINT at the hold point = `first_waypoint`: DO_SET_MISSION_CURRENT
+               goes here, and the vehicle, being there, reaches it at once
+        seq 3  DO_CHANGE_SPEED cruise speed: a DO item after a navigation item runs when that
+               item starts (AP_Mission), so the speed is set again on every resume (ArduCopter
+               resets its waypoint speed to WPNAV_SPEED when AUTO is entered)
+        then   NAV_WAYPOINT per sub-point.
+    No NAV_DELAY: the gcs switches the vehicle back to AUTO at `resume_at` itself. The points
+    are timed at `flown_speed` (a slowed vehicle's observed speed; default the cruise speed)
+    from `resume_at`; the commanded speed stays `cruise_speed`."""
+    obstacles = obstacles or ObstacleSet(world.obstacles)
+    t = np.asarray(vp.t, float)
+    xyz = lift(world, vp.xyz)
+    hold_point = positions_at(np.array([resume_at]), t, xyz)
+    samples = dedupe(np.r_[hold_point, xyz[t > resume_at]])
+    r = _route(world, samples, tolerance, obstacles)
+    speed_ms = f32(cruise_speed * world.geo.scale)
+    (hx, hy, halt), wp_frame, ref_alt = _frames(world, np.asarray(home, float), relative_alt)
+    px, py, palt = r.ints[0]
+    items = [
+        MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT, x=hx, y=hy, z=halt),
+        MissionItem(seq=1, command=Cmd.NAV_TAKEOFF, frame=wp_frame, x=px, y=py,
+                    z=f32(palt - ref_alt)),
+        MissionItem(seq=2, command=Cmd.NAV_WAYPOINT, frame=wp_frame, x=px, y=py,
+                    z=f32(palt - ref_alt)),
+        MissionItem(seq=3, command=Cmd.DO_CHANGE_SPEED, frame=Frame.MISSION,
+                    param1=1.0, param2=speed_ms, param3=-1.0),
+    ]
+    for x, y, alt in r.ints[1:]:
+        items.append(MissionItem(seq=len(items), command=Cmd.NAV_WAYPOINT, frame=wp_frame,
+                                 x=x, y=y, z=f32(alt - ref_alt)))
+    speed = flown_speed or speed_ms / world.geo.scale
+    return VehicleMission(
+        id=vp.id, items=items, points=r.points, t=timed(r.points, speed, resume_at),
+        departure_delay=resume_at, cruise_speed=speed, deviation=r.deviation,
+        clearance=r.clearance,
+        length=float(np.linalg.norm(np.diff(r.points, axis=0), axis=1).sum()),
+        first_waypoint=2, added_for_clearance=r.added,
     )
 
 

@@ -1,0 +1,649 @@
+"""Re-planning in flight, the ground-station side (issue 16). During `plan-and-upload --fly` a
+`Replanner` watches the flight (gcs.fly's follow loop calls `step()` after each batch of
+telemetry), learns of events the way an operator would, and reacts.
+
+Detection (flight clock: seconds from the synchronised start, the vehicles' own clock):
+- an obstacle of the scenario file (`--scenario`) is known once the flight clock reaches its
+  `at`, never before; a moving one at its velocity from then on, gone after `until`.
+- a lost vehicle: no HEARTBEAT and no position for `lost_timeout` seconds (LOST_TIMEOUT, 1 s:
+  one HEARTBEAT and ten 10 Hz positions missed), or one that switched to LAND or RTL on its
+  own. The silence is counted on the clock of the others' reports, which is the wall clock for
+  real vehicles: a stalled simulator, or a stall of ours, silences everybody at once and is no
+  loss. A simulator at speedup S runs that clock S times faster than the wall: a timeout of T
+  wall seconds would let the team fly S*T seconds (at the default speedup 10 and T = 1 s, five
+  map units) before the gcs reacts; counted on the team's clock it is T of flight at any
+  speedup, T/S wall seconds. (A link failsafe waits longer: mavlink.io's heartbeat protocol
+  counts a system as gone after four or five missed 1 Hz HEARTBEATs, ArduCopter's
+  FS_GCS_TIMEOUT is 5 s; separation cannot wait that long.) A silent vehicle that is heard
+  again is told to hold where it is.
+- a late or slowed vehicle: its position more than `track_tolerance` from where its mission
+  puts it at that moment (0.05 map units, or half the separation margin of the missions as
+  flown if that is less, at least 0.02: two vehicles each that far off still keep the
+  separation), or its speed (GLOBAL_POSITION_INT vx, vy, vz) under SLOW_SHARE of its mission's
+  speed on three reports in a row while it should be flying.
+
+Reaction, one re-plan at a time (events that come meanwhile wait for it): assess
+(planner.replan.assess) which still-flying vehicles' remaining tracks are no longer safe; hold
+those (and a late one) at once (the dialect's hold, gcs.dialect) and wait until they report
+standing still; re-plan them from there (planner.replan) to leave at resume_at = now + the
+expected latency in flight time (the wall latency measured so far, x1.5, times the vehicles'
+clock rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
+will be flown against everyone's missions and the known static hazards, upload and verify them
+(upload_all) in a helper thread while the main loop keeps following everyone else; then
+DO_SET_MISSION_CURRENT to the first waypoint and, at resume_at, the dialect's resume (AUTO).
+A re-plan that is not ok, missions that are not safe, an upload that fails or is verified after
+resume_at: the vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS,
+with the latency measured), then holds them for good and says so. A vehicle that was left with
+a mission other than the one it flies is named in that line.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import TextIO
+
+import numpy as np
+
+from gcs.dialect import Command
+from gcs.flight_report import departure_clock
+from gcs.flight_telemetry import Flight, VehicleFlight
+from gcs.fly import FlightError, ack_all
+from gcs.link import VehicleLink, wait_readable
+from gcs.mission_build import (
+    DEFAULT_TOLERANCE,
+    MissionSet,
+    VehicleMission,
+    build_resumed_mission,
+    clearance_radius,
+    lift,
+)
+from gcs.mission_protocol import MissionClient, Timeouts, upload_all
+from geometry import ObstacleSet
+from missions import World
+from missions.mavlink import Cmd
+from planner.checks import min_separation, positions_at
+from planner.plan import Plan, VehiclePlan
+
+log = logging.getLogger(__name__)
+
+LOST_TIMEOUT = 1.0  # [s of the team's clock] see the module docstring
+TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
+TRACK_FLOOR = 0.02  # [map units] at least
+SLOW_SHARE = 0.9  # of the mission's speed
+SLOW_REPORTS = 3  # reports in a row
+SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
+STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
+STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
+FIRST_LATENCY = 0.4  # [s wall] latency guess before the first re-plan (+ per vehicle below)
+LATENCY_PER_VEHICLE = 0.02  # [s wall]
+LATENCY_FACTOR = 1.5  # the guess: this x the latest measured latency
+RESUME_LEAD = 0.15  # [s wall] margin added to the latency guess
+COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
+MAX_ATTEMPTS = 3
+OWN_MODES = ("AUTO", "LOITER", "BRAKE", "GUIDED")  # modes we command or fly missions in
+LEFT_MISSION = ("LAND", "RTL")  # a vehicle that switches to these on its own is lost
+
+
+@dataclass(frozen=True, kw_only=True)
+class Replan:
+    """One re-plan: what caused it, what it did, how long it took."""
+
+    number: int
+    t: float  # [s flight clock] when the gcs learnt of the event
+    cause: str  # "obstacle popup crosses vehicles 2, 4"
+    held: tuple[int, ...]  # vehicles held for it
+    replanned: tuple[int, ...]  # vehicles flying new missions (empty if it failed)
+    ok: bool  # new missions verified and flown from resume_at
+    resume_at: float | None = None  # [s flight clock]
+    latency: float | None = None  # [s wall] event to verified missions
+    planning_time: float = 0.0  # [s wall] planner.replan, last attempt
+    attempts: int = 1
+    line: str = ""  # as reported
+
+
+@dataclass(kw_only=True, eq=False)
+class _Job:
+    """One attempt at a re-plan, worked in a helper thread."""
+
+    number: int
+    attempt: int
+    causes: list[str]
+    affected: tuple[int, ...]
+    held: tuple[int, ...]
+    now: float  # [s flight clock] positions taken
+    resume_at: float
+    event_wall: float  # [s monotonic] when the gcs learnt of the (first) event
+    event_t: float  # [s flight clock]
+    started_wall: float  # [s monotonic] this attempt's start
+    positions: dict[int, np.ndarray]
+    speeds: dict[int, float]
+    done: threading.Event = field(default_factory=threading.Event)
+    result: object = None  # planner.replan.Replanned
+    missions: dict[int, VehicleMission] = field(default_factory=dict)
+    uploads: dict[int, str | None] = field(default_factory=dict)  # id -> error or None
+    problem: str | None = None  # why the attempt failed
+    verified_wall: float | None = None
+    planning_time: float = 0.0
+
+
+class Replanner:
+    """Detects events and re-plans during one flight (module docstring). `scenario`: a
+    missions.scenario.Scenario (its obstacles are learnt at their times) or None."""
+
+    def __init__(self, world: World, plan: Plan, missions: MissionSet,
+                 links: list[VehicleLink], *, scenario=None, lost_timeout: float = LOST_TIMEOUT,
+                 tolerance: float = DEFAULT_TOLERANCE, timeouts: Timeouts | None = None,
+                 command_timeout: float = 5.0, out: TextIO | None = None,
+                 err: TextIO | None = None, seed: int = 0):
+        self.world = world  # the map (2D or 3D): what the planner plans in
+        self.w3 = world.embedded()
+        self.plan = plan
+        self.original = plan
+        self.mission_set = missions
+        self.missions = {m.id: m for m in missions.missions}
+        self.links = {lk.sysid: lk for lk in links}
+        self.obstacles = sorted(scenario.obstacles, key=lambda e: e.at) if scenario else []
+        self.lost_timeout = lost_timeout
+        self.tolerance = tolerance
+        self.timeouts = timeouts or Timeouts()
+        self.command_timeout = command_timeout
+        self.out, self.err = out, err
+        self.seed = seed
+        margin = missions.separation.distance - missions.required_separation
+        self.track_tolerance = float(np.clip(margin / 2, TRACK_FLOOR, TRACK_TOLERANCE)) \
+            if np.isfinite(margin) else TRACK_TOLERANCE
+        self.flight: Flight | None = None
+        self.vehicles: dict[int, VehicleFlight] = {}
+        self.observer = None
+        self.static: list = []  # geometry shapes known to stand for good
+        self.moving: list = []  # planner.replan.MovingObstacle
+        self.gone: set[int] = set()
+        self.held: set[int] = set()  # held by us, not yet resumed
+        self.abandoned: set[int] = set()  # held for good: no safe re-plan
+        self.busy: set[int] = set()  # links read by the helper thread
+        self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
+        self.slow_reports: dict[int, int] = {}
+        self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
+        self.event_wall: float | None = None
+        self.event_t = 0.0
+        self.job: _Job | None = None
+        self.resume: _Job | None = None  # verified, waiting for resume_at
+        self.records: list[Replan] = []
+        self.history: dict[int, list[tuple[float, VehiclePlan]]] = {}  # id -> (from t, plan)
+        self.latency_guess: float | None = None  # [s wall]
+        self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
+        self.synced = False  # `start` final
+        self.first_report: tuple[float, float] | None = None  # (wall, vehicle clock)
+        self.last_report = (time.monotonic(), 0.0)  # (wall, vehicle clock), the latest
+        self.reported: dict[int, float] = {}  # [s vehicle clock] last HEARTBEAT or position
+        self.silent_lost: set[int] = set()
+        self.lost_at: dict[int, float] = {}  # [s vehicle clock] its last report then
+
+    # --- wiring into gcs.fly ------------------------------------------------------------
+    def attach(self, flight: Flight, observer) -> None:
+        """Called by gcs.fly once the mission has started."""
+        self.flight = flight
+        self.vehicles = {v.id: v for v in flight.vehicles}
+        self.observer = observer
+        self.reported = dict.fromkeys(self.vehicles, flight.t0)
+
+    def observe(self, lk: VehicleLink, m) -> None:
+        """Every message of every link (gcs.fly's observer calls it, from the helper thread
+        too while that uploads)."""
+        t = m.get_type()
+        if t == "GLOBAL_POSITION_INT":
+            vt = m.time_boot_ms / 1000.0
+            self.velocity[lk.sysid] = np.array([m.vy, m.vx, -m.vz]) / 100.0 / self.w3.geo.scale
+            self.reported[lk.sysid] = max(self.reported.get(lk.sysid, vt), vt)
+            if vt > self.last_report[1]:
+                self.last_report = (time.monotonic(), vt)
+                if self.first_report is None:
+                    self.first_report = self.last_report
+        elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
+            self.reported[lk.sysid] = max(self.reported.get(lk.sysid, 0.0), self.last_report[1])
+
+    def is_busy(self, sysid: int) -> bool:
+        return sysid in self.busy
+
+    @property
+    def idle(self) -> bool:
+        return self.job is None and self.resume is None and not self.pending
+
+    def finished(self, v: VehicleFlight) -> bool:
+        return v.done or v.id in self.abandoned
+
+    @property
+    def duration(self) -> float:
+        """[s flight clock] when the last mission ends, as things stand."""
+        ends = [float(m.t[-1]) for m in self.missions.values()]
+        if self.resume is not None:
+            ends.append(self.resume.resume_at)
+        return max(ends, default=0.0)
+
+    # --- clocks -------------------------------------------------------------------------
+    def _sync(self) -> None:
+        """Date t = 0 as the flight report does (gcs.flight_report.departure_clock: each
+        vehicle's first sample away from its start), until a second of flight has passed.
+        `flight.t0`, the clock before the start burst, can be a whole second early at high
+        speedups; obstacles must not be learnt before their time."""
+        est = departure_clock(self.flight, self.mission_set)
+        if est is not None:
+            self.start = est
+            self.synced = self.flight.now - est > 1.0
+
+    @property
+    def clock(self) -> float:
+        """[s] the flight clock: the latest vehicle time heard, from the start."""
+        return self.flight.now - (self.start if self.start is not None else self.flight.t0)
+
+    def clock_rate(self) -> float:
+        """Vehicle seconds per wall second, as observed (the simulator's speedup)."""
+        if self.first_report is None:
+            return 1.0
+        (w0, c0), (w1, c1) = self.first_report, self.last_report
+        return (c1 - c0) / (w1 - w0) if w1 - w0 > 0.2 and c1 > c0 else 1.0
+
+    def predicted_clock(self) -> float:
+        """The flight clock now, from the latest report and the clock rate."""
+        wall, vt = self.last_report
+        return vt - self.start + (time.monotonic() - wall) * self.clock_rate()
+
+    # --- the loop -----------------------------------------------------------------------
+    def step(self) -> None:
+        """Detect, and move the re-plan in progress on; called by gcs.fly's follow loop."""
+        if self.flight is None:
+            return
+        if not self.synced:
+            self._sync()
+            if self.start is None:
+                return
+        self._detect()
+        if self.job is not None and self.job.done.is_set():
+            job, self.job = self.job, None
+            self._finish(job)
+        if self.resume is not None and self.predicted_clock() >= self.resume.resume_at:
+            job, self.resume = self.resume, None
+            self._resume(job)
+        if self.job is None and self.resume is None and self.pending:
+            causes, self.pending = self.pending, []
+            self._react(causes)
+
+    def _say(self, line: str, *, warning: bool = False) -> None:
+        log.info("%s", line)
+        stream = self.err if warning else self.out
+        if stream is not None:
+            print(f"gcs: WARNING: {line}" if warning else line, file=stream, flush=True)
+
+    def _cause(self, kind: str, text: str, ids: tuple[int, ...] = ()) -> None:
+        if self.event_wall is None:
+            self.event_wall, self.event_t = time.monotonic(), self.clock
+        self.pending.append((kind, text, ids))
+
+    def _detect(self) -> None:
+        clock = self.clock
+        while self.obstacles and self.obstacles[0].at <= clock:
+            ev = self.obstacles.pop(0)
+            if ev.until is not None and ev.until <= clock:
+                continue
+            from planner.replan import MovingObstacle
+
+            if ev.moving or ev.until is not None:
+                vel = ev.velocity if ev.velocity is not None else np.zeros(self.world.dim)
+                self.moving.append(MovingObstacle(
+                    shape=ev.shape, velocity=np.asarray(vel, float), t0=ev.at,
+                    until=ev.until if ev.until is not None else np.inf))
+            else:
+                self.static.append(ev.shape)
+            self._cause("obstacle", f"{'moving ' if ev.moving else ''}obstacle {ev.name}")
+        for vid, v in self.vehicles.items():
+            if vid in self.silent_lost and self.reported[vid] > self.lost_at[vid]:
+                self.silent_lost.discard(vid)  # back: it must not fly its old mission on
+                self._hold((vid,))
+                self._cause("lost", f"vehicle {vid} heard again: held where it is", (vid,))
+            if vid in self.gone:
+                continue
+            if v.crashed:  # it stays where it came down
+                self.gone.add(vid)
+                self._cause("lost", f"vehicle {vid} crashed", (vid,))
+            elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
+                self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
+            elif vid not in self.busy and self._team_clock(vid) - self.reported[vid] \
+                    > self.lost_timeout:
+                self.silent_lost.add(vid)
+                self.lost_at[vid] = self.reported[vid]
+                self._lose(v, f"vehicle {vid} lost (no HEARTBEAT or position for"
+                              f" {self.lost_timeout:g} s)")
+        if not self.synced:
+            return
+        for vid, v in self.vehicles.items():
+            if vid in self.gone or vid in self.held or v.done or not v.t or v.mode not in (
+                    "AUTO", "AUTO.MISSION") and not v.mode.startswith("custom"):
+                continue
+            self._judge_track(v)
+
+    def _team_clock(self, vid: int) -> float:
+        """[s vehicle clock] the latest report of any other vehicle still flying (a stalled
+        simulator, or a stall of ours, silences everyone at once: no loss); alone, the
+        predicted clock."""
+        others = [self.reported[o] for o in self.vehicles if o != vid and o not in self.gone]
+        return max(others) if others else self.predicted_clock() + self.start
+
+    def _lose(self, v: VehicleFlight, text: str) -> None:
+        self.gone.add(v.id)
+        v.lost = True
+        v.events.append((v.now, text))
+        self.held.discard(v.id)
+        self._cause("lost", text, (v.id,))
+
+    def _judge_track(self, v: VehicleFlight) -> None:
+        m = self.missions[v.id]
+        t = v.t[-1] - self.start
+        if t < m.departure_delay + SETTLE_AFTER or t > m.t[-1] + 1.0:
+            self.slow_reports[v.id] = 0
+            return
+        pos = np.asarray(v.xyz[-1])
+        off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
+        speed = float(np.linalg.norm(self.velocity.get(v.id, np.zeros(3))))
+        slow = speed < SLOW_SHARE * m.cruise_speed and t < m.t[-1] - SETTLE_AFTER
+        self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
+        if self.slow_reports[v.id] >= SLOW_REPORTS:
+            self.slow_reports[v.id] = 0
+            self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
+                                f" {m.cruise_speed:.3g})", (v.id,))
+            self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
+        elif off > self.track_tolerance:
+            self._cause("late", f"vehicle {v.id} is {off:.3f} off its planned position"
+                                f" (tolerance {self.track_tolerance:.3g})", (v.id,))
+            self.held.add(v.id)
+
+    # --- reacting -----------------------------------------------------------------------
+    def _positions(self) -> dict[int, np.ndarray]:
+        d = self.world.dim
+        return {vid: np.asarray(v.xyz[-1], float)[:d] for vid, v in self.vehicles.items() if v.xyz}
+
+    def hazards(self):
+        from planner.replan import Hazards
+
+        return Hazards(static=tuple(self.static), moving=tuple(self.moving))
+
+    def _react(self, causes: list[tuple[str, str, tuple[int, ...]]]) -> None:
+        from planner.replan import assess
+
+        positions, clock = self._positions(), self.clock
+        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids} - self.gone
+        conflicts = assess(self.world, self.plan, now=clock, hazards=self.hazards(),
+                           gone=frozenset(self.gone), positions=positions)
+        affected = sorted({c.vehicle for c in conflicts} - self.gone)
+        need = tuple(sorted((set(affected) | late) - self.gone - self.abandoned))
+        texts = "; ".join(text for _, text, _ in causes)
+        event_wall, event_t = self.event_wall, self.event_t
+        self.event_wall = None
+        if not need:
+            self._say(f"t={event_t:.1f} s: {texts}: no planned track is affected")
+            return
+        cause = texts + (f" crosses vehicles {_ids(affected)}" if affected and all(
+            k == "obstacle" for k, _, _ in causes) else
+            (f"; conflicts for vehicles {_ids(affected)}" if affected else ""))
+        for c in conflicts:
+            log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
+        self._start(number=len(self.records) + 1, attempt=1, causes=[cause],
+                    affected=tuple(affected), need=need, event_wall=event_wall, event_t=event_t)
+
+    def _hold(self, ids: tuple[int, ...]) -> None:
+        """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
+        links = [self.links[vid] for vid in ids]
+        self.held |= set(ids)
+        try:
+            ack_all(links, lambda lk: lk.dialect.hold, self.command_timeout, self.observer)
+        except FlightError as e:
+            self._say(f"{e}", warning=True)
+        for vid in ids:
+            self.vehicles[vid].events.append((self.vehicles[vid].now, "held for a re-plan"))
+        marks = {vid: len(self.vehicles[vid].t) for vid in ids}
+        deadline = time.monotonic() + STOP_WAIT
+        others = [lk for sid, lk in self.links.items() if sid not in self.busy]
+        while time.monotonic() < deadline:
+            if all(len(self.vehicles[vid].t) > marks[vid] and np.linalg.norm(
+                    self.velocity.get(vid, np.zeros(3))) <= STOPPED_SPEED for vid in ids):
+                return
+            wait_readable(others, 0.01)
+            for lk in others:
+                while (m := lk.poll()) is not None:
+                    self.observer(lk, m)
+
+    def _latency_sim(self, n: int) -> float:
+        wall = self.latency_guess if self.latency_guess is not None else \
+            FIRST_LATENCY + LATENCY_PER_VEHICLE * n
+        return (wall + RESUME_LEAD) * self.clock_rate()
+
+    def _start(self, *, number: int, attempt: int, causes: list[str], affected: tuple[int, ...],
+               need: tuple[int, ...], event_wall: float, event_t: float) -> None:
+        self._hold(need)
+        positions, now = self._positions(), self.clock
+        speeds = {}
+        for vid in need:  # a slowed vehicle flies on at what it showed
+            for text in causes:
+                if f"vehicle {vid} slowed" in text:
+                    speeds[vid] = float(text.split("slowed to ")[1].split()[0])
+        job = _Job(number=number, attempt=attempt, causes=causes, affected=affected, held=need,
+                   now=now, resume_at=now + self._latency_sim(len(need)), event_wall=event_wall,
+                   event_t=event_t, started_wall=time.monotonic(), positions=positions,
+                   speeds=speeds)
+        self.job = job
+        threading.Thread(target=self._work, args=(job,), name=f"replan-{number}",
+                         daemon=True).start()
+
+    def _work(self, job: _Job) -> None:
+        """The helper thread: re-plan, build, check, upload and verify."""
+        try:
+            self._plan_and_upload(job)
+        except Exception as e:  # noqa: BLE001 - reported in one line, the vehicles held
+            log.exception("re-plan %d failed", job.number)
+            job.problem = f"the re-plan failed: {e}"
+        finally:
+            for vid in job.held:
+                self.links[vid].tap = None
+            self.busy -= set(job.held)
+            job.done.set()
+
+    def _plan_and_upload(self, job: _Job) -> None:
+        from planner.replan import replan
+
+        t0 = time.monotonic()
+        r = replan(self.world, self.plan, now=job.now, resume_at=job.resume_at,
+                   positions=job.positions, replan_ids=job.held, hazards=self.hazards(),
+                   gone=frozenset(self.gone), speeds=job.speeds or None, seed=self.seed)
+        job.planning_time = time.monotonic() - t0
+        job.result = r
+        if not r.ok:
+            why = "; ".join(f"vehicle {vid}: {f}" for vid, f in sorted(r.failures.items()))
+            job.problem = f"no safe re-plan ({why or 'not safe'})"
+            return
+        if set(r.replanned) - set(job.held):
+            job.problem = "grow"
+            return
+        new = self._build(job, r.plan)
+        if (problem := self._check(job, new)) is not None:
+            job.problem = f"the new missions are not safe as flown: {problem}"
+            return
+        job.missions = new
+        ids = sorted(new)
+        for vid in ids:  # the main loop leaves these links to us until done
+            self.busy.add(vid)
+            self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
+        clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
+        outcomes = upload_all(clients, [self.links[vid].dialect.mission(new[vid].items)
+                                        for vid in ids])
+        job.uploads = {vid: None if o.ok else str(o.error) for vid, o in zip(ids, outcomes)}
+        job.verified_wall = time.monotonic()
+
+    def _build(self, job: _Job, plan: Plan) -> dict[int, VehicleMission]:
+        shapes = list(self.w3.obstacles) + [_embedded(self.world, s) for s in self.static]
+        obstacles = ObstacleSet(shapes)
+        out = {}
+        for vp in plan.vehicles:
+            if vp.id not in job.held:
+                continue
+            start = next(v.start for v in self.world.vehicles if v.id == vp.id)
+            out[vp.id] = build_resumed_mission(
+                self.w3, vp, home=lift(self.w3, np.asarray([start]))[0],
+                resume_at=job.resume_at, cruise_speed=plan.cruise_speed,
+                flown_speed=job.speeds.get(vp.id), tolerance=self.tolerance,
+                obstacles=obstacles)
+        return out
+
+    def _check(self, job: _Job, new: dict[int, VehicleMission]) -> str | None:
+        """The new missions as they will be flown: clear of obstacles and the known static
+        hazards, and separated from every other vehicle's mission (and a lost vehicle's last
+        position) from now on. (Moving obstacles are the planner's check, on the
+        trajectories the missions follow within the tolerance.)"""
+        radius = clearance_radius(self.w3)
+        for vid, m in sorted(new.items()):
+            if m.clearance < radius:
+                return f"vehicle {vid} passes {m.clearance:.3f} from an obstacle"
+        tracks, ids = [], []
+        for vid, v in self.vehicles.items():
+            if vid in self.gone:
+                p = np.asarray(v.xyz[-1], float)
+                tracks.append((np.array([job.now, job.now + 1.0]), np.array([p, p])))
+            elif vid in new:
+                tracks.append(_after(new[vid].track, job.now))
+            else:
+                tracks.append(_after(self.missions[vid].track, job.now))
+            ids.append(vid)
+        for vid in sorted(new):
+            sep = min_separation(tracks, ids=ids, only=ids.index(vid))
+            if sep.distance < self.mission_set.required_separation - 1e-9:
+                return (f"vehicles {sep.i} and {sep.j} come {sep.distance:.3f} apart at"
+                        f" t={sep.t:.1f} s")
+        return None
+
+    def _finish(self, job: _Job) -> None:
+        held = _ids(job.held)
+        head = f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)}"
+        if job.problem == "grow":
+            extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
+            log.info("re-plan %d also needs vehicles %s: holding them too", job.number, extra)
+            self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
+                        affected=job.affected, need=tuple(sorted(set(job.held) | set(extra))),
+                        event_wall=job.event_wall, event_t=job.event_t)
+            return
+        if job.problem is None:
+            failed = {vid: e for vid, e in job.uploads.items() if e is not None}
+            if failed:
+                verified = [vid for vid, e in job.uploads.items() if e is None]
+                job.problem = "upload failed: " + "; ".join(
+                    f"{e}" for _, e in sorted(failed.items())) + (
+                    f" (vehicles {_ids(verified)} have their new missions, vehicles"
+                    f" {_ids(failed)} not: none flies them)" if verified else "")
+            else:
+                self.latency_guess = LATENCY_FACTOR * (job.verified_wall - job.started_wall)
+                if self.predicted_clock() + COMMAND_TIME * self.clock_rate() >= job.resume_at:
+                    job.problem = (f"missions verified at t={self.predicted_clock():.1f} s,"
+                                   f" after resume_at={job.resume_at:.1f} s (vehicles"
+                                   f" {held} have the new missions but do not fly them)")
+        if job.problem is not None:
+            if job.attempt < MAX_ATTEMPTS:
+                self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
+                          warning=True)
+                self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
+                            affected=job.affected, need=job.held, event_wall=job.event_wall,
+                            event_t=job.event_t)
+                return
+            self.abandoned |= set(job.held)
+            line = (f"{head}: {job.problem}; vehicles {held} hold where they are"
+                    f" (no safe re-plan after {job.attempt} attempts)")
+            self._say(line, warning=True)
+            self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(
+                job.causes), held=job.held, replanned=(), ok=False,
+                planning_time=job.planning_time, attempts=job.attempt, line=line))
+            return
+        self._set_current(job)
+
+    def _set_current(self, job: _Job) -> None:
+        """Verified in time: make the new missions current and adopt the plan."""
+        links = [self.links[vid] for vid in job.held]
+
+        def first(lk: VehicleLink) -> Command:
+            m = job.missions[lk.sysid]
+            seq = m.first_waypoint - (0 if lk.dialect.home_item else 1)
+            return Command(what=f"set the current item to {seq}",
+                           command=Cmd.DO_SET_MISSION_CURRENT, params=(seq,))
+
+        try:
+            ack_all(links, first, self.command_timeout, self.observer)
+        except FlightError as e:
+            self.abandoned |= set(job.held)
+            self._say(f"re-plan {job.number}: {e}; vehicles {_ids(job.held)} hold with"
+                      " their new missions, not flying them", warning=True)
+            return
+        for vid, m in job.missions.items():
+            v = self.vehicles[vid]
+            v.last_seq = len(self.links[vid].dialect.mission(m.items)) - 1
+            v.complete, v.goal_time = False, None
+            self.missions[vid] = m
+        new_plan = job.result.plan
+        for vp in new_plan.vehicles:
+            if vp.id in job.missions:
+                self.history.setdefault(vp.id, []).append((job.now, vp))
+        self.plan = new_plan
+        self.resume = job
+
+    def _resume(self, job: _Job) -> None:
+        links = [self.links[vid] for vid in job.held]
+        try:
+            ack_all(links, lambda lk: lk.dialect.resume, self.command_timeout, self.observer)
+        except FlightError as e:
+            self._say(f"re-plan {job.number}: {e}: it holds", warning=True)
+        self.held -= set(job.held)
+        for vid in job.held:
+            self.vehicles[vid].events.append((self.vehicles[vid].now, "resumed a new mission"))
+        latency = job.verified_wall - job.event_wall
+        line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
+                f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
+                f" missions), resumed at t={job.resume_at:.1f} s")
+        self._say(line)
+        self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
+                                   held=job.held, replanned=job.held, ok=True,
+                                   resume_at=job.resume_at, latency=latency,
+                                   planning_time=job.planning_time, attempts=job.attempt,
+                                   line=line))
+
+    # --- after the flight ---------------------------------------------------------------
+    def flown_plan(self) -> Plan:
+        """The plan as it was flown: a re-planned vehicle's track is its old one until the
+        re-plan, then the new one (the flight report judges this, not the first plan)."""
+        vehicles = []
+        for vp in self.original.vehicles:
+            t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
+            for since, new in self.history.get(vp.id, []):
+                keep = t < since
+                nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
+                later = nt >= since
+                t, xyz = np.r_[t[keep], nt[later]], np.r_[xyz[keep], nx[later]]
+            if vp.id in self.history:
+                length = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
+                vp = replace(vp, t=t, xyz=xyz, length=length)
+            vehicles.append(vp)
+        return replace(self.original, vehicles=vehicles)
+
+
+def _ids(ids) -> str:
+    return ", ".join(map(str, sorted(ids)))
+
+
+def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray, np.ndarray]:
+    """A timed track from `now` on."""
+    t, x = track
+    later = t > now
+    return np.r_[now, t[later]], np.r_[positions_at(np.array([now]), t, x), x[later]]
+
+
+def _embedded(world: World, shape):
+    """A hazard shape in the embedded 3D world (3D maps: itself)."""
+    if world.dim == 3:
+        return shape
+    return replace(world, obstacles=(shape,)).embedded().obstacles[0]

@@ -481,7 +481,7 @@ class Replanner:
         job.verified_wall = time.monotonic()
 
     def _build(self, job: _Job, plan: Plan) -> dict[int, VehicleMission]:
-        shapes = list(self.w3.obstacles) + [_embedded(self.world, s) for s in self.static]
+        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.static]
         obstacles = ObstacleSet(shapes)
         out = {}
         for vp in plan.vehicles:
@@ -640,10 +640,3 @@ def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray
     t, x = track
     later = t > now
     return np.r_[now, t[later]], np.r_[positions_at(np.array([now]), t, x), x[later]]
-
-
-def _embedded(world: World, shape):
-    """A hazard shape in the embedded 3D world (3D maps: itself)."""
-    if world.dim == 3:
-        return shape
-    return replace(world, obstacles=(shape,)).embedded().obstacles[0]

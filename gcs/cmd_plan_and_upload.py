@@ -37,7 +37,7 @@ from gcs.options import (
 )
 from gcs.recording import DEFAULT_LIVE_URL
 from gcs.replanning import LOST_TIMEOUT, Replan, Replanner
-from missions import World, load_map
+from missions import Scenario, World, load_map, load_scenario
 from planner import Plan, save_plan
 
 log = logging.getLogger(__name__)
@@ -66,21 +66,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="extra arguments for the embedded simulator, e.g. '--loss 0.2' (default: none)")
     g.add_argument("--sim-log", type=output_file, metavar="FILE",
                    help="embedded simulator: write its flight log (JSON lines) here")
+    g.add_argument("--scenario", metavar="FILE",
+                   help="timed events during the flight (README \"Scenario file format\"): a"
+                        " shipped name (map2-popup, ...) or a path; the embedded simulator plays"
+                        " them")
     add_link_arguments(p)
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
                    help="arm, AUTO, start all missions at once and follow them to the end")
-    r = p.add_argument_group("re-planning in flight (with --fly)")
-    r.add_argument("--scenario", metavar="FILE",
-                   help="timed events (TOML): the gcs learns of its obstacles at their times"
-                        " and re-plans; the embedded simulator applies all of it")
-    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
-                   metavar="S",
-                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
-                        " other vehicles' clock (real vehicles: wall seconds) is lost"
-                        f" (default {LOST_TIMEOUT:g})")
-    r.add_argument("--no-replan", action="store_true",
-                   help="fly the plan as uploaded whatever happens (no re-planning)")
     o.add_argument("--out", type=output_file, metavar="PLAN.json",
                    help="also write the plan file here (default: none)")
     o.add_argument("--rrd", type=output_file, metavar="PATH",
@@ -98,6 +91,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         f" (default {DEFAULT_TOLERANCE:g})")
     o.add_argument("--force", action="store_true",
                    help="upload missions that fail the safety checks (loud warning)")
+    r = p.add_argument_group("re-planning in flight (with --fly; README \"Re-planning in flight\")")
+    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
+                   metavar="S",
+                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
+                        " other vehicles' clock (real vehicles: wall seconds) is lost"
+                        f" (default {LOST_TIMEOUT:g})")
+    r.add_argument("--no-replan", action="store_true",
+                   help="fly the plan as uploaded whatever happens (no re-planning)")
 
 
 def _urls(args, n: int) -> list[str] | None:
@@ -145,7 +146,7 @@ class Settings:
     key: bytes | None
     sim_extra: list[str]
     urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
-    scenario: object = None  # missions.scenario.Scenario (--scenario)
+    scenario: Scenario | None = None  # --scenario, checked against the map
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -215,7 +216,8 @@ class _Vehicles:
         if settings.urls is None:
             self.sim = EmbeddedSim(args.map, [lk.local_port for lk in self.links.values()],
                                    speedup=args.speedup, signing_key=args.signing_key,
-                                   log_path=args.sim_log, extra=settings.sim_extra)
+                                   log_path=args.sim_log, scenario=args.scenario,
+                                   extra=settings.sim_extra)
             self.sim.start()
         deadline = time.monotonic() + args.timeout
         for vid, lk in list(self.links.items()):
@@ -424,15 +426,9 @@ def _settings(args, env: Env) -> Settings | ExitStatus:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be > 0")
         sim_extra = shlex.split(args.sim_args)
-        world = load_map(args.map)  # MapError is a ValueError
+        world = load_map(args.map)  # MapError and ScenarioError are ValueErrors
         urls = _urls(args, len(world.vehicles))
-        scenario = None
-        if args.scenario:
-            from missions.scenario import load_scenario
-
-            scenario = load_scenario(args.scenario, world)  # ScenarioError is a ValueError
-            if urls is None:
-                sim_extra = [*sim_extra, "--scenario", args.scenario]
+        scenario = load_scenario(args.scenario, world) if args.scenario else None
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT
@@ -505,7 +501,8 @@ def _replanner(args, env: Env, settings: Settings, vehicles: _Vehicles,
     return Replanner(planned.world, planned.plan, planned.missions,
                      [vehicles.links[m.id] for m in planned.missions.missions
                       if m.id in vehicles.links],
-                     scenario=settings.scenario, lost_timeout=args.lost_timeout, tolerance=args.tolerance,
+                     scenario=settings.scenario, lost_timeout=args.lost_timeout,
+                     tolerance=args.tolerance,
                      timeouts=settings.timeouts, out=None if args.quiet else env.stdout,
                      err=env.stderr, seed=args.seed or 0)
 

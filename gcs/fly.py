@@ -184,6 +184,8 @@ def fly(
     shown = Progress(progress)
     wall0 = time.monotonic()
     try:
+        if replanner is not None:
+            replanner.open()
         start(links, flight, observer, command_timeout)
         started = True
         if replanner is not None:
@@ -201,6 +203,8 @@ def fly(
         disarm(links)  # some may be armed on their pads already
         raise
     finally:
+        if replanner is not None:
+            replanner.close()
         flight.wall_time = time.monotonic() - wall0
         shown.finish(flight)
     return flight

@@ -303,7 +303,8 @@ def build_resumed_mission(
 ) -> VehicleMission:
     """The mission of a vehicle re-planned in flight (gcs.replanning): it holds at the first
     sample of `vp`'s track from `resume_at` on (world: the embedded 3D world) and flies the
-    rest. Layout:
+    rest, from when its track leaves the hold point (`departure_delay` of the result: resume_at
+    or later, the planner may wait longer). Layout:
         seq 0  home (the vehicle's own, unchanged: `home`)
         seq 1  NAV_TAKEOFF at the hold point (never flown in the air: the current item is
                set past it; a vehicle on the ground would climb there)
@@ -313,14 +314,16 @@ def build_resumed_mission(
                item starts (AP_Mission), so the speed is set again on every resume (ArduCopter
                resets its waypoint speed to WPNAV_SPEED when AUTO is entered)
         then   NAV_WAYPOINT per sub-point.
-    No NAV_DELAY: the gcs switches the vehicle back to AUTO at `resume_at` itself. The points
+    No NAV_DELAY: the gcs switches the vehicle back to AUTO when it is to leave. The points
     are timed at `flown_speed` (a slowed vehicle's observed speed; default the cruise speed)
-    from `resume_at`; the commanded speed stays `cruise_speed`."""
+    from then; the commanded speed stays `cruise_speed`."""
     obstacles = obstacles or ObstacleSet(world.obstacles)
     t = np.asarray(vp.t, float)
     xyz = lift(world, vp.xyz)
     hold_point = positions_at(np.array([resume_at]), t, xyz)
-    samples = dedupe(np.r_[hold_point, xyz[t > resume_at]])
+    moving = np.flatnonzero((t > resume_at) & (np.linalg.norm(xyz - hold_point, axis=1) > 1e-9))
+    leave = max(resume_at, float(t[moving[0] - 1])) if len(moving) else resume_at
+    samples = dedupe(np.r_[hold_point, xyz[t > leave]])
     r = _route(world, samples, tolerance, obstacles)
     speed_ms = f32(cruise_speed * world.geo.scale)
     (hx, hy, halt), wp_frame, ref_alt = _frames(world, np.asarray(home, float), relative_alt)
@@ -339,8 +342,8 @@ def build_resumed_mission(
                                  x=x, y=y, z=f32(alt - ref_alt)))
     speed = flown_speed or speed_ms / world.geo.scale
     return VehicleMission(
-        id=vp.id, items=items, points=r.points, t=timed(r.points, speed, resume_at),
-        departure_delay=resume_at, cruise_speed=speed, deviation=r.deviation,
+        id=vp.id, items=items, points=r.points, t=timed(r.points, speed, leave),
+        departure_delay=leave, cruise_speed=speed, deviation=r.deviation,
         clearance=r.clearance,
         length=float(np.linalg.norm(np.diff(r.points, axis=0), axis=1).sum()),
         first_waypoint=2, added_for_clearance=r.added,

@@ -40,8 +40,10 @@ a mission other than the one it flies is named in that line.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import threading
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import TextIO
 
@@ -77,10 +79,10 @@ SLOW_REPORTS = 3  # reports in a row
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
 STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
-FIRST_LATENCY = 0.4  # [s wall] latency guess before the first re-plan (+ per vehicle below)
-LATENCY_PER_VEHICLE = 0.02  # [s wall]
-LATENCY_FACTOR = 1.5  # the guess: this x the latest measured latency
-RESUME_LEAD = 0.15  # [s wall] margin added to the latency guess
+BASE_LATENCY = 0.2  # [s wall] of a re-plan's latency whatever the number of vehicles
+PER_VEHICLE = 0.5  # [s wall] per re-planned vehicle, first guess (then as measured)
+UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurrently)
+LATENCY_FACTOR = 2.0  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
 OWN_MODES = ("AUTO", "LOITER", "BRAKE", "GUIDED")  # modes we command or fly missions in
@@ -127,6 +129,7 @@ class _Job:
     problem: str | None = None  # why the attempt failed
     verified_wall: float | None = None
     planning_time: float = 0.0
+    resumed: set[int] = field(default_factory=set)  # switched back to AUTO
 
 
 class Replanner:
@@ -173,7 +176,7 @@ class Replanner:
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
         self.history: dict[int, list[tuple[float, VehiclePlan]]] = {}  # id -> (from t, plan)
-        self.latency_guess: float | None = None  # [s wall]
+        self.per_vehicle = PER_VEHICLE  # [s wall] planning time per re-planned vehicle
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
         self.synced = False  # `start` final
         self.first_report: tuple[float, float] | None = None  # (wall, vehicle clock)
@@ -181,8 +184,35 @@ class Replanner:
         self.reported: dict[int, float] = {}  # [s vehicle clock] last HEARTBEAT or position
         self.silent_lost: set[int] = set()
         self.lost_at: dict[int, float] = {}  # [s vehicle clock] its last report then
+        self.pool: ProcessPoolExecutor | None = None
+        self.command_rtt: list[float] = []  # [s wall] a command sent to its ACK, measured
+        self.lead: float | None = None  # [s flight] a resume is sent this early
+        self.departing: dict[int, tuple[float, VehicleMission]] = {}  # resumed, not yet seen off
 
     # --- wiring into gcs.fly ------------------------------------------------------------
+    def open(self) -> None:
+        """Start the planning process: a fork of this one (the planner's compiled kernels
+        already loaded), so re-planning does not share the interpreter with the telemetry
+        loop (at high speedups thousands of messages a second; sharing halved the
+        planner's speed). Without fork (not Linux): re-plans run in a thread."""
+        if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
+            self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+            self.pool.submit(int).result()  # forked now, before the flight
+
+    def close(self) -> None:
+        """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
+        in one line), the planning process stopped."""
+        job = self.job or self.resume
+        if job is not None:
+            self._say(f"re-plan {job.number} abandoned at the end of the flight: vehicles"
+                      f" {_ids(set(job.held) - job.resumed)} hold"
+                      + (" (their uploads were under way: each has its old or its new"
+                         " mission)" if job.missions and not job.done.is_set() else ""),
+                      warning=True)
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool = None
+
     def attach(self, flight: Flight, observer) -> None:
         """Called by gcs.fly once the mission has started."""
         self.flight = flight
@@ -217,11 +247,11 @@ class Replanner:
 
     @property
     def duration(self) -> float:
-        """[s flight clock] when the last mission ends, as things stand."""
-        ends = [float(m.t[-1]) for m in self.missions.values()]
-        if self.resume is not None:
-            ends.append(self.resume.resume_at)
-        return max(ends, default=0.0)
+        """[s flight clock] when the last mission ends, as things stand (a re-plan under
+        way: not yet known)."""
+        if not self.idle:
+            return np.inf
+        return max((float(m.t[-1]) for m in self.missions.values()), default=0.0)
 
     # --- clocks -------------------------------------------------------------------------
     def _sync(self) -> None:
@@ -264,9 +294,8 @@ class Replanner:
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
-        if self.resume is not None and self.predicted_clock() >= self.resume.resume_at:
-            job, self.resume = self.resume, None
-            self._resume(job)
+        if self.resume is not None:
+            self._resume(self.resume)
         if self.job is None and self.resume is None and self.pending:
             causes, self.pending = self.pending, []
             self._react(causes)
@@ -310,19 +339,30 @@ class Replanner:
                 self._cause("lost", f"vehicle {vid} crashed", (vid,))
             elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
                 self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
-            elif vid not in self.busy and self._team_clock(vid) - self.reported[vid] \
-                    > self.lost_timeout:
+            elif vid not in self.busy and self._silent(vid):
                 self.silent_lost.add(vid)
                 self.lost_at[vid] = self.reported[vid]
                 self._lose(v, f"vehicle {vid} lost (no HEARTBEAT or position for"
                               f" {self.lost_timeout:g} s)")
         if not self.synced:
             return
+        self._departed()
         for vid, v in self.vehicles.items():
-            if vid in self.gone or vid in self.held or v.done or not v.t or v.mode not in (
-                    "AUTO", "AUTO.MISSION") and not v.mode.startswith("custom"):
+            if vid in self.gone or vid in self.held or vid in self.departing or v.done \
+                    or not v.t or v.mode not in ("AUTO", "AUTO.MISSION") \
+                    and not v.mode.startswith("custom"):
                 continue
             self._judge_track(v)
+
+    def _silent(self, vid: int) -> bool:
+        """No report for `lost_timeout` on the team's clock, and nothing waiting on its link
+        (the others' reports may only have been read later than its own)."""
+        if self._team_clock(vid) - self.reported[vid] <= self.lost_timeout:
+            return False
+        lk = self.links[vid]
+        while (m := lk.poll()) is not None:
+            self.observer(lk, m)
+        return self._team_clock(vid) - self.reported[vid] > self.lost_timeout
 
     def _team_clock(self, vid: int) -> float:
         """[s vehicle clock] the latest report of any other vehicle still flying (a stalled
@@ -331,7 +371,61 @@ class Replanner:
         others = [self.reported[o] for o in self.vehicles if o != vid and o not in self.gone]
         return max(others) if others else self.predicted_clock() + self.start
 
+    def _departed(self) -> None:
+        """Date the departures of resumed vehicles (the first report away from the hold
+        point, back along the leg at the mission's speed). A command's timing on the vehicle
+        varies by a few milliseconds of wall time, which a fast simulator makes tenths of a
+        second of flight: a vehicle that left early or late has its expected times shifted
+        by as much if its mission, so shifted, still keeps the separation from everyone and
+        its distance from the moving obstacles (else it is late: re-planned). The resume
+        lead is corrected by the median error."""
+        errors = []
+        for vid, (lead, m) in list(self.departing.items()):
+            v = self.vehicles[vid]
+            d = float(np.linalg.norm(np.asarray(v.xyz[-1]) - m.points[0]))
+            if d < 1e-3:
+                continue
+            del self.departing[vid]
+            err = v.t[-1] - self.start - d / m.cruise_speed - m.departure_delay
+            errors.append(lead + err)
+            log.info("vehicle %d left %.3f s %s its time", vid, abs(err),
+                     "after" if err > 0 else "before")
+            if abs(err) * m.cruise_speed <= self.track_tolerance / 2:
+                m.t = m.t + err  # within what the tolerance absorbs anyway
+            elif (problem := self._unsafe(vid, (m.t + err, m.points))) is None:
+                m.t = m.t + err
+            else:
+                self._cause("late", f"vehicle {vid} left {abs(err):.2f} s"
+                                    f" {'late' if err > 0 else 'early'} ({problem})", (vid,))
+                self.held.add(vid)
+        if errors:
+            self.lead = max(0.0, float(np.median(errors)))
+
+    def _unsafe(self, vid: int, track) -> str | None:
+        """Why vehicle `vid` flying `track` from now on would not be safe against the other
+        vehicles' missions and the moving obstacles (None: it is)."""
+        now = self.clock
+        mine = _after(track, now)
+        for o, m in self.missions.items():
+            if o == vid or o in self.gone:
+                continue
+            sep = min_separation([mine, _after(m.track, now)], ids=[vid, o])
+            if sep.distance < self.mission_set.required_separation:
+                return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
+        t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
+        pos = positions_at(t, *mine)[:, : self.world.dim]
+        for mo in self.moving:
+            live = (t >= mo.t0) & (t < mo.until)
+            if not live.any():
+                continue
+            _, r = mo.ball
+            d = np.linalg.norm(pos[live] - mo.centre(t[live]), axis=1)
+            if d.min() < r + clearance_radius(self.w3):
+                return f"within {d.min():.3f} of a moving obstacle's centre"
+        return None
+
     def _lose(self, v: VehicleFlight, text: str) -> None:
+        log.info("t=%.1f s: %s", self.clock, text)
         self.gone.add(v.id)
         v.lost = True
         v.events.append((v.now, text))
@@ -396,8 +490,10 @@ class Replanner:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
         links = [self.links[vid] for vid in ids]
         self.held |= set(ids)
+        sent = time.monotonic()
         try:
             ack_all(links, lambda lk: lk.dialect.hold, self.command_timeout, self.observer)
+            self.command_rtt.append(time.monotonic() - sent)
         except FlightError as e:
             self._say(f"{e}", warning=True)
         for vid in ids:
@@ -415,12 +511,16 @@ class Replanner:
                     self.observer(lk, m)
 
     def _latency_sim(self, n: int) -> float:
-        wall = self.latency_guess if self.latency_guess is not None else \
-            FIRST_LATENCY + LATENCY_PER_VEHICLE * n
-        return (wall + RESUME_LEAD) * self.clock_rate()
+        """[s flight] the hold to ask for: the expected latency of re-planning n vehicles
+        (their planning time as measured so far, plus an upload), with a margin."""
+        wall = BASE_LATENCY + UPLOAD_GUESS + self.per_vehicle * n
+        return LATENCY_FACTOR * wall * self.clock_rate()
 
     def _start(self, *, number: int, attempt: int, causes: list[str], affected: tuple[int, ...],
                need: tuple[int, ...], event_wall: float, event_t: float) -> None:
+        need = tuple(vid for vid in need if vid not in self.gone)
+        if not need:
+            return
         self._hold(need)
         positions, now = self._positions(), self.clock
         speeds = {}
@@ -450,22 +550,35 @@ class Replanner:
             job.done.set()
 
     def _plan_and_upload(self, job: _Job) -> None:
-        from planner.replan import replan
-
         t0 = time.monotonic()
-        r = replan(self.world, self.plan, now=job.now, resume_at=job.resume_at,
-                   positions=job.positions, replan_ids=job.held, hazards=self.hazards(),
-                   gone=frozenset(self.gone), speeds=job.speeds or None, seed=self.seed)
+        args = dict(now=job.now, resume_at=job.resume_at, positions=job.positions,
+                    replan_ids=job.held, hazards=self.hazards(), gone=frozenset(self.gone),
+                    speeds=job.speeds or None, seed=self.seed)
+        r = self.pool.submit(_replan, self.world, self.plan, args).result() if self.pool \
+            else _replan(self.world, self.plan, args)
         job.planning_time = time.monotonic() - t0
+        self.per_vehicle = job.planning_time / max(len(r.replanned), 1)
         job.result = r
+        log.info("re-plan %d attempt %d: planned in %.2f s: ok %s, re-planned %s, failures %s",
+                 job.number, job.attempt, job.planning_time, r.ok, r.replanned, r.failures)
         if not r.ok:
             why = "; ".join(f"vehicle {vid}: {f}" for vid, f in sorted(r.failures.items()))
             job.problem = f"no safe re-plan ({why or 'not safe'})"
             return
+        if lost := set(job.held) & self.gone:
+            job.problem = f"vehicles {_ids(lost)} were lost meanwhile"
+            return
         if set(r.replanned) - set(job.held):
             job.problem = "grow"
             return
+        leave = min(float(vp.departure_delay) for vp in r.plan.vehicles if vp.id in job.held)
+        if self.predicted_clock() + UPLOAD_GUESS * self.clock_rate() >= leave:
+            job.problem = (f"planned at t={self.predicted_clock():.1f} s, too late to leave at"
+                           f" t={leave:.1f} s")
+            return
         new = self._build(job, r.plan)
+        log.info("re-plan %d: now %.2f resume_at %.2f positions %s", job.number, job.now,
+                 job.resume_at, {k: list(np.round(v, 5)) for k, v in job.positions.items()})
         if (problem := self._check(job, new)) is not None:
             job.problem = f"the new missions are not safe as flown: {problem}"
             return
@@ -540,7 +653,6 @@ class Replanner:
                     f" (vehicles {_ids(verified)} have their new missions, vehicles"
                     f" {_ids(failed)} not: none flies them)" if verified else "")
             else:
-                self.latency_guess = LATENCY_FACTOR * (job.verified_wall - job.started_wall)
                 if self.predicted_clock() + COMMAND_TIME * self.clock_rate() >= job.resume_at:
                     job.problem = (f"missions verified at t={self.predicted_clock():.1f} s,"
                                    f" after resume_at={job.resume_at:.1f} s (vehicles"
@@ -593,18 +705,41 @@ class Replanner:
         self.resume = job
 
     def _resume(self, job: _Job) -> None:
-        links = [self.links[vid] for vid in job.held]
-        try:
-            ack_all(links, lambda lk: lk.dialect.resume, self.command_timeout, self.observer)
-        except FlightError as e:
-            self._say(f"re-plan {job.number}: {e}: it holds", warning=True)
-        self.held -= set(job.held)
-        for vid in job.held:
-            self.vehicles[vid].events.append((self.vehicles[vid].now, "resumed a new mission"))
+        """Switch the held vehicles whose new missions are due back to AUTO; when all are,
+        report the re-plan."""
+        # sent early by the lag between the clock we see (a report's travel behind) and the
+        # vehicles acting on a command (its travel): first half a command round trip, then
+        # as measured from the departures seen (`_departed`)
+        lead = self.lead if self.lead is not None else (
+            float(np.median(self.command_rtt[-9:])) / 2 * self.clock_rate()
+            if self.command_rtt else 0.0)
+        clock = self.predicted_clock() + lead
+        due = [vid for vid in job.held if vid not in job.resumed
+               and clock >= job.missions[vid].departure_delay]
+        if due:
+            log.info("resume %s at predicted %.2f + lead %.2f; leave %s; start %.3f", due,
+                     clock - lead, lead, [job.missions[v].departure_delay for v in due],
+                     self.start)
+            try:
+                ack_all([self.links[vid] for vid in due], lambda lk: lk.dialect.resume,
+                        self.command_timeout, self.observer)
+            except FlightError as e:
+                self._say(f"re-plan {job.number}: {e}: it holds", warning=True)
+            for vid in due:
+                self.vehicles[vid].events.append((self.vehicles[vid].now,
+                                                  "resumed on its new mission"))
+                m = job.missions[vid]
+                self.departing[vid] = (lead, m)
+            job.resumed |= set(due)
+            self.held -= set(due)
+        if job.resumed < set(job.held):
+            return
+        self.resume = None
         latency = job.verified_wall - job.event_wall
+        leave = min(m.departure_delay for m in job.missions.values())
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
-                f" missions), resumed at t={job.resume_at:.1f} s")
+                f" missions); resumed from t={leave:.1f} s")
         self._say(line)
         self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
                                    held=job.held, replanned=job.held, ok=True,
@@ -629,6 +764,13 @@ class Replanner:
                 vp = replace(vp, t=t, xyz=xyz, length=length)
             vehicles.append(vp)
         return replace(self.original, vehicles=vehicles)
+
+
+def _replan(world: World, plan: Plan, args: dict):
+    """planner.replan.replan (in the planning process)."""
+    from planner.replan import replan
+
+    return replan(world, plan, **args)
 
 
 def _ids(ids) -> str:

@@ -37,6 +37,7 @@ from gcs.options import (
     timeouts_from,
 )
 from gcs.recording import DEFAULT_LIVE_URL
+from gcs.replanning import LOST_TIMEOUT, Replan, Replanner
 from missions import Scenario, World, load_map, load_scenario
 from planner import Plan, save_plan
 
@@ -98,6 +99,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="what a vehicle does on a fence breach: ArduCopter's FENCE_ACTION"
                         f" report 0, rtl 1, land 2, brake 4 (default {DEFAULT_ACTION}: RTL"
                         " would cross the others' routes)")
+    r = p.add_argument_group("re-planning in flight (with --fly; README \"Re-planning in flight\")")
+    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
+                   metavar="S",
+                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
+                        " other vehicles' clock (real vehicles: wall seconds) is lost"
+                        f" (default {LOST_TIMEOUT:g})")
+    r.add_argument("--no-replan", action="store_true",
+                   help="fly the plan as uploaded whatever happens (no re-planning)")
 
 
 def _urls(args, n: int) -> list[str] | None:
@@ -186,11 +195,13 @@ class Uploads:
 
 @dataclass(frozen=True, kw_only=True)
 class Flown:
-    """The flight as telemetry said and the report on it; `error`: a vehicle refused."""
+    """The flight as telemetry said and the report on it; `error`: a vehicle refused;
+    `replans`: the re-plans in flight, in order."""
 
     flight: Flight | None = None
     report: FlightReport | None = None
     error: str | None = None
+    replans: tuple[Replan, ...] = ()
 
 
 class _Vehicles:
@@ -356,8 +367,11 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
                 print(f"fences verified and enabled on {uploads.fenced} of {len(ids)} vehicles"
                       f" (FENCE_ACTION {settings.fence.name.lower()})", file=env.stdout)
         if args.fly and not uploads.failed:
+            replanner = None if args.no_replan else _replanner(args, env, settings, vehicles,
+                                                               planned)
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
-                         on_position=live.position if live is not None else None)
+                         on_position=live.position if live is not None else None,
+                         replanner=replanner)
             if live is not None and flown.report is not None:
                 live.flight(planned.world, planned.plan, planned.missions, uploads.vehicles,
                             flown.flight, flown.report)
@@ -509,16 +523,31 @@ def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[
                    seconds=uploads.seconds, fenced=uploads.fenced, warnings=uploads.warnings)
 
 
-def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None) -> Flown:
-    """Fly every mission from one synchronised start and report planned against flown."""
+def _replanner(args, env: Env, settings: Settings, vehicles: _Vehicles,
+               planned: Planned) -> Replanner:
+    """Re-planning in flight (gcs.replanning)."""
+    return Replanner(planned.world, planned.plan, planned.missions,
+                     [vehicles.links[m.id] for m in planned.missions.missions
+                      if m.id in vehicles.links],
+                     scenario=settings.scenario, lost_timeout=args.lost_timeout,
+                     tolerance=args.tolerance,
+                     timeouts=settings.timeouts, out=None if args.quiet else env.stdout,
+                     err=env.stderr, seed=args.seed or 0)
+
+
+def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None,
+         replanner: Replanner | None = None) -> Flown:
+    """Fly every mission from one synchronised start and report planned against flown (for
+    re-planned vehicles: the plan as re-planned)."""
     order = [m for m in planned.missions.missions if m.id in vehicles.links]
     try:
         flight = fly([vehicles.links[m.id] for m in order], order, planned.world.embedded(),
-                     progress=progress, on_position=on_position)
+                     progress=progress, on_position=on_position, replanner=replanner)
     except FlightError as e:
         return Flown(error=str(e))
-    return Flown(flight=flight,
-                 report=analyse(flight, planned.missions, planned.plan, planned.world))
+    plan = replanner.flown_plan() if replanner is not None else planned.plan
+    return Flown(flight=flight, report=analyse(flight, planned.missions, plan, planned.world),
+                 replans=tuple(replanner.records) if replanner is not None else ())
 
 
 def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
@@ -533,9 +562,13 @@ def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
         return ExitStatus.INTERRUPTED
     for line in breach_lines(report):
         env.error(line)
+    for v in report.vehicles:
+        if v.lost:
+            print(f"gcs: WARNING: vehicle {v.id} was lost in flight: not judged on its goal",
+                  file=env.stderr)
     if not report.ok:
-        bad = [v.id for v in report.vehicles if not v.reached_goal or v.crashed
-               or v.min_clearance < report.radius or v.breaches]
+        bad = [v.id for v in report.vehicles if (not v.reached_goal and not v.lost)
+               or v.crashed or v.min_clearance < report.radius or v.breaches]
         env.error("the flight did not go as planned"
                   + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
                   + ("" if report.separated else "; separation violated"))

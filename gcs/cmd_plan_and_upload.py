@@ -173,6 +173,7 @@ class Uploads:
     vehicles: list[VehicleUpload]  # map order
     seconds: float = 0.0  # [s wall] the concurrent upload
     fenced: int = 0  # vehicles whose fence is verified and enabled
+    fence_seconds: float = 0.0  # [s wall] the concurrent fence upload, after the missions'
     warnings: tuple[str, ...] = ()  # vehicles that fly without a fence, and why
 
     @property
@@ -354,7 +355,8 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
                   f" {uploads.seconds:.2f} s", file=env.stdout)
             if settings.fence is not None:
                 print(f"fences verified and enabled on {uploads.fenced} of {len(ids)} vehicles"
-                      f" (FENCE_ACTION {settings.fence.name.lower()})", file=env.stdout)
+                      f" in {uploads.fence_seconds:.2f} s (FENCE_ACTION"
+                      f" {settings.fence.name.lower()})", file=env.stdout)
         if args.fly and not uploads.failed:
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
                          on_position=live.position if live is not None else None)
@@ -496,6 +498,7 @@ def _upload(vehicles: _Vehicles, planned: Planned, settings: Settings,
         vehicles=[VehicleUpload(id=u.id, ok=False, items=u.items, error=fences[u.id].error)
                   if u.id in fences and fences[u.id].error else u for u in done],
         seconds=seconds, fenced=sum(f.ok for f in fences.values()),
+        fence_seconds=time.monotonic() - t0 - seconds,
         warnings=tuple(f.warning for f in fences.values() if f.warning))
 
 
@@ -506,7 +509,8 @@ def _with_connection_errors(uploads: Uploads, errors: dict[int, str], ids: list[
     unreachable = {vid: VehicleUpload(id=vid, ok=False, error=why) for vid, why in errors.items()}
     return Uploads(vehicles=[unreachable.get(vid) or done[vid] for vid in ids
                              if vid in unreachable or vid in done],
-                   seconds=uploads.seconds, fenced=uploads.fenced, warnings=uploads.warnings)
+                   seconds=uploads.seconds, fenced=uploads.fenced,
+                   fence_seconds=uploads.fence_seconds, warnings=uploads.warnings)
 
 
 def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None) -> Flown:

@@ -4,6 +4,7 @@ holds, and the Rerun recording agrees with the simulator's own flight log."""
 
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -64,7 +65,8 @@ def test_all_five_reach_their_goals_without_collision(flown):
 
 def test_fences_were_uploaded_enabled_and_never_breached(flown):
     code, out, err, log, _ = flown
-    assert "fences verified and enabled on 5 of 5 vehicles (FENCE_ACTION brake)" in out
+    assert re.search(r"fences verified and enabled on 5 of 5 vehicles in [\d.]+ s"
+                     r" \(FENCE_ACTION brake\)", out), out
     events = [r.get("event", "") for r in log]
     assert events.count("fence_replaced 8") == 5  # the bounds and map 2's seven walls
     assert not [e for e in events if "fence breach" in e]

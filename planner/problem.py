@@ -44,13 +44,15 @@ class Weights:
 
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Traffic:
-    """Other vehicles' positions on a time grid: pos (n, T, dim) valid where mask (n, T)."""
+    """Other vehicles' positions on a time grid: pos (n, T, dim) valid where mask (n, T);
+    `extra` (n,): clearance a row asks for beyond the separation (moving obstacles)."""
 
     dt: float  # [s]
     pos: np.ndarray
     mask: np.ndarray
 
     block: int = 32  # grid steps per bounding box (kernels.traffic_blocks)
+    extra: np.ndarray | None = None  # [map units] (None: 0 for every row)
 
     def __post_init__(self):
         object.__setattr__(self, "pos", np.ascontiguousarray(self.pos, float))
@@ -59,7 +61,7 @@ class Traffic:
     @cached_property
     def grid(self) -> kernels.TrafficGrid:
         """As route_costs takes it, with the bounding box of each block of steps."""
-        return kernels.TrafficGrid.of(self.pos, self.mask, self.block, self.dt)
+        return kernels.TrafficGrid.of(self.pos, self.mask, self.block, self.dt, self.extra)
 
     @classmethod
     def none(cls, dim: int) -> Traffic:
@@ -98,7 +100,9 @@ class ObstacleArrays:
         enters an obstacle (or leaves a bounded world: 0), or inf where it does not."""
         a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
         shape = a.shape[:-1]
-        flat = [np.ascontiguousarray(x.reshape(-1, a.shape[-1])) for x in (a, b)]
+        # writeable too: a read-only view (np.broadcast_to) would be another compiled
+        # signature to load from numba's cache (20-40 ms)
+        flat = [np.require(x.reshape(-1, a.shape[-1]), requirements="CW") for x in (a, b)]
         return kernels.first_hits(*flat, self.kernel).reshape(shape)
 
 

@@ -30,6 +30,7 @@ hold.
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 import time
 from collections import namedtuple
@@ -327,7 +328,7 @@ class _Replanner(_Planner):
             route = np.vstack([v.start, self.old[v.id]])
             if not grid.visible(obstacles, route[:-1], route[1:]).all():
                 if graph is None:
-                    graph = _without(grid.adaptive_graph(self.scene.world, r), self.scene.static, r)
+                    graph = _without(seed_graph(self.scene.world), self.scene.static, r)
                 route = graph.path(v.start, v.goal, obstacles)
             seeds.append(None if route is None else
                          grid.shorten(grid.taut(route, obstacles), obstacles))
@@ -369,6 +370,31 @@ class _Replanner(_Planner):
         if not pos:
             return None
         return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask), extra=np.array(extra))
+
+
+_GRAPHS: dict[bytes, grid.AdaptiveGraph] = {}  # seed graphs of planned worlds, by content
+KEEP_GRAPHS = 4
+
+
+def seed_graph(world: World) -> grid.AdaptiveGraph:
+    """The seed graph of the world as planned (grid.adaptive_graph: cached since planning for
+    this very World object), kept here by the world's content: a world sent to a planning
+    process is a copy that grid's cache does not know. Call it before forking a planning
+    process: the process inherits the graph, and its first re-plan needs no build."""
+    h = hashlib.sha1(np.r_[world.lo, world.hi, world.radius].tobytes())
+    for v in world.vehicles:
+        h.update(np.asarray([*v.start, *v.goal], float).tobytes())
+    for o in world.obstacles:
+        h.update(o.kind.encode())
+        for a in (o.lo, o.hi) if isinstance(o, Box) else (o.center, [o.radius]) \
+                if isinstance(o, Ball) else (o.vertices,):
+            h.update(np.asarray(a, float).tobytes())
+    key = h.digest()
+    if key not in _GRAPHS:
+        _GRAPHS[key] = grid.adaptive_graph(world, world.radius)
+        while len(_GRAPHS) > KEEP_GRAPHS:
+            _GRAPHS.pop(next(iter(_GRAPHS)))
+    return _GRAPHS[key]
 
 
 def _without(graph: grid.AdaptiveGraph, shapes, radius: float) -> grid.AdaptiveGraph:

@@ -41,7 +41,8 @@ from worlds import make_world, to_toml  # noqa: E402
 from gcs.cli import Env, main  # noqa: E402
 from planner import plan_routes  # noqa: E402
 
-LINE = re.compile(r"re-plan \d+ at t=[\d.]+ s: .*?; re-planned ([\d, ]+); verified in ([\d.]+) s")
+LINE = re.compile(r"re-plan \d+ at t=[\d.]+ s: .*?; re-planned ([\d, ]+); verified in ([\d.]+) s"
+                  r" \(event to verified missions; planning ([\d.]+) s\)")
 
 
 def fly(map_arg: str, scenario: str, *, seed: int, speedup: float, log: Path) -> tuple[int, str]:
@@ -52,24 +53,26 @@ def fly(map_arg: str, scenario: str, *, seed: int, speedup: float, log: Path) ->
     return code, out.getvalue() + err.getvalue()
 
 
-def latencies(text: str) -> list[tuple[int, float]]:
-    """(vehicles re-planned, latency [s]) per re-plan reported."""
-    return [(len(ids.split(",")), float(s)) for ids, s in LINE.findall(text)]
+def latencies(text: str) -> list[tuple[int, float, float]]:
+    """(vehicles re-planned, latency [s], of which planning [s]) per re-plan reported."""
+    return [(len(ids.split(",")), float(s), float(p)) for ids, s, p in LINE.findall(text)]
 
 
 def run_latency(label: str, cases, speedup: float, target: float) -> None:
-    got = []
+    got, planning = [], []
     for map_arg, scenario, seed in cases:
         with tempfile.TemporaryDirectory() as d:
             code, text = fly(map_arg, scenario, seed=seed, speedup=speedup,
                              log=Path(d) / "log.jsonl")
         lat = latencies(text)
-        got += [s for _, s in lat]
+        got += [s for _, s, _ in lat]
+        planning += [p for _, _, p in lat]
         print(f"  {label} seed {seed}: exit {code}, re-plans {lat}", file=sys.stderr)
     if got:
         med = statistics.median(got)
         print(f"{label}: median event-to-verified latency {med:.2f} s over {len(got)} re-plans"
-              f" (target {target:g} s: {'met' if med < target else 'NOT met'})")
+              f" (target {target:g} s: {'met' if med < target else 'NOT met'}), of which"
+              f" planning (planner.replan) {statistics.median(planning):.2f} s")
     else:
         print(f"{label}: no re-plan was verified")
 

@@ -2,17 +2,18 @@
 
 - ArduPilot (MAV_AUTOPILOT_ARDUPILOTMEGA): mission item 0 is home (the vehicle replaces it
   with its own); ArduCopter custom modes; a mission is flown by arm, DO_SET_MODE AUTO
-  (custom mode 3), MISSION_START. Hold is LOITER (5). It answers every MISSION_REQUEST_INT
-  by its seq (GCS_MAVLink's MissionItemProtocol looks the item up), so a download may keep
+  (custom mode 3), MISSION_START. Hold is LOITER (5); resume (after a re-plan in flight) is
+  AUTO again, which carries on from the current item (MIS_RESTART = 0). It answers every
+  MISSION_REQUEST_INT by its seq (GCS_MAVLink's MissionItemProtocol looks the item up), so a download may keep
   several requests outstanding (ArduPilot's documented behaviour; tested against our
   simulator, which answers the same way, not a real ArduPilot).
 - PX4 (MAV_AUTOPILOT_PX4): no home item (seq 0 is the first real item); custom_mode is
   main/sub mode; a mission is flown by arm, then DO_SET_MODE AUTO.MISSION (param1
   CUSTOM_MODE_ENABLED, param2 main 4, param3 sub 4), as MAVSDK's `start_mission` does for PX4.
-  Hold is AUTO.LOITER (4/3). (PX4's documented conventions; tested against our simulator's PX4
-  personality, not a real PX4.)
+  Hold is AUTO.LOITER (4/3), resume AUTO.MISSION. (PX4's documented conventions; tested
+  against our simulator's PX4 personality, not a real PX4.)
 - Generic (anything else, e.g. a MAVSDK vehicle): no home item, no mode change; arm, then
-  MISSION_START; hold is DO_PAUSE_CONTINUE(0).
+  MISSION_START; hold is DO_PAUSE_CONTINUE(0), resume DO_PAUSE_CONTINUE(1).
 """
 
 from __future__ import annotations

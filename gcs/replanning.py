@@ -113,7 +113,6 @@ class _Job:
     number: int
     attempt: int
     causes: list[str]
-    affected: tuple[int, ...]
     held: tuple[int, ...]
     now: float  # [s flight clock] positions taken
     resume_at: float
@@ -169,6 +168,7 @@ class Replanner:
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
         self.slow_reports: dict[int, int] = {}
+        self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
         self.event_wall: float | None = None
         self.event_t = 0.0
@@ -301,7 +301,6 @@ class Replanner:
             self._react(causes)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
-        log.info("%s", line)
         stream = self.err if warning else self.out
         if stream is not None:
             print(f"gcs: WARNING: {line}" if warning else line, file=stream, flush=True)
@@ -445,6 +444,7 @@ class Replanner:
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
         if self.slow_reports[v.id] >= SLOW_REPORTS:
             self.slow_reports[v.id] = 0
+            self.speeds[v.id] = speed  # re-planned at what it shows, from now on
             self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
                                 f" {m.cruise_speed:.3g})", (v.id,))
             self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
@@ -483,8 +483,8 @@ class Replanner:
             (f"; conflicts for vehicles {_ids(affected)}" if affected else ""))
         for c in conflicts:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
-        self._start(number=len(self.records) + 1, attempt=1, causes=[cause],
-                    affected=tuple(affected), need=need, event_wall=event_wall, event_t=event_t)
+        self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
+                    event_wall=event_wall, event_t=event_t)
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
@@ -516,19 +516,15 @@ class Replanner:
         wall = BASE_LATENCY + UPLOAD_GUESS + self.per_vehicle * n
         return LATENCY_FACTOR * wall * self.clock_rate()
 
-    def _start(self, *, number: int, attempt: int, causes: list[str], affected: tuple[int, ...],
-               need: tuple[int, ...], event_wall: float, event_t: float) -> None:
+    def _start(self, *, number: int, attempt: int, causes: list[str], need: tuple[int, ...],
+               event_wall: float, event_t: float) -> None:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
         self._hold(need)
         positions, now = self._positions(), self.clock
-        speeds = {}
-        for vid in need:  # a slowed vehicle flies on at what it showed
-            for text in causes:
-                if f"vehicle {vid} slowed" in text:
-                    speeds[vid] = float(text.split("slowed to ")[1].split()[0])
-        job = _Job(number=number, attempt=attempt, causes=causes, affected=affected, held=need,
+        speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
+        job = _Job(number=number, attempt=attempt, causes=causes, held=need,
                    now=now, resume_at=now + self._latency_sim(len(need)), event_wall=event_wall,
                    event_t=event_t, started_wall=time.monotonic(), positions=positions,
                    speeds=speeds)
@@ -641,7 +637,7 @@ class Replanner:
             extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
             log.info("re-plan %d also needs vehicles %s: holding them too", job.number, extra)
             self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
-                        affected=job.affected, need=tuple(sorted(set(job.held) | set(extra))),
+                        need=tuple(sorted(set(job.held) | set(extra))),
                         event_wall=job.event_wall, event_t=job.event_t)
             return
         if job.problem is None:
@@ -662,7 +658,7 @@ class Replanner:
                 self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
                           warning=True)
                 self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
-                            affected=job.affected, need=job.held, event_wall=job.event_wall,
+                            need=job.held, event_wall=job.event_wall,
                             event_t=job.event_t)
                 return
             self.abandoned |= set(job.held)
@@ -739,7 +735,7 @@ class Replanner:
         leave = min(m.departure_delay for m in job.missions.values())
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
-                f" missions); resumed from t={leave:.1f} s")
+                f" missions; planning {job.planning_time:.2f} s); resumed from t={leave:.1f} s")
         self._say(line)
         self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
                                    held=job.held, replanned=job.held, ok=True,

@@ -25,7 +25,7 @@ from worlds import make_world, to_toml  # noqa: E402
 
 SPEEDUP = 40
 REPLAN = re.compile(r"re-plan (\d+) at t=([\d.]+) s: (.*); re-planned ([\d, ]+); verified in"
-                    r" ([\d.]+) s \(event to verified missions\)")
+                    r" ([\d.]+) s \(event to verified missions; planning [\d.]+ s\)")
 
 
 def _fly(tmp: Path, map_arg: str, scenario: str, *extra: str):

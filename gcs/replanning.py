@@ -129,6 +129,7 @@ class _Job:
     verified_wall: float | None = None
     planning_time: float = 0.0
     resumed: set[int] = field(default_factory=set)  # switched back to AUTO
+    clients: list[MissionClient] = field(default_factory=list)  # its uploads
 
 
 class Replanner:
@@ -160,8 +161,7 @@ class Replanner:
         self.flight: Flight | None = None
         self.vehicles: dict[int, VehicleFlight] = {}
         self.observer = None
-        self.static: list = []  # geometry shapes known to stand for good
-        self.moving: list = []  # planner.replan.MovingObstacle
+        self.known: list = []  # the scenario's obstacle events learnt so far
         self.gone: set[int] = set()
         self.held: set[int] = set()  # held by us, not yet resumed
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
@@ -204,12 +204,17 @@ class Replanner:
         in one line), the planning process stopped."""
         job = self.job or self.resume
         if job is not None:
+            for c in job.clients:
+                c.cancel()
             self._say(f"re-plan {job.number} abandoned at the end of the flight: vehicles"
                       f" {_ids(set(job.held) - job.resumed)} hold"
                       + (" (their uploads were under way: each has its old or its new"
                          " mission)" if job.missions and not job.done.is_set() else ""),
                       warning=True)
         if self.pool is not None:
+            if job is not None:  # a planning under way: not waited for at exit
+                for proc in list(getattr(self.pool, "_processes", {}).values()):
+                    proc.terminate()
             self.pool.shutdown(wait=False, cancel_futures=True)
             self.pool = None
 
@@ -316,15 +321,7 @@ class Replanner:
             ev = self.obstacles.pop(0)
             if ev.until is not None and ev.until <= clock:
                 continue
-            from planner.replan import MovingObstacle
-
-            if ev.moving or ev.until is not None:
-                vel = ev.velocity if ev.velocity is not None else np.zeros(self.world.dim)
-                self.moving.append(MovingObstacle(
-                    shape=ev.shape, velocity=np.asarray(vel, float), t0=ev.at,
-                    until=ev.until if ev.until is not None else np.inf))
-            else:
-                self.static.append(ev.shape)
+            self.known.append(ev)
             self._cause("obstacle", f"{'moving ' if ev.moving else ''}obstacle {ev.name}")
         for vid, v in self.vehicles.items():
             if vid in self.silent_lost and self.reported[vid] > self.lost_at[vid]:
@@ -413,7 +410,7 @@ class Replanner:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
         t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
         pos = positions_at(t, *mine)[:, : self.world.dim]
-        for mo in self.moving:
+        for mo in self.hazards().moving:
             live = (t >= mo.t0) & (t < mo.until)
             if not live.any():
                 continue
@@ -459,9 +456,11 @@ class Replanner:
         return {vid: np.asarray(v.xyz[-1], float)[:d] for vid, v in self.vehicles.items() if v.xyz}
 
     def hazards(self):
-        from planner.replan import Hazards
+        """What the planner avoids: the scenario's obstacles learnt and there now
+        (planner.replan.hazards_of)."""
+        from planner.replan import hazards_of
 
-        return Hazards(static=tuple(self.static), moving=tuple(self.moving))
+        return hazards_of(self.known, self.clock)
 
     def _react(self, causes: list[tuple[str, str, tuple[int, ...]]]) -> None:
         from planner.replan import assess
@@ -583,14 +582,14 @@ class Replanner:
         for vid in ids:  # the main loop leaves these links to us until done
             self.busy.add(vid)
             self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
-        clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
+        clients = job.clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
         outcomes = upload_all(clients, [self.links[vid].dialect.mission(new[vid].items)
                                         for vid in ids])
         job.uploads = {vid: None if o.ok else str(o.error) for vid, o in zip(ids, outcomes)}
         job.verified_wall = time.monotonic()
 
     def _build(self, job: _Job, plan: Plan) -> dict[int, VehicleMission]:
-        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.static]
+        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.hazards().static]
         obstacles = ObstacleSet(shapes)
         out = {}
         for vp in plan.vehicles:

@@ -2,8 +2,8 @@
 across a vehicle's route, a sphere drifting across one, a vehicle lost mid-flight, a vehicle
 slowed (for tests/gcs/test_replanning.py and benchmarks/replan_latency.py).
 
-Each obstacle is placed on a vehicle's planned route ahead of it, where the route is some
-seconds after the event, and where no vehicle is within reach of it when it appears.
+Each obstacle is placed on a vehicle's planned route ahead of it, where the route is at least
+WARNING seconds after the event, and where no vehicle is within reach of it when it appears.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ HALF = 0.3  # [map units] half the side of a pop-up box
 SPHERE = 0.3  # [map units] radius of a drifting sphere
 DRIFT = 0.2  # [map units/s]
 CLEAR = 1.0  # [map units] no vehicle this close to an obstacle when it appears
+WARNING = 5.0  # [s] at least this long from the event to when the route meets the obstacle
 
 
 def _pt(p) -> str:
@@ -33,7 +34,9 @@ def _spot(world: World, plan: Plan, rng, margin: float):
         vp = plan.vehicles[int(rng.integers(len(plan.vehicles)))]
         t0, t1 = float(vp.departure_delay), float(vp.t[-1])
         tc = t0 + rng.uniform(0.45, 0.65) * (t1 - t0)
-        at = t0 + 0.4 * (tc - t0)
+        at = t0 + 0.25 * (tc - t0)
+        if tc - at < WARNING:
+            continue
         c = positions_at(np.array([tc]), vp.t, vp.xyz)[0]
         if np.any(c < world.lo + margin) or np.any(c > world.hi - margin):
             continue

@@ -85,6 +85,8 @@ UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurr
 LATENCY_FACTOR = 2.0  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
+UNREAD = (30, 32, 24, 74)  # ATTITUDE, LOCAL_POSITION_NED, GPS_RAW_INT, VFR_HUD: switched off
+# (MAV_CMD_SET_MESSAGE_INTERVAL, interval -1) for a flight that may re-plan
 OWN_MODES = ("AUTO", "LOITER", "BRAKE", "GUIDED")  # modes we command or fly missions in
 LEFT_MISSION = ("LAND", "RTL")  # a vehicle that switches to these on its own is lost
 
@@ -130,6 +132,8 @@ class _Job:
     planning_time: float = 0.0
     resumed: set[int] = field(default_factory=set)  # switched back to AUTO
     clients: list[MissionClient] = field(default_factory=list)  # its uploads
+    handover: threading.Event = field(default_factory=threading.Event)  # links wanted
+    go: threading.Event = field(default_factory=threading.Event)  # links handed over
 
 
 class Replanner:
@@ -194,10 +198,17 @@ class Replanner:
         """Start the planning process: a fork of this one (the planner's compiled kernels
         already loaded), so re-planning does not share the interpreter with the telemetry
         loop (at high speedups thousands of messages a second; sharing halved the
-        planner's speed). Without fork (not Linux): re-plans run in a thread."""
+        planner's speed). Without fork (not Linux): re-plans run in a thread. And ask the
+        vehicles to stop the streams the gcs does not read (UNREAD): a re-plan needs the
+        telemetry read as it comes, and with many vehicles at a high speedup parsing them
+        all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
+        for _ in range(2):  # best effort: a vehicle that refuses streams them on
+            for lk in self.links.values():
+                for msg_id in UNREAD:
+                    lk.command_long(Cmd.SET_MESSAGE_INTERVAL, msg_id, -1)
 
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
@@ -296,6 +307,11 @@ class Replanner:
             if self.start is None:
                 return
         self._detect()
+        if self.job is not None and self.job.handover.is_set() and not self.job.go.is_set():
+            for vid in self.job.missions:  # read by the helper thread until it is done
+                self.busy.add(vid)
+                self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
+            self.job.go.set()
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
@@ -579,9 +595,8 @@ class Replanner:
             return
         job.missions = new
         ids = sorted(new)
-        for vid in ids:  # the main loop leaves these links to us until done
-            self.busy.add(vid)
-            self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
+        job.handover.set()  # the main loop hands these links over between two of its reads
+        job.go.wait()
         clients = job.clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
         outcomes = upload_all(clients, [self.links[vid].dialect.mission(new[vid].items)
                                         for vid in ids])

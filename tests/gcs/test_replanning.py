@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from scenarios import scenario_toml  # noqa: E402
 from worlds import make_world, to_toml  # noqa: E402
 
-SPEEDUP = 40
+SPEEDUP = 10  # the gcs reacts in wall time: flight time = wall time x the speedup
 REPLAN = re.compile(r"re-plan (\d+) at t=([\d.]+) s: (.*); re-planned ([\d, ]+); verified in"
                     r" ([\d.]+) s \(event to verified missions; planning [\d.]+ s\)")
 

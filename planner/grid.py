@@ -21,6 +21,8 @@ the reference shortest path of the benchmarks (on a uniform voxel grid).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache
 
 import numpy as np
@@ -132,9 +134,8 @@ class AdaptiveGraph:
         for level in range(self.levels + 1):
             s = self.h0 / 2**level
             centres = self.lo + (coords + 0.5) * s
-            state, _, near_ptr, near = seed_kernels.classify(
-                np.ascontiguousarray(centres), parent, cand_ptr, cand, 0.5 * s * np.sqrt(dim),
-                NEAR * s, gap_w, RESOLVED[dim] * s, obs)
+            state, near_ptr, near = _classify(centres, parent, cand_ptr, cand, 0.5 * s * np.sqrt(dim),
+                                              NEAR * s, gap_w, RESOLVED[dim] * s, obs)
             self.cells.append(coords[state == seed_kernels.FREE])
             total += len(coords)
             if level == self.levels:
@@ -143,7 +144,7 @@ class AdaptiveGraph:
             split = gap.copy()
             mixed = state == seed_kernels.MIXED
             if mixed.any() and gap.any():
-                split[mixed] = self._touches(coords[mixed], coords[gap], n0 * 2**level)
+                split[mixed] = seed_kernels.touching(coords[mixed], coords[gap], n0 * 2**level, _offsets(dim))
             close = ends[end_clear < s * np.sqrt(dim)]  # too close to an obstacle for this s
             if mixed.any() and len(close):
                 near_end = np.zeros(mixed.sum(), bool)
@@ -164,33 +165,6 @@ class AdaptiveGraph:
                 break
         self._build_edges()
 
-    @staticmethod
-    def _keys(coords: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Integer key of each cell (coordinates shifted by one, so neighbours of edge cells
-        have keys too)."""
-        key = np.zeros(len(coords), np.int64)
-        for k in range(coords.shape[1]):
-            key = key * (int(n[k]) + 2) + (coords[:, k] + 1)
-        return key
-
-    def _lookup(self, coords, table_keys, order, n):
-        """Index into the (sorted by `order`) table of each cell, -1 where absent."""
-        key = self._keys(coords, n)
-        pos = np.searchsorted(table_keys, key)
-        pos = np.minimum(pos, len(table_keys) - 1)
-        hit = table_keys[pos] == key if len(table_keys) else np.zeros(len(key), bool)
-        return np.where(hit, order[pos] if len(order) else -1, -1)
-
-    def _touches(self, cells: np.ndarray, others: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Which cells have one of `others` (same level) among their 3**dim - 1 neighbours."""
-        keys = self._keys(others, n)
-        order = np.argsort(keys)
-        table = keys[order]
-        out = np.zeros(len(cells), bool)
-        for off in _offsets(cells.shape[1]):
-            out |= self._lookup(cells + off, table, order, n) >= 0
-        return out
-
     def _build_edges(self) -> None:
         dim = self.world.dim
         self.xyz = np.vstack([self.lo + (c + 0.5) * (self.h0 / 2**lvl)
@@ -199,15 +173,19 @@ class AdaptiveGraph:
         level = np.repeat(np.arange(len(self.cells)), [len(c) for c in self.cells]).astype(np.int64)
         # the segment between the centres of two touching cells stays inside the two (checked
         # for every placement of a cell of half, quarter ... the size): free cells need no test
-        a, b, _ = seed_kernels.link_cells(coords, level, self.n0, _offsets(dim))
-        r = np.concatenate([a, b])
-        c = np.concatenate([b, a])
-        order = np.argsort(r, kind="stable")
-        self.indices = np.ascontiguousarray(c[order])
-        self.indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=len(self.xyz)))].astype(np.int64)
-        self.weights = np.linalg.norm(self.xyz[r[order]] - self.xyz[self.indices], axis=1)
+        index = seed_kernels.level_index(coords, level, self.n0)
+        offs = _offsets(dim)
+        parts = _in_parallel(lambda u0, u1: seed_kernels.link_cells(coords, level, self.n0, offs, *index, u0, u1),
+                             len(coords))
+        a, b = (np.concatenate(x) for x in zip(*parts))
+        self.indptr, self.indices, self.weights = seed_kernels.to_csr(a, b, self.xyz)
+        # nearest nodes of a start or goal (_joins): the nodes by the level-0 cell they lie in
+        cell0 = np.zeros(len(coords), np.int64)
+        for k in range(dim):
+            cell0 = cell0 * self.n0[k] + (coords[:, k] >> level)
+        self._bucket = np.argsort(cell0, kind="stable")
+        self._bucket_ptr = np.r_[0, np.cumsum(np.bincount(cell0, minlength=int(np.prod(self.n0))))].astype(np.int64)
         self.edges = len(a)
-        self._tree = None  # nearest nodes of a start or goal (_joins)
 
     @property
     def nodes(self) -> int:
@@ -215,14 +193,10 @@ class AdaptiveGraph:
 
     def _joins(self, p: np.ndarray, obstacles: ObstacleArrays) -> tuple[np.ndarray, np.ndarray]:
         """Nodes the point p sees among its nearest ones, with their distances."""
-        if self._tree is None:  # built once per graph, queried per start and goal
-            from scipy.spatial import cKDTree
-
-            self._tree = cKDTree(self.xyz)
         n = len(self.xyz)
         for k in (64, 1024):
-            d, near = self._tree.query(p, k=min(k, n))
-            d, near = np.atleast_1d(d), np.atleast_1d(near).astype(np.int64)
+            near, d = seed_kernels.nearest(p, k, self.xyz, self.lo, self.h0, self.n0, self._bucket_ptr,
+                                           self._bucket)
             hit = obstacles.first_hit(np.broadcast_to(p, (len(near), p.size)), self.xyz[near])
             vis = ~np.isfinite(hit)
             if vis.any() or len(near) == n:
@@ -308,6 +282,34 @@ def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndar
     out[out <= margin] = -1.0
     np.fill_diagonal(out, -1.0)
     return np.ascontiguousarray(out)
+
+
+def _in_parallel(fn, n: int, least: int = 20_000) -> list:
+    """fn(u0, u1) over [0, n) in one chunk per core (compiled kernels that release the GIL),
+    the results in order; one chunk below `least` items."""
+    parts = min(os.cpu_count() or 1, max(1, n // least))
+    cuts = [n * i // parts for i in range(parts + 1)]
+    if parts == 1:
+        return [fn(0, n)]
+    with ThreadPoolExecutor(max_workers=parts) as pool:
+        return list(pool.map(fn, cuts[:-1], cuts[1:]))
+
+
+def _classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs):
+    """seed_kernels.classify in one chunk of cells per core: (state, near_ptr, near)."""
+    centres = np.ascontiguousarray(centres)
+
+    def run(u0, u1):
+        return seed_kernels.classify(centres[u0:u1], parent[u0:u1], cand_ptr, cand, half, near, gap_w,
+                                     unresolved, obs)
+
+    parts = _in_parallel(run, len(centres))
+    if len(parts) == 1:
+        state, _, near_ptr, near_idx = parts[0]
+        return state, near_ptr, near_idx
+    shift = np.cumsum([0] + [len(p[3]) for p in parts[:-1]])
+    near_ptr = np.concatenate([[0]] + [p[2][1:] + s for p, s in zip(parts, shift)]).astype(np.int64)
+    return np.concatenate([p[0] for p in parts]), near_ptr, np.concatenate([p[3] for p in parts])
 
 
 def _take(ptr: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -26,10 +26,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from geometry import ObstacleSet, densify, pack
+from geometry import Convex, ObstacleSet, densify, pack
 from missions import World
 
-from . import grid, kernels
+from . import grid, kernels, seed_kernels
 from .checks import min_separation, positions_at
 from .optimizers import ALGORITHMS, make, minimize
 from .plan import Plan, VehiclePlan
@@ -131,9 +131,28 @@ def _lanes(bends: np.ndarray, offset: float) -> list[np.ndarray]:
     return rows
 
 
-def _smooth(route: np.ndarray, speed: float, obstacles: ObstacleSet, radius: float):
-    """Quintic through the route, verified with FCL; corners that cut an obstacle get two
-    extra sub-points closer and closer to them, and finally a stop (exact straight legs)."""
+class _Clearance:
+    """ObstacleSet.path_clearance (the least distance to an obstacle over samples every
+    `step`), faster: to boxes and balls it is exact and compiled (seed_kernels.least_signed);
+    only polytopes go to FCL (ObstacleSet, where its bounds cannot decide)."""
+
+    def __init__(self, obstacles):
+        dim = obstacles[0].aabb[0].size if obstacles else 3
+        self.packed = pack([o for o in obstacles if not isinstance(o, Convex)], dim)
+        self.polytopes = ObstacleSet([o for o in obstacles if isinstance(o, Convex)])
+
+    def __call__(self, xyz: np.ndarray, step: float) -> float:
+        pts = densify(np.asarray(xyz, float), step)
+        if len(pts) == 0:
+            return np.inf
+        least = float(seed_kernels.least_signed(pts, self.packed).min())
+        return min(least, self.polytopes.path_clearance(pts, step=np.inf))  # inf: no new samples
+
+
+def _smooth(route: np.ndarray, speed: float, clearance: _Clearance, radius: float):
+    """Quintic through the route, verified (FCL where the exact bounds cannot decide);
+    corners that cut an obstacle get two extra sub-points closer and closer to them, and
+    finally a stop (exact straight legs)."""
     pts = route
     repairs = 0
     for frac in (None, 0.3, 0.15, 0.05, "stop"):
@@ -149,12 +168,12 @@ def _smooth(route: np.ndarray, speed: float, obstacles: ObstacleSet, radius: flo
                 repairs = len(pts) - len(route)
             traj = QuinticTrajectory.through(pts, speed)
         xyz = traj.dense(SAMPLE_SPACING)
-        clearance = obstacles.path_clearance(xyz, step=SAMPLE_SPACING / 2)
-        if clearance >= radius - 1e-9:
-            return xyz, clearance, True, repairs
-        if frac is None and obstacles.path_clearance(route, step=SAMPLE_SPACING / 2) < radius - 1e-9:
+        least = clearance(xyz, SAMPLE_SPACING / 2)
+        if least >= radius - 1e-9:
+            return xyz, least, True, repairs
+        if frac is None and clearance(route, SAMPLE_SPACING / 2) < radius - 1e-9:
             break  # the route itself collides: no smoothing can repair that
-    return xyz, clearance, False, repairs
+    return xyz, least, False, repairs
 
 
 def _priority(world: World) -> list[int]:
@@ -181,7 +200,7 @@ class _Planner:
         self.sampled = _Sampled(min(MAX_TRAFFIC_DT, margin_sep * (1 - 1 / SEPARATION_MARGIN)
                                     / settings.cruise_speed))
         self.obstacles = ObstacleArrays(world, world.radius, bounded=True)
-        self.fcl_obstacles = ObstacleSet(world.obstacles)
+        self.clearance = _Clearance(world.obstacles)
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         if settings.algorithm == "hssa":
@@ -241,7 +260,7 @@ class _Planner:
         route = problem.routes(best)[0]
         keep = np.r_[True, np.linalg.norm(np.diff(route, axis=0), axis=1) > 1e-9]  # padding
         xyz, clearance, free, repairs = _smooth(
-            route[keep], settings.cruise_speed, self.fcl_obstacles, world.radius
+            route[keep], settings.cruise_speed, self.clearance, world.radius
         )
         t, xyz_t = timed_track(xyz, settings.cruise_speed, delay)
         terms = problem.terms(best[None])

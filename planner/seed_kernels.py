@@ -23,10 +23,11 @@ SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _signed(p, o, obs):
+def _signed(p, o, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
     """Signed distance (a lower bound; exact for boxes, balls and faces) from p to obstacle o
-    (boxes, balls, polytopes, then the flyable box's faces: axis k low 2k, high 2k + 1)."""
-    box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi = obs
+    (boxes, balls, polytopes, then the flyable box's faces: axis k low 2k, high 2k + 1).
+    The obstacles come as PackedObstacles' arrays, unpacked once by the caller: unpacking
+    the tuple on every call costs 25 times the test (numba's reference counting)."""
     dim = p.shape[0]
     nb, nc = box_lo.shape[1], ball_r.shape[0]
     if o < nb:
@@ -83,6 +84,7 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
     idx = np.empty(m, np.int64)
     p = np.empty(dim)
     reach = half + near
+    box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi = obs
     for j in range(N):
         for k in range(dim):
             p[k] = centres[j, k]
@@ -90,7 +92,7 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
         cnt = 0
         for e in range(cand_ptr[parent[j]], cand_ptr[parent[j] + 1]):
             o = cand[e]
-            d = _signed(p, o, obs)
+            d = _signed(p, o, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi)
             least = min(least, d)
             if d < reach:
                 dist[cnt], idx[cnt] = d, o
@@ -118,6 +120,42 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
                 if state[j] == NARROW:
                     break
     return state, dmin, near_ptr, near_idx[:near_ptr[N]]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _box_signed(p, o, box_lo, box_hi):
+    """Signed distance from p to box o: exact, negative depth inside."""
+    out2, depth = 0.0, INF
+    for k in range(p.shape[0]):
+        e = max(box_lo[k, o] - p[k], p[k] - box_hi[k, o])
+        if e > 0.0:
+            out2 += e * e
+        depth = min(depth, -e)
+    return math.sqrt(out2) if out2 > 0.0 else -depth
+
+
+@njit(cache=True, nogil=True)
+def least_signed(pts, obs):
+    """For each point, the exact signed distance to the nearest box or ball of `obs`
+    (polytopes and the flyable box are left out). One loop per kind: a loop dispatching on
+    the kind (as _signed) runs 25 times slower."""
+    n, dim = pts.shape
+    box_lo, box_hi, ball_c, ball_r = obs.box_lo, obs.box_hi, obs.ball_c, obs.ball_r
+    least = np.full(n, INF)
+    p = np.empty(dim)
+    for i in range(n):
+        for k in range(dim):
+            p[k] = pts[i, k]
+        best = INF
+        for o in range(box_lo.shape[1]):
+            best = min(best, _box_signed(p, o, box_lo, box_hi))
+        for o in range(ball_r.shape[0]):
+            q2 = 0.0
+            for k in range(dim):
+                q2 += (p[k] - ball_c[o, k]) ** 2
+            best = min(best, math.sqrt(q2) - ball_r[o])
+        least[i] = best
+    return least
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -185,51 +223,68 @@ def graph_astar(indptr, indices, weights, xyz, src, src_w, dst, dst_w, goal):
     return out
 
 
+_HASH = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing: the top bits of key * this
+
+
 @njit(cache=True, nogil=True, inline="always")
-def _find(keys, lo, hi, key):
-    """Index of `key` in the sorted keys[lo:hi], or -1."""
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if keys[mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+def _slot(key, bits):
+    return np.int64((np.uint64(key) * _HASH) >> np.uint64(64 - bits))
 
 
 @njit(cache=True, nogil=True)
-def link_cells(coords, level, n0, offsets):
-    """Edges between touching cells of a multi-level grid. Cell u is the box
-    [coords[u], coords[u] + 1] * s0 / 2**level[u] (coords in its level's units, nodes sorted
-    by level); offsets: the 3**dim - 1 neighbour offsets, the second half negating the first.
-    Returns (a, b, cross): pairs of touching cells, each once, and whether the two differ in
-    level."""
-    N, dim = coords.shape
-    levels = level[N - 1] + 1 if N else 0
-    start = np.zeros(levels + 1, np.int64)
+def level_index(coords, level, n0):
+    """The nodes of a multi-level grid (coords in their level's units) as an open-addressing
+    hash table from (level, key) to node: (slots, node of each slot (-1: empty), bits)."""
+    N = coords.shape[0]
+    levels = level.max() + 1 if N else 1
+    bits = 4
+    while (1 << bits) < 2 * N:
+        bits += 1
+    slots = np.full(1 << bits, -1, np.int64)
+    nodes = np.full(1 << bits, -1, np.int64)
+    mask = (1 << bits) - 1
     for u in range(N):
-        start[level[u] + 1] += 1
-    for lv in range(levels):
-        start[lv + 1] += start[lv]
-    keys = np.empty(N, np.int64)
-    order = np.empty(N, np.int64)
-    for u in range(N):
-        keys[u] = _key(coords[u], n0, level[u])
-    for lv in range(levels):
-        idx = np.argsort(keys[start[lv]:start[lv + 1]]) + start[lv]
-        order[start[lv]:start[lv + 1]] = idx
-    skeys = keys[order]
-    cap = 16 * N + 16
+        key = _key(coords[u], n0, level[u]) * levels + level[u]
+        h = _slot(key, bits)
+        while nodes[h] >= 0:
+            h = (h + 1) & mask
+        slots[h], nodes[h] = key, u
+    return slots, nodes, bits, levels
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _lookup(slots, nodes, bits, key):
+    """The node stored under `key` in a level_index table, or -1."""
+    mask = (1 << bits) - 1
+    h = _slot(key, bits)
+    while nodes[h] >= 0:
+        if slots[h] == key:
+            return nodes[h]
+        h = (h + 1) & mask
+    return -1
+
+
+@njit(cache=True, nogil=True)
+def link_cells(coords, level, n0, offsets, slots, nodes, bits, levels, u0, u1):
+    """Edges between touching cells of a multi-level grid, for the cells u0 <= u < u1.
+    Cell u is the box [coords[u], coords[u] + 1] * s0 / 2**level[u]; (slots ... levels)
+    its level_index; offsets: the 3**dim - 1 neighbour offsets, the second half negating
+    the first. Returns (a, b): each pair of touching cells once (a the finer or, at the
+    same level, by the offset's half), in order of a."""
+    dim = coords.shape[1]
+    cap = 16 * (u1 - u0) + 16
     a = np.empty(cap, np.int64)
     b = np.empty(cap, np.int64)
-    cross = np.empty(cap, np.bool_)
     m = 0
     half = offsets.shape[0] // 2
     cand = np.empty(dim, np.int64)
-    for u in range(N):
+    for u in range(u0, u1):
         lv = level[u]
         for o in range(offsets.shape[0]):
-            for coarse in range(lv + 1):
+            # the cells across u's face, edge or corner in direction o, from u's level to
+            # coarser ones: nodes are disjoint, so at most one of them is a node; and once u
+            # is not on its ancestor's boundary that way, it is not on a coarser one's either
+            for coarse in range(lv, -1, -1):
                 if coarse == lv and o >= half:
                     continue  # each same-level pair once
                 f = 1 << (lv - coarse)
@@ -243,18 +298,116 @@ def link_cells(coords, level, n0, offsets):
                         ok = False
                     cand[k] = anc + off
                 if not ok:
-                    continue
-                key = _key(cand, n0, coarse)
-                j = _find(skeys, start[coarse], start[coarse + 1], key)
-                if j < start[coarse + 1] and skeys[j] == key:
+                    break
+                v = _lookup(slots, nodes, bits, _key(cand, n0, coarse) * levels + coarse)
+                if v >= 0:
                     if m == cap:
                         cap *= 2
-                        a2, b2, c2 = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.bool_)
-                        a2[:m], b2[:m], c2[:m] = a[:m], b[:m], cross[:m]
-                        a, b, cross = a2, b2, c2
-                    a[m], b[m], cross[m] = u, order[j], coarse != lv
+                        a2, b2 = np.empty(cap, np.int64), np.empty(cap, np.int64)
+                        a2[:m], b2[:m] = a[:m], b[:m]
+                        a, b = a2, b2
+                    a[m], b[m] = u, v
                     m += 1
-    return a[:m], b[:m], cross[:m]
+                    break
+    return a[:m], b[:m]
+
+
+@njit(cache=True, nogil=True)
+def to_csr(a, b, xyz):
+    """The undirected graph of edges (a, b) over the nodes xyz in CSR form (indptr,
+    indices, weights: the straight-line lengths): row u lists the edges where u is a, in
+    their order, then those where u is b."""
+    N, dim = xyz.shape
+    E = a.shape[0]
+    indptr = np.zeros(N + 1, np.int64)
+    for e in range(E):
+        indptr[a[e] + 1] += 1
+        indptr[b[e] + 1] += 1
+    for u in range(N):
+        indptr[u + 1] += indptr[u]
+    fill = indptr[:N].copy()
+    indices = np.empty(2 * E, np.int64)
+    weights = np.empty(2 * E)
+    for side in range(2):
+        for e in range(E):
+            u, v = (a[e], b[e]) if side == 0 else (b[e], a[e])
+            q = 0.0
+            for k in range(dim):
+                q += (xyz[u, k] - xyz[v, k]) ** 2
+            indices[fill[u]] = v
+            weights[fill[u]] = math.sqrt(q)
+            fill[u] += 1
+    return indptr, indices, weights
+
+
+@njit(cache=True, nogil=True)
+def touching(cells, others, n, offsets):
+    """Which cells (integer coordinates, one level of n cells per axis) have one of
+    `others` (same level) among their 3**dim - 1 neighbours."""
+    slots, nodes, bits, _ = level_index(others, np.zeros(others.shape[0], np.int64), n)
+    out = np.zeros(cells.shape[0], np.bool_)
+    cand = np.empty(cells.shape[1], np.int64)
+    for i in range(cells.shape[0]):
+        for o in range(offsets.shape[0]):
+            for k in range(cells.shape[1]):
+                cand[k] = cells[i, k] + offsets[o, k]
+            if _lookup(slots, nodes, bits, _key(cand, n, 0)) >= 0:
+                out[i] = True
+                break
+    return out
+
+
+@njit(cache=True, nogil=True)
+def nearest(p, k, xyz, lo, h0, n0, bucket_ptr, bucket):
+    """The k nearest nodes to p (all if fewer), in order of distance (ties by index), with
+    their distances. Nodes are bucketed by the level-0 cell they lie in (bucket_ptr, bucket:
+    CSR over the cells in C order of the n0 grid, cells of size h0 from lo); the search
+    grows a block of cells around p's until its k-th nearest lies within the block."""
+    dim = p.shape[0]
+    N = xyz.shape[0]
+    k = min(k, N)
+    c = np.empty(dim, np.int64)
+    span = 0
+    for a in range(dim):
+        c[a] = min(max(int(math.floor((p[a] - lo[a]) / h0)), 0), n0[a] - 1)
+        span = max(span, c[a] + 1, n0[a] - c[a])
+    cand = np.empty(N, np.int64)
+    d = np.empty(N)
+    idx = np.empty(dim, np.int64)
+    for r in range(1, span + 1):
+        m = 0
+        lo_c = np.empty(dim, np.int64)
+        hi_c = np.empty(dim, np.int64)
+        for a in range(dim):
+            lo_c[a], hi_c[a] = max(c[a] - r, 0), min(c[a] + r, n0[a] - 1)
+            idx[a] = lo_c[a]
+        while True:
+            cell = 0
+            for a in range(dim):
+                cell = cell * n0[a] + idx[a]
+            for e in range(bucket_ptr[cell], bucket_ptr[cell + 1]):
+                u = bucket[e]
+                q = 0.0
+                for a in range(dim):
+                    q += (xyz[u, a] - p[a]) ** 2
+                cand[m], d[m] = u, math.sqrt(q)
+                m += 1
+            a = dim - 1
+            while a >= 0 and idx[a] == hi_c[a]:
+                idx[a] = lo_c[a]
+                a -= 1
+            if a < 0:
+                break
+            idx[a] += 1
+        if m < k and r < span:
+            continue
+        # the block holds every node within r * h0 of p (p lies in its centre cell, clamped
+        # cells only widen it): enough if the k-th nearest found is that near
+        order = np.argsort(d[:m], kind="mergesort")
+        take = min(k, m)
+        if r == span or d[order[take - 1]] <= r * h0:
+            return cand[:m][order[:take]], d[:m][order[:take]]
+    return np.empty(0, np.int64), np.empty(0)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -278,4 +431,10 @@ def load() -> None:
     graph_astar(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),
                 np.zeros((2, d)), one, np.ones(1), one + 1, np.ones(1), np.zeros(d))
     offs = np.array([[1, 0, 0], [-1, 0, 0]], np.int64)
-    link_cells(np.zeros((2, d), np.int64), np.array([0, 1], np.int64), np.ones(d, np.int64), offs)
+    coords, level, n0 = np.zeros((2, d), np.int64), np.array([0, 1], np.int64), np.ones(d, np.int64)
+    a, b = link_cells(coords, level, n0, offs, *level_index(coords, level, n0), 0, 2)
+    to_csr(a, b, np.zeros((2, d)))
+    touching(coords, coords, n0, offs)
+    least_signed(np.zeros((2, d)), obs)
+    nearest(np.zeros(d), 1, np.zeros((2, d)), np.zeros(d), 1.0, n0, np.array([0, 2], np.int64),
+            np.arange(2, dtype=np.int64))

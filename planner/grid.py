@@ -147,9 +147,13 @@ class AdaptiveGraph:
                 split[mixed] = seed_kernels.touching(coords[mixed], coords[gap], n0 * 2**level, _offsets(dim))
             close = ends[end_clear < s * np.sqrt(dim)]  # too close to an obstacle for this s
             if mixed.any() and len(close):
-                near_end = np.zeros(mixed.sum(), bool)
-                for p in close:
-                    near_end |= np.abs(centres[mixed] - p).max(axis=1) <= 1.5 * s
+                # the cells whose centre lies within 1.5 s of such an end (max norm)
+                base = np.floor((close - self.lo) / s).astype(np.int64)
+                block = np.array(np.meshgrid(*[np.arange(-3, 4)] * dim, indexing="ij")).reshape(dim, -1).T
+                cand = (base[:, None, :] + block[None]).reshape(-1, dim)
+                cand = cand[(np.abs(self.lo + (cand + 0.5) * s - np.repeat(close, len(block), axis=0))
+                             .max(axis=1) <= 1.5 * s)]
+                near_end = seed_kernels.touching(coords[mixed], cand, n0 * 2**level, np.zeros((1, dim), np.int64))
                 split[np.flatnonzero(mixed)[near_end]] = True
             self.stats.append((len(state), int(gap.sum()), int(mixed.sum()), int(split.sum())))
             if total + len(children) * split.sum() > max_cells:

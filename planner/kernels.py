@@ -45,7 +45,9 @@ class RouteSpec(NamedTuple):
 
 class TrafficGrid(NamedTuple):
     """Other vehicles' positions pos (n, T, dim) every dt [s], valid where mask (n, T), and
-    their bounding boxes blk_lo, blk_hi (n, blocks, dim) per `block` steps (traffic_blocks)."""
+    their bounding boxes blk_lo, blk_hi (n, blocks, dim) per `block` steps (traffic_blocks).
+    Row v asks for the route's separation plus extra[v] (0 for a vehicle; a moving obstacle's
+    centre asks for its radius + the vehicle's radius: extra = that - separation)."""
 
     pos: np.ndarray
     mask: np.ndarray
@@ -53,11 +55,13 @@ class TrafficGrid(NamedTuple):
     blk_hi: np.ndarray
     block: int
     dt: float
+    extra: np.ndarray  # (n,) [map units]
 
     @classmethod
-    def of(cls, pos, mask, block, dt) -> TrafficGrid:
+    def of(cls, pos, mask, block, dt, extra=None) -> TrafficGrid:
         pos, mask = np.ascontiguousarray(pos, float), np.ascontiguousarray(mask, np.bool_)
-        return cls(pos, mask, *traffic_blocks(pos, mask, int(block)), int(block), float(dt))
+        extra = np.zeros(len(pos)) if extra is None else np.ascontiguousarray(extra, float)
+        return cls(pos, mask, *traffic_blocks(pos, mask, int(block)), int(block), float(dt), extra)
 
 
 # The segment tests take the segment as scalars a0 a1 a2 (start) and d0 d1 d2 (direction),
@@ -323,13 +327,13 @@ def route_costs(x, route, obs, traffic):
     (a TrafficGrid): columns fuel, turning points, gap, collided, separation shortfall (see
     problem.py for their meaning), and their sum weighted by route.weights. The route stops
     at its first obstacle; turning points count up to there; the separation shortfall is the
-    worst (separation - distance) over the traffic's time grid, flying at route.speed after
-    route.delay. A traffic block whose box is no nearer to the route's box over the same steps
-    than the worst approach so far is skipped."""
+    worst (separation + extra[row] - distance) over the traffic's time grid, flying at
+    route.speed after route.delay. A traffic block whose box is not nearer to the route's box
+    over the same steps than it would have to be to make the shortfall worse is skipped."""
     start, goal, cos_turn, weights = route.start, route.goal, route.cos_turn, route.weights
     delay, speed, separation = route.delay, route.speed, route.separation
     pos, mask, blk_lo, blk_hi = traffic.pos, traffic.mask, traffic.blk_lo, traffic.blk_hi
-    block, dt = traffic.block, traffic.dt
+    block, dt, extra = traffic.block, traffic.dt, traffic.extra
     pop = x.shape[0]
     dim = start.shape[0]
     if x.shape[1] % dim != 0:
@@ -388,7 +392,7 @@ def route_costs(x, route, obs, traffic):
                 if c / (SEG[p, i] * SEG[p, i + 1]) < cos_turn:
                     turns += 1
         # separation, block by block of the time grid
-        best2 = separation * separation
+        worst = 0.0
         j = 0
         for blk in range(n_blocks):
             t0 = blk * block
@@ -406,11 +410,15 @@ def route_costs(x, route, obs, traffic):
                     box_hi[k] = max(box_hi[k], R[p, i, k])
             placed = False  # the route's positions over the block's steps, once needed
             for v in range(n_traffic):
+                need = separation + extra[v]  # row v's required distance
+                reach = need - worst  # only a distance below this makes the shortfall worse
+                if reach <= 0.0:
+                    continue
                 gap2 = 0.0
                 for k in range(dim):
                     e = max(blk_lo[v, blk, k] - box_hi[k], box_lo[k] - blk_hi[v, blk, k], 0.0)
                     gap2 += e * e
-                if gap2 >= best2:  # also where nobody is there: an empty box is infinitely far
+                if gap2 >= reach * reach:  # also where nobody is there: an empty box is infinitely far
                     continue
                 if not placed:
                     jj = j
@@ -425,12 +433,14 @@ def route_costs(x, route, obs, traffic):
                         for k in range(dim):
                             e = WHERE[ti - t0, k] - pos[v, ti, k]
                             d2 += e * e
-                        best2 = min(best2, d2)
+                        if d2 < reach * reach:
+                            worst = need - math.sqrt(d2)
+                            reach = need - worst
         out[p, 0] = fuel
         out[p, 1] = turns
         out[p, 2] = gap
         out[p, 3] = 1.0 if first < S else 0.0
-        out[p, 4] = separation - math.sqrt(best2)
+        out[p, 4] = worst
         for c in range(5):
             out[p, 5] += weights[c] * out[p, c]
     return out
@@ -619,25 +629,29 @@ def loaded() -> bool:
 
 
 def load() -> float:
-    """Call every kernel once on tiny inputs of the types the planner uses, so that numba's
-    start-up (about 0.4 s on the first compiled call of a process, then a few ms per
-    kernel loaded from the cache) is not counted as planning. Returns the seconds spent
-    (0 once loaded)."""
+    """Load, from numba's cache, the kernels an adaptive-seeded plan calls (seed_kernels'
+    included), each in the types the planner calls it with, by calling it once on tiny inputs:
+    numba's start-up (about 0.4 s on the first compiled call of a process, then 5-30 ms per
+    kernel) is then not counted as planning. grid_astar (the uniform seed search only) loads
+    on first use. Returns the seconds spent (0 once loaded)."""
     global _loaded
     if _loaded:
         return 0.0
+    from . import seed_kernels  # it imports this module's heap
+
     t0 = time.perf_counter()
     d = 3
     obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d)
     a, b = np.zeros((2, d)), np.full((2, d), 3.0)
     first_hits(a, b, obs)
     path = np.array([[0.0, 0.0, 0.0], [1.5, 2.5, 1.5], [3.0, 3.0, 3.0]])
+    tighten_path(path, 2, True, obs)
     polish_path(path, 0.5, 0.25, 2, np.vstack([np.eye(d), -np.eye(d)]), True, obs)
     traffic = TrafficGrid.of(np.zeros((1, 4, d)), np.ones((1, 4), np.bool_), 2, 0.2)
     route_costs(np.ones((2, d)), RouteSpec.of(a[0], b[0], 0.7, np.ones(5), 0.0, 0.5, 0.5), obs, traffic)
-    grid_astar(np.ones(8, np.bool_), np.array([2, 2, 2], np.int64), 1.0, 0, 7)
     X, lb, ub = np.zeros((4, d)), np.zeros(d), np.ones(d)
     salp_chain(X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)
     local_moves(lb, ub, np.zeros((2, d)), np.zeros(2, np.int64), 3, lb, ub, X[:2])
+    seed_kernels.load()
     _loaded = True
     return time.perf_counter() - t0

@@ -389,10 +389,10 @@ def plan_routes(
     settings = Settings(algorithm=algorithm, pop=pop, iters=iters, k=k, cruise_speed=cruise_speed,
                         weights=weights or Weights(), seed_search=seed_search)
     sep = world.separation if separation is None else separation
-    if not kernels.loaded():
+    if not (kernels.loaded() and seed_kernels.loaded()):
         if progress:
             progress("loading the compiled planner")
-        took = kernels.load()
+        took = kernels.load() + seed_kernels.load()
         if progress and took > 2.0:
             progress(f"compiled the planner in {took:.0f} s (first run here; cached for later runs)")
     t0 = time.perf_counter()

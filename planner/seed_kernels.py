@@ -11,6 +11,7 @@ a lower bound outside it and the exact depth inside).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit
@@ -430,8 +431,20 @@ def _key(c, n0, lv):
     return key
 
 
-def load() -> None:
-    """Call each kernel once on tiny inputs (loads them from numba's cache)."""
+_loaded = False
+
+
+def loaded() -> bool:
+    return _loaded
+
+
+def load() -> float:
+    """Call each kernel once on tiny inputs (loads them from numba's cache, not counted as
+    planning: kernels.load). Returns the seconds spent (0 once loaded)."""
+    global _loaded
+    if _loaded:
+        return 0.0
+    t0 = time.perf_counter()
     from geometry import Box, pack
 
     d = 3
@@ -449,3 +462,5 @@ def load() -> None:
     least_signed(np.zeros((2, d)), obs)
     nearest(np.zeros(d), 1, np.zeros((2, d)), np.zeros(d), 1.0, n0, np.array([0, 2], np.int64),
             np.arange(2, dtype=np.int64))
+    _loaded = True
+    return time.perf_counter() - t0

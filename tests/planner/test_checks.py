@@ -20,6 +20,21 @@ def test_path_clearance_is_the_least_fcl_distance_over_every_sample(name):
         assert obstacles.path_clearance(xyz, step=0.05) == pytest.approx(want, abs=1e-9)
 
 
+@pytest.mark.parametrize("name", ["map1", "rocks", "map2d", "map3"])
+def test_the_planners_compiled_clearance_is_the_least_fcl_distance_too(name):
+    """The plan's verification (exact and compiled for boxes and balls, FCL for polytopes)
+    gives what FCL gives at every sample."""
+    from planner.multi import _Clearance
+
+    w = load_map(name)
+    fast, obstacles = _Clearance(w.obstacles), ObstacleSet(w.obstacles)
+    rng = np.random.default_rng(6)
+    for _ in range(6):
+        xyz = rng.uniform(w.lo, w.hi, size=(4, w.dim))
+        want = min(obstacles.point_clearance(p)[0] for p in densify(xyz, 0.05))
+        assert fast(xyz, 0.05) == pytest.approx(want, abs=1e-9)
+
+
 def test_min_separation_is_exact_between_samples():
     """Two vehicles crossing between their samples: the closest approach is found exactly,
     where a time grid would step over it."""

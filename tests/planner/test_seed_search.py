@@ -73,3 +73,38 @@ def test_dense_swap_through_the_centre_is_separated():
     plan = plan_routes(w, pop=15, iters=15)
     assert plan.ok, [x.failure for x in plan.vehicles]
     assert min_separation([v.track for v in plan.vehicles]).distance >= w.separation
+
+
+def _small_world() -> World:
+    """A wall with a slot and a block: an adaptive graph of a few thousand cells over
+    several levels."""
+    walls = (Box(lo=[2, 0, 0], hi=[2.5, 2.5, 3]), Box(lo=[2, 2.9, 0], hi=[2.5, 6, 3]),
+             Box(lo=[4, 1, 1], hi=[5, 2, 2]))
+    return World(name="slot", lo=np.zeros(3), hi=np.array([6.0, 6.0, 3.0]), obstacles=walls,
+                 vehicles=(Vehicle(id=1, start=(1, 1, 1), goal=(5, 5, 2)),))
+
+
+def test_the_graph_joins_exactly_the_touching_free_cells_and_finds_the_nearest_nodes():
+    """Against brute force over every pair of nodes: an edge wherever two cells (any levels)
+    share a face, edge or corner, none elsewhere; and the k nearest nodes of a point."""
+    g = grid.AdaptiveGraph(_small_world(), 0.1, h0=0.5)
+    assert len(g.cells) > 2  # refined through the slot
+    size = np.repeat([g.h0 / 2**lv for lv in range(len(g.cells))], [len(c) for c in g.cells])
+    lo, hi = g.xyz - size[:, None] / 2, g.xyz + size[:, None] / 2
+    eps = 1e-9
+    closed = np.all((lo[:, None] <= hi[None] + eps) & (lo[None] <= hi[:, None] + eps), axis=-1)
+    open_ = np.all((lo[:, None] < hi[None] - eps) & (lo[None] < hi[:, None] - eps), axis=-1)
+    assert not open_[~np.eye(len(size), dtype=bool)].any()  # the nodes are disjoint
+    want = closed & ~np.eye(len(size), dtype=bool)
+    have = np.zeros_like(want)
+    rows = np.repeat(np.arange(g.nodes), np.diff(g.indptr))
+    have[rows, g.indices] = True
+    assert (have == want).all() and g.edges == want.sum() // 2
+    assert np.allclose(g.weights, np.linalg.norm(g.xyz[rows] - g.xyz[g.indices], axis=1))
+    from planner import seed_kernels
+
+    rng = np.random.default_rng(0)
+    for p in rng.uniform([0, 0, 0], [6, 6, 3], size=(20, 3)):
+        near, d = seed_kernels.nearest(p, 40, g.xyz, g.lo, g.h0, g.n0, g._bucket_ptr, g._bucket)
+        dist = np.linalg.norm(g.xyz - p, axis=1)
+        assert np.allclose(d, np.sort(dist)[:40]) and np.allclose(dist[near], d)

@@ -27,8 +27,9 @@ SOLID, FREE, MIXED, NARROW = 0, 1, 2, 3
 def _signed(p, o, box_lo, box_hi, ball_c, ball_r, cvx_A, cvx_b, cvx_at, fly_lo, fly_hi):
     """Signed distance (a lower bound; exact for boxes, balls and faces) from p to obstacle o
     (boxes, balls, polytopes, then the flyable box's faces: axis k low 2k, high 2k + 1).
-    The obstacles come as PackedObstacles' arrays, unpacked once by the caller: unpacking
-    the tuple on every call costs 25 times the test (numba's reference counting)."""
+    The obstacles come as PackedObstacles' arrays, unpacked once by the caller. Calls that
+    dispatch on the kind in a loop run many times slower than one loop per kind
+    (_box_signed, least_signed): where most obstacles are boxes, loop over those apart."""
     dim = p.shape[0]
     nb, nc = box_lo.shape[1], ball_r.shape[0]
     if o < nb:
@@ -108,7 +109,7 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
         boxes = e0
         while boxes < e1 and cand[boxes] < nb:  # candidates ascend: the boxes first
             boxes += 1
-        for e in range(e0, boxes):  # boxes in a loop of their own: 25 times faster
+        for e in range(e0, boxes):  # boxes in a loop of their own: 3 times faster here
             d = _box_signed(p, cand[e], box_lo, box_hi)
             least = min(least, d)
             if d < reach:

@@ -38,7 +38,7 @@ from gcs.options import (
 )
 from gcs.recording import DEFAULT_LIVE_URL
 from gcs.replanning import LOST_TIMEOUT, Replan, Replanner
-from missions import World, load_map
+from missions import Scenario, World, load_map, load_scenario
 from planner import Plan, save_plan
 
 log = logging.getLogger(__name__)
@@ -67,14 +67,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="extra arguments for the embedded simulator, e.g. '--loss 0.2' (default: none)")
     g.add_argument("--sim-log", type=output_file, metavar="FILE",
                    help="embedded simulator: write its flight log (JSON lines) here")
+    g.add_argument("--scenario", metavar="FILE",
+                   help="timed events during the flight (README \"Scenario file format\"): a"
+                        " shipped name (map2-popup, ...) or a path; the embedded simulator plays"
+                        " them")
     add_link_arguments(p)
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
                    help="arm, AUTO, start all missions at once and follow them to the end")
     r = p.add_argument_group("re-planning in flight (with --fly)")
-    r.add_argument("--scenario", metavar="FILE",
-                   help="timed events (TOML): the gcs learns of its obstacles at their times"
-                        " and re-plans; the embedded simulator applies all of it")
     r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
                    metavar="S",
                    help="a vehicle with no HEARTBEAT or position for this many seconds of the"
@@ -154,7 +155,7 @@ class Settings:
     sim_extra: list[str]
     urls: list[str] | None  # one per vehicle in map order; None: the embedded simulator
     fence: FenceAction | None = None  # FENCE_ACTION to set with the fences; None: no fence
-    scenario: object = None  # missions.scenario.Scenario (--scenario)
+    scenario: Scenario | None = None  # --scenario, checked against the map
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -226,7 +227,8 @@ class _Vehicles:
         if settings.urls is None:
             self.sim = EmbeddedSim(args.map, [lk.local_port for lk in self.links.values()],
                                    speedup=args.speedup, signing_key=args.signing_key,
-                                   log_path=args.sim_log, extra=settings.sim_extra)
+                                   log_path=args.sim_log, scenario=args.scenario,
+                                   extra=settings.sim_extra)
             self.sim.start()
         deadline = time.monotonic() + args.timeout
         for vid, lk in list(self.links.items()):
@@ -440,15 +442,9 @@ def _settings(args, env: Env) -> Settings | ExitStatus:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be > 0")
         sim_extra = shlex.split(args.sim_args)
-        world = load_map(args.map)  # MapError is a ValueError
+        world = load_map(args.map)  # MapError and ScenarioError are ValueErrors
         urls = _urls(args, len(world.vehicles))
-        scenario = None
-        if args.scenario:
-            from missions.scenario import load_scenario
-
-            scenario = load_scenario(args.scenario, world)  # ScenarioError is a ValueError
-            if urls is None:
-                sim_extra = [*sim_extra, "--scenario", args.scenario]
+        scenario = load_scenario(args.scenario, world) if args.scenario else None
     except ValueError as e:
         env.error(str(e))
         return ExitStatus.BAD_INPUT

@@ -374,7 +374,8 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
                          replanner=replanner)
             if live is not None and flown.report is not None:
                 live.flight(planned.world, planned.plan, planned.missions, uploads.vehicles,
-                            flown.flight, flown.report)
+                            flown.flight, flown.report, scenario=settings.scenario,
+                            replans=flown.replans)
             status = _flight_verdict(flown, env, quiet=args.quiet)
         elif args.fly:
             env.error("not flying: not every vehicle has its mission")
@@ -391,7 +392,8 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
         vehicles.close()
         uploads = _with_connection_errors(uploads, vehicles.errors, ids)
         if rrd:
-            _record(rrd, planned, uploads, flown, env, quiet=args.quiet)
+            _record(rrd, planned, uploads, flown, env, quiet=args.quiet,
+                    scenario=settings.scenario)
     failed = uploads.failed
     for vid, why in sorted(failed.items()):
         env.error(why if why.startswith("vehicle") else f"vehicle {vid}: {why}")
@@ -576,12 +578,13 @@ def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
 
 
 def _record(path: str, planned: Planned, uploads: Uploads, flown: Flown, env: Env, *,
-            quiet: bool) -> None:
+            quiet: bool, scenario=None) -> None:
     from gcs import recording
 
     try:
         recording.write_flight_recording(path, planned.world, planned.plan, planned.missions,
-                                         uploads.vehicles, flown.flight, flown.report)
+                                         uploads.vehicles, flown.flight, flown.report,
+                                         scenario=scenario, replans=flown.replans)
         if not quiet:
             print(f"recording {path} (open with: rerun {path})", file=env.stdout)
     except OSError as e:

@@ -31,7 +31,7 @@ import os
 import signal
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +50,7 @@ PALETTE = [(70, 150, 255), (255, 150, 40), (70, 200, 90), (190, 120, 255), (40, 
 BAD = (255, 40, 40)  # violations
 LIMIT = (230, 230, 230)  # limit lines
 OBSTACLE = (200, 90, 60)
+SCENARIO = (250, 200, 40)  # a scenario's obstacles and slowed vehicles (amber)
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 LIVE_BATCH = 0.1  # [s wall] between live position messages
 
@@ -70,6 +71,12 @@ def _lift(world: World, xyz: np.ndarray) -> np.ndarray:
     if xyz.shape[-1] == 3:
         return xyz
     return np.concatenate([xyz, np.full((*xyz.shape[:-1], 1), world.altitude)], axis=-1)
+
+
+def _size(world: World) -> float:
+    """The world's largest extent [map units]: what marker sizes are a share of."""
+    w3 = world.embedded()
+    return max(float(np.max(w3.hi - w3.lo)), 1.0)
 
 
 def _dots(xyz: np.ndarray, spacing: float) -> np.ndarray:
@@ -142,10 +149,11 @@ def _hidden(plan: Plan) -> dict:
 
 
 def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: bool = False,
-              series: tuple[str, ...] = ()):
+              series: tuple[str, ...] = (), changes: bool = False):
     """The default layout: 3D view and verdict on the left; clearance, separation (and for a
     flight the deviation) beside them, each with its limit; convergence, events and
-    violations as tabs. Without a plan: one time series view per name in `series`."""
+    violations as tabs (with `changes`, a flight with a scenario or re-plans: first a "what
+    changed" tab, open). Without a plan: one time series view per name in `series`."""
     import rerun.blueprint as rrb
 
     if plan is None:
@@ -154,8 +162,11 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             collapse_panels=True)
     f = framing(world, plan)
     view3d = rrb.Spatial3DView(
-        origin="/world", name=("3D: planned (pale dots, ghost) and flown (line, marker)"
-                               if flight else "3D: planned (pale dots, ghost marker on the clock)"),
+        origin="/world", name=(
+            "3D: planned (pale dots, ghost), flown (line, marker); abandoned plan dashed,"
+            " scenario obstacles amber" if changes else
+            "3D: planned (pale dots, ghost) and flown (line, marker)" if flight else
+            "3D: planned (pale dots, ghost marker on the clock)"),
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
@@ -177,7 +188,11 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
         plots.append(rrb.TimeSeriesView(
             origin="/flight/deviation", name="deviation: flown from planned at the same time",
             plot_legend=rrb.PlotLegend(corner="LeftTop")))
+    changed = [rrb.TextLogView(origin="/", name="what changed: events, re-plans, breaches",
+                               contents=["/events/scenario", "/events/replans",
+                                         "/violations/fence"])] if changes else []
     tabs = rrb.Tabs(
+        *changed,
         rrb.Spatial2DView(origin="/convergence_plot", name="convergence"),
         rrb.TextLogView(origin="/violations", name="violations"),
         rrb.TextLogView(origin="/events", name="events"),
@@ -230,8 +245,6 @@ def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence",
 def _shown_world(world: World) -> World:
     """The embedded world as drawn: a 2D map's prisms end just below the flight altitude
     (seen from above the route lies on top of them)."""
-    from dataclasses import replace
-
     w3 = world.embedded()
     if world.dim == 3:
         return w3
@@ -261,7 +274,7 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
             places.setdefault(key, []).append(f"{kind}{v.id}")
             colors.setdefault(key, vehicle_color(v.id))
     keys = sorted(places, key=lambda k: (k[0], k[1], k[2]))
-    size = max(float(np.max(w3.hi - w3.lo)), 1.0)
+    size = _size(world)
     near, step = 0.08 * size, 0.045 * size
     anchors = []
     for k in keys:
@@ -271,6 +284,20 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
         anchors.append(p + up * ((0.035 if world.dim == 2 else 0.02) * size + level * step))
     return (np.array(anchors, float).reshape(-1, 3), [" ".join(places[k]) for k in keys],
             [colors[k] for k in keys])
+
+
+def _solid(o, color):
+    """A 3D shape (geometry's Box / Ball / Convex) as a solid of one colour."""
+    import rerun as rr
+
+    solid = rr.components.FillMode.Solid
+    if isinstance(o, Box):
+        return rr.Boxes3D(mins=[o.lo], sizes=[o.hi - o.lo], colors=[color], fill_mode=solid)
+    if isinstance(o, Ball):
+        return rr.Ellipsoids3D(centers=[o.center], half_sizes=[[o.radius] * 3], colors=[color],
+                               fill_mode=solid)
+    return rr.Mesh3D(vertex_positions=o.vertices, triangle_indices=o.faces,
+                     vertex_colors=[color] * len(o.vertices))
 
 
 def log_world(rec, world: World) -> None:
@@ -288,15 +315,9 @@ def log_world(rec, world: World) -> None:
             colors=[OBSTACLE] * len(boxes), fill_mode=rr.components.FillMode.Solid),
             static=True)
     for i, o in enumerate(shown.obstacles):
-        if isinstance(o, Convex):
-            rec.log(f"world/obstacles/convex{i + 1}", rr.Mesh3D(
-                vertex_positions=o.vertices, triangle_indices=o.faces,
-                vertex_colors=[OBSTACLE] * len(o.vertices)), static=True)
-        elif isinstance(o, Ball):
-            rec.log(f"world/obstacles/ball{i + 1}", rr.Ellipsoids3D(
-                centers=[o.center], half_sizes=[[o.radius] * 3], colors=[OBSTACLE],
-                fill_mode=rr.components.FillMode.Solid), static=True)
-    size = max(float(np.max(shown.hi - shown.lo)), 1.0)
+        if not isinstance(o, Box):
+            rec.log(f"world/obstacles/{o.kind}{i + 1}", _solid(o, OBSTACLE), static=True)
+    size = _size(world)
     for v in shown.vehicles:
         c = vehicle_color(v.id)
         rec.log(f"world/uav{v.id}/start", rr.Points3D([v.start], radii=0.004 * size,
@@ -404,15 +425,20 @@ def _clearances(obstacles: ObstacleSet, xyz: np.ndarray) -> np.ndarray:
     return out
 
 
-def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
+def log_plan(rec, world: World, plan: Plan, end: float | None = None, replans=()) -> None:
     """Routes, quintic trajectories and the planned position on the clock, convergence
-    curves and the plan's checks."""
+    curves and the plan's checks. After re-plans in flight (gcs.replanning.Replan) the ghost
+    marker follows the plan as flown, and the re-planned vehicles' trajectories are
+    log_replans' (they change on the clock)."""
     import rerun as rr
 
+    from gcs.replanning import flown_plan
+
     end = time_end(plan) if end is None else end
+    flown = {v.id: v for v in flown_plan(plan, replans).vehicles}
     obstacles = ObstacleSet(world.obstacles)
     bad_points, bad_rows = [], []
-    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+    size = _size(world)
     for v in plan.vehicles:
         base = f"world/uav{v.id}"
         col = vehicle_color(v.id)
@@ -420,13 +446,9 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
                                                  colors=[col]), static=True)
         rec.log(f"{base}/route_points", rr.Points3D(_lift(world, v.waypoints), radii=0.05,
                                                     colors=[col]), static=True)
-        xyz3 = _lift(world, v.xyz)
-        rec.log(f"{base}/trajectory", rr.Points3D(_dots(xyz3, 0.012 * size),
-                                                  radii=0.0035 * size, colors=[pale(col)]),
-                static=True)
-        ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
-        _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
-                   radius=0.009 * size, color=pale(col, 0.45))
+        # on the clock from 0, not static: a re-plan cuts it (log_replans)
+        _one_row(rec, f"{base}/trajectory", 0.0, _planned_dots(_lift(world, v.xyz), col, size))
+        _ghost(rec, world, flown.get(v.id, v), end, size)
         curve = convergence_curve(v)
         _scalars(rec, f"convergence/uav{v.id}", np.arange(1, len(curve) + 1), curve,
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
@@ -466,6 +488,20 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
         f"plan {plan.map} ({plan.algorithm}, seed {plan.seed}): {status}; min separation "
         f"{plan.min_separation:.3f} (required {plan.separation:g})",
         level=rr.TextLogLevel.INFO if plan.ok else rr.TextLogLevel.ERROR), static=True)
+
+
+def _ghost(rec, world: World, vp, end: float, size: float) -> None:
+    """The planned position on the clock from 0 to `end` (a pale marker)."""
+    t = np.arange(0.0, end + 1e-9, GHOST_STEP)
+    _positions(rec, f"world/uav{vp.id}/planned", t, positions_at(t, vp.t, _lift(world, vp.xyz)),
+               radius=0.009 * size, color=pale(vehicle_color(vp.id), 0.45))
+
+
+def _planned_dots(xyz3: np.ndarray, col, size: float):
+    """A planned trajectory's style: pale dots."""
+    import rerun as rr
+
+    return rr.Points3D(_dots(xyz3, 0.012 * size), radii=0.0035 * size, colors=[pale(col)])
 
 
 def _violation_rows(rec, rows, path: str) -> None:
@@ -529,7 +565,7 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
 
     end = np.inf if end is None else end
     planned = {v.id: v for v in plan.vehicles} if plan is not None else {}
-    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+    size = _size(world)
     bad_points, bad_rows = [], []
     for vid, (t, xyz) in report.tracks.items():
         keep = (t >= 0) & (t <= end)
@@ -598,21 +634,203 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         level=rr.TextLogLevel.INFO if report.ok else rr.TextLogLevel.ERROR), static=True)
 
 
+# --- what changed in flight: scenario events, re-plans, fence breaches (issue 16) ---------
+
+def _one_row(rec, path: str, t: float, archetype) -> None:
+    """`archetype` at flight time t [s] (send_columns, one row: `log` would add the log_time
+    and log_tick timelines, and the viewer opens on the alphabetically first)."""
+    import rerun as rr
+
+    cols = [b.partition([len(b.as_arrow_array())]) for b in archetype.as_component_batches()]
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=[max(0.0, float(t))])],
+                     columns=cols)
+
+
+def _text_rows(rec, path: str, rows: list[tuple[float, str, str]]) -> None:
+    """(t, text, level) rows of a text log, at their times."""
+    import rerun as rr
+
+    if rows:
+        rows = sorted(rows, key=lambda r: r[0])
+        rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=[max(0.0, r[0])
+                                                                     for r in rows])],
+                         columns=rr.TextLog.columns(text=[r[1] for r in rows],
+                                                    level=[r[2] for r in rows]))
+
+
+def _where(report, vid: int, t: float) -> np.ndarray | None:
+    """Vehicle vid's flown position at t [s] (None: no track)."""
+    track = report.tracks.get(vid) if report is not None else None
+    if track is None or not len(track[0]):
+        return None
+    return positions_at(np.array([t]), *track)[0]
+
+
+def _xyz(p) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
+
+
+def scenario_lines(scenario) -> list[tuple[float, str]]:
+    """The scenario's events as (t, one line), in time order (the verdict's table and the
+    recording's `events/scenario`)."""
+    rows = []
+    for e in scenario.events:
+        if e.kind == "obstacle":
+            lo, hi = e.shape.aabb
+            how = (f", moving at {_xyz(e.velocity)} per s" if e.moving else "")
+            rows.append((e.at, f"obstacle {e.name} appears: {e.shape.kind} {_xyz(lo)}-"
+                               f"{_xyz(hi)}{how}"))
+            if e.until is not None:
+                rows.append((e.until, f"obstacle {e.name} disappears"))
+        elif e.kind == "lost":
+            how = "stops answering" if e.how == "silent" else "lands, still talking"
+            rows.append((e.at, f"vehicle {e.vehicle} lost ({how})"))
+        else:
+            rows.append((e.at, f"vehicle {e.vehicle} slowed to {e.factor:g} x its speed"))
+    return sorted(rows, key=lambda r: r[0])
+
+
+def log_scenario(rec, world: World, scenario, end: float, report=None) -> None:
+    """The scenario's events on the clock: each obstacle (amber, labelled) from its `at`,
+    where it is at every instant if it moves, gone at `until`
+    (`world/scenario/NAME/{shape,label}` under a moving transform); a marker where a lost
+    or slowed vehicle was at its event's time (`world/scenario/uavN_lost|slowed`); one text
+    row per event (`events/scenario`)."""
+    import rerun as rr
+
+    size = _size(world)
+    up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])
+    for e in scenario.obstacles:
+        base = f"world/scenario/{e.name}"
+        shape = world.embed(e.shape)
+        if world.dim == 2:
+            shape = _shown_world(replace(world, obstacles=(e.shape,))).obstacles[0]
+        _one_row(rec, f"{base}/shape", e.at, _solid(shape, SCENARIO))
+        lo, hi = shape.aabb
+        top = (lo + hi) / 2 + up * ((hi - lo) @ up / 2 + 0.02 * size)
+        _one_row(rec, f"{base}/label", e.at, rr.Points3D(
+            [top], radii=0.001, colors=[SCENARIO], labels=[f"{e.name} (t={e.at:g} s)"],
+            show_labels=True))
+        stop = min(end, e.until if e.until is not None else end)
+        if e.moving and stop > e.at:
+            t = np.r_[np.arange(e.at, stop, GHOST_STEP), stop]
+            v = np.r_[e.velocity, 0.0] if world.dim == 2 else e.velocity
+            rec.send_columns(base, indexes=[rr.TimeColumn(TIME, duration=t)],
+                             columns=rr.Transform3D.columns(translation=np.outer(t - e.at, v)))
+        if e.until is not None:
+            _one_row(rec, base, e.until, rr.Clear(recursive=True))
+    for e in [*scenario.lost, *scenario.slow]:
+        p = _where(report, e.vehicle, e.at)
+        if p is None:
+            continue
+        what = f"lost ({e.how})" if e.kind == "lost" else f"slowed x{e.factor:g}"
+        _one_row(rec, f"world/scenario/uav{e.vehicle}_{e.kind}", e.at, rr.Points3D(
+            [p], radii=0.012 * size, colors=[BAD if e.kind == "lost" else SCENARIO],
+            labels=[f"uav{e.vehicle} {what} t={e.at:g} s"], show_labels=True))
+    _text_rows(rec, "events/scenario", [(t, f"t={t:.1f} s: {text}", "WARN")
+                                        for t, text in scenario_lines(scenario)])
+
+
+def _replanned(replans) -> set[int]:
+    """The vehicles that flew a new plan after a re-plan."""
+    return {vid for r in replans if r.plan is not None for vid in r.replanned}
+
+
+def _dashes(xyz: np.ndarray, dash: float) -> list[np.ndarray]:
+    """A polyline as dashes `dash` long with gaps as long (the abandoned plan's style)."""
+    pts = _dots(xyz, dash)
+    return [pts[i:i + 2] for i in range(0, len(pts) - 1, 2)]
+
+
+def log_replans(rec, world: World, plan: Plan, replans) -> None:
+    """Each re-plan on the clock: a text row at its time (`events/replans`: cause, vehicles,
+    latency, as reported); for each re-planned vehicle, at the re-plan's time, its old track
+    from then on as pale dashes (`world/uavN/replanK/old`; the dotted trajectory it replaces
+    is cut there), its new track as dots (`world/uavN/replanK/new`), and where it holds from
+    the new track's start until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
+    import rerun as rr
+
+    size = _size(world)
+    _text_rows(rec, "events/replans", [(r.t, r.line, "INFO" if r.ok else "WARN")
+                                       for r in replans])
+    for vid in sorted(_replanned(replans)):
+        col = vehicle_color(vid)
+        pieces = [(None, next(v for v in plan.vehicles if v.id == vid))]
+        pieces += [(r, n) for r in replans if r.plan is not None and vid in r.replanned
+                   for n in r.plan.vehicles if n.id == vid]
+        for k, (r, vp) in enumerate(pieces):
+            path = f"world/uav{vid}/trajectory" if r is None else f"world/uav{vid}/replan{r.number}/new"
+            t, xyz = np.asarray(vp.t, float), _lift(world, vp.xyz)
+            if r is not None:  # (the first plan's: log_plan's)
+                _one_row(rec, path, r.t, _planned_dots(xyz, col, size))
+            if r is not None and vp.departure_delay > t[0]:
+                hold = f"world/uav{vid}/replan{r.number}/hold"
+                _one_row(rec, hold, t[0], rr.Points3D(
+                    [xyz[0]], radii=0.011 * size, colors=[pale(col, 0.3)], show_labels=True,
+                    labels=[f"uav{vid} holds {t[0]:.1f}-{vp.departure_delay:.1f} s"]))
+                _one_row(rec, hold, vp.departure_delay, rr.Clear(recursive=False))
+            if k + 1 == len(pieces):
+                continue
+            cut = pieces[k + 1][0]
+            before = t < cut.t
+            _one_row(rec, path, cut.t, _planned_dots(xyz[before], col, size))
+            rest = np.r_[positions_at(np.array([cut.t]), t, xyz), xyz[~before]]
+            _one_row(rec, f"world/uav{vid}/replan{cut.number}/old", cut.t, rr.LineStrips3D(
+                _dashes(rest, 0.012 * size), radii=0.0015 * size, colors=[pale(col, 0.7)]))
+
+
+def log_breaches(rec, world: World, report) -> None:
+    """Fence breaches where and when they happened: a red labelled marker at the vehicle's
+    flown position from the breach's time on (`world/fence_breaches/uavN_K`) and a row with
+    time, kind, the vehicle's text and the place (`violations/fence`)."""
+    import rerun as rr
+
+    size = _size(world)
+    rows = []
+    for v in report.vehicles:
+        for k, b in enumerate(getattr(v, "breaches", ())):
+            p = _where(report, v.id, b.t)
+            if p is not None:
+                _one_row(rec, f"world/fence_breaches/uav{v.id}_{k + 1}", b.t, rr.Points3D(
+                    [p], radii=0.014 * size, colors=[BAD], show_labels=True,
+                    labels=[f"uav{v.id} {b.kind} fence breach t={b.t:.1f} s"]))
+            rows.append((b.t, f"t={b.t:.2f} s uav{v.id} {b.kind} fence breach: {b.text}"
+                              + (f" at {_xyz(p)}" if p is not None else ""), "ERROR"))
+    _text_rows(rec, "violations/fence", rows)
+
+
+def log_changes(rec, world: World, plan: Plan, report, *, end: float, scenario=None,
+                replans=()) -> None:
+    """What changed in flight: the scenario's events, the re-plans, the fence breaches."""
+    if scenario is not None:
+        log_scenario(rec, world, scenario, end, report)
+    log_replans(rec, world, plan, replans)
+    if report is not None:
+        log_breaches(rec, world, report)
+
+
 def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, missions,
-                           uploads, flight=None, report=None) -> None:
+                           uploads, flight=None, report=None, *, scenario=None,
+                           replans=()) -> None:
     """`gcs plan-and-upload`'s recording: the plan, the missions and uploads, the flight,
-    and the verdict."""
+    what changed in it (`scenario`: missions.Scenario; `replans`: gcs.replanning.Replan
+    records, in order) and the verdict."""
+    from gcs.replanning import flown_plan
+
     flown = flight is not None and report is not None
     end = time_end(plan, report if flown else None)
-    bp = blueprint(world, plan, flight=flown)
+    bp = blueprint(world, plan, flight=flown, changes=bool(scenario or replans))
     with recording(path, default_blueprint=bp) as rec:
         log_world(rec, world)
-        log_plan(rec, world, plan, end=end)
+        log_plan(rec, world, plan, end=end, replans=replans)
         log_missions(rec, world, missions, uploads)
         if flown:
-            log_flight(rec, world, flight, report, plan, end=end)
+            log_flight(rec, world, flight, report, flown_plan(plan, replans), end=end)
+        log_changes(rec, world, plan, report if flown else None, end=end, scenario=scenario,
+                    replans=replans)
         log_summary(rec, summary_markdown(world, plan, missions, uploads,
-                                          report if flown else None))
+                                          report if flown else None, scenario=scenario,
+                                          replans=replans))
 
 
 # --- the verdict ---------------------------------------------------------------------------
@@ -622,8 +840,9 @@ def _check(name: str, value: str, limit: str, ok: bool) -> str:
 
 
 def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
-                     report=None) -> str:
-    """The verdict: every check with pass/fail, then the plan, upload and flight tables."""
+                     report=None, *, scenario=None, replans=()) -> str:
+    """The verdict: every check with pass/fail, then the plan, upload and flight tables, and
+    what changed in flight (the scenario's events, the re-plans, the fence breaches)."""
     checks = []
     n = len(plan.vehicles)
     free = sum(v.collision_free for v in plan.vehicles)
@@ -654,9 +873,13 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
         ok = sum(u.ok for u in uploads)
         checks.append(_check("upload: verified by download", f"{ok} of {n}", "all", ok == n))
     if report is not None:
-        reached = sum(v.reached_goal and not v.crashed for v in report.vehicles)
-        checks.append(_check("flight: goals reached", f"{reached} of {n}", "all",
-                             reached == n and not report.aborted))
+        lost = [v.id for v in report.vehicles if v.lost]
+        reached = sum(v.reached_goal and not v.crashed and not v.lost for v in report.vehicles)
+        checks.append(_check("flight: goals reached", f"{reached} of {n - len(lost)}" + (
+            f" (lost: {', '.join(f'uav{i}' for i in lost)})" if lost else ""), "all",
+            reached == n - len(lost) and not report.aborted))
+        breaches = sum(len(v.breaches) for v in report.vehicles)
+        checks.append(_check("flight: fence breaches", str(breaches), "none", not breaches))
         fc = min(report.vehicles, key=lambda v: v.min_clearance)
         checks.append(_check("flight: min clearance", f"{_fmt(fc.min_clearance)} (uav{fc.id})",
                              f">= radius {report.radius:g}",
@@ -691,7 +914,8 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
                   "| uav | goal | time s | flown | planned | dev | dev@t | clear |",
                   "|---|---|---|---|---|---|---|---|"]
         for v in report.vehicles:
-            goal = "**CRASH**" if v.crashed else ("yes" if v.reached_goal else "**NO**")
+            goal = "**CRASH**" if v.crashed else ("yes" if v.reached_goal else
+                                                  "lost" if v.lost else "**NO**")
             ft = f"{v.flight_time:.2f}" if v.flight_time is not None else "-"
             lines.append(f"| uav{v.id} | {goal} | {ft} | {v.flown_length:.3f} |"
                          f" {v.planned_length:.3f} | {_fmt(v.max_deviation)} |"
@@ -700,9 +924,37 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
             lines.append("\nflight **ABORTED** by the operator: vehicles told to hold")
         if report.timed_out:
             lines.append("\nflight **TIMED OUT**: not every vehicle finished")
+    lines += _changes_markdown(scenario, replans, report)
     lines += ["", "map units, times in s from the synchronised start; dev@t: distance from the"
               " planned position at that moment"]
     return "\n".join(lines)
+
+
+def _changes_markdown(scenario, replans, report) -> list[str]:
+    """The verdict's tables of what changed in flight."""
+    lines = []
+    if scenario is not None:
+        lines += ["", f"## Scenario {scenario.name}", "", "| t s | event |", "|---|---|"]
+        lines += [f"| {t:.1f} | {text} |" for t, text in scenario_lines(scenario)]
+    if replans:
+        lines += ["", "## Re-plans", "",
+                  "| # | t s | cause | held | re-planned | resumed s | latency s | result |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in replans:
+            ids = lambda x: ", ".join(map(str, x)) or "-"  # noqa: E731
+            lines.append(
+                f"| {r.number} | {r.t:.1f} | {r.cause} | {ids(r.held)} | {ids(r.replanned)} |"
+                f" {'-' if r.resume_at is None else f'{r.resume_at:.1f}'} |"
+                f" {'-' if r.latency is None else f'{r.latency:.2f}'} |"
+                f" {'flown' if r.ok else '**held: no safe re-plan**'} |")
+        lines.append("\nlatency: wall seconds from the event to the new missions verified")
+    found = sorted(((b, v.id) for v in report.vehicles for b in v.breaches),
+                   key=lambda e: e[0].t) if report is not None else []
+    if found:
+        lines += ["", "## Fence breaches", "", "| uav | t s | kind | the vehicle said |",
+                  "|---|---|---|---|"]
+        lines += [f"| uav{vid} | {b.t:.1f} | {b.kind} | {b.text} |" for b, vid in found]
+    return lines
 
 
 def log_summary(rec, text: str) -> None:
@@ -744,7 +996,7 @@ class Live:
             raise
 
     def plan(self, world: World, plan: Plan) -> None:
-        self.marker = 0.007 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+        self.marker = 0.007 * _size(world)
         self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
         log_world(self.rec, world)
         log_plan(self.rec, world, plan)
@@ -779,11 +1031,26 @@ class Live:
         self._batch = {}
         self._sent = time.monotonic()
 
-    def flight(self, world: World, plan: Plan, missions, uploads, flight, report) -> None:
+    def flight(self, world: World, plan: Plan, missions, uploads, flight, report, *,
+               scenario=None, replans=()) -> None:
+        """The flight's checks, what changed in it and the verdict, at its end (the planned
+        position of a re-planned vehicle sent again: these rows replace the first plan's)."""
+        from gcs.replanning import flown_plan
+
         self._send_positions()
         end = time_end(plan, report)
-        log_flight(self.rec, world, flight, report, plan, end=end, markers=False)
-        log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report))
+        flown = flown_plan(plan, replans)
+        size = _size(world)
+        for v in flown.vehicles:
+            if v.id in _replanned(replans):
+                _ghost(self.rec, world, v, end, size)
+        if scenario is not None or replans:
+            self.rec.send_blueprint(blueprint(world, plan, flight=True, changes=True),
+                                    make_active=True)
+        log_flight(self.rec, world, flight, report, flown, end=end, markers=False)
+        log_changes(self.rec, world, plan, report, end=end, scenario=scenario, replans=replans)
+        log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report,
+                                               scenario=scenario, replans=replans))
 
     def close(self) -> None:
         import subprocess

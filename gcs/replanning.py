@@ -65,7 +65,7 @@ from geometry import ObstacleSet
 from missions import World
 from missions.mavlink import Cmd
 from planner.checks import min_separation, positions_at
-from planner.plan import Plan, VehiclePlan
+from planner.plan import Plan
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +102,7 @@ class Replan:
     planning_time: float = 0.0  # [s wall] planner.replan, last attempt
     attempts: int = 1
     line: str = ""  # as reported
+    plan: Plan | None = None  # the plan flown from then on (planner.replan's; None if it failed)
 
 
 @dataclass(kw_only=True, eq=False)
@@ -172,7 +173,6 @@ class Replanner:
         self.job: _Job | None = None
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
-        self.history: dict[int, list[tuple[float, VehiclePlan]]] = {}  # id -> (from t, plan)
         self.latency_guess: float | None = None  # [s wall]
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
         self.synced = False  # `start` final
@@ -585,11 +585,7 @@ class Replanner:
             v.last_seq = len(self.links[vid].dialect.mission(m.items)) - 1
             v.complete, v.goal_time = False, None
             self.missions[vid] = m
-        new_plan = job.result.plan
-        for vp in new_plan.vehicles:
-            if vp.id in job.missions:
-                self.history.setdefault(vp.id, []).append((job.now, vp))
-        self.plan = new_plan
+        self.plan = job.result.plan
         self.resume = job
 
     def _resume(self, job: _Job) -> None:
@@ -610,25 +606,35 @@ class Replanner:
                                    held=job.held, replanned=job.held, ok=True,
                                    resume_at=job.resume_at, latency=latency,
                                    planning_time=job.planning_time, attempts=job.attempt,
-                                   line=line))
+                                   line=line, plan=job.result.plan))
 
     # --- after the flight ---------------------------------------------------------------
     def flown_plan(self) -> Plan:
-        """The plan as it was flown: a re-planned vehicle's track is its old one until the
-        re-plan, then the new one (the flight report judges this, not the first plan)."""
-        vehicles = []
-        for vp in self.original.vehicles:
-            t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
-            for since, new in self.history.get(vp.id, []):
-                keep = t < since
-                nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
-                later = nt >= since
-                t, xyz = np.r_[t[keep], nt[later]], np.r_[xyz[keep], nx[later]]
-            if vp.id in self.history:
-                length = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
-                vp = replace(vp, t=t, xyz=xyz, length=length)
-            vehicles.append(vp)
-        return replace(self.original, vehicles=vehicles)
+        """The plan as it was flown (module function `flown_plan`)."""
+        return flown_plan(self.original, self.records)
+
+
+def flown_plan(original: Plan, replans) -> Plan:
+    """The plan as it was flown: a re-planned vehicle's track is its old one until the
+    re-plan, then the new one (from the new track's first sample, where it holds; the flight
+    report and the recording judge this, not the first plan)."""
+    vehicles = []
+    for vp in original.vehicles:
+        t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
+        changed = False
+        for r in replans:
+            new = next((n for n in r.plan.vehicles if n.id == vp.id), None) \
+                if r.plan is not None and vp.id in r.replanned else None
+            if new is None:
+                continue
+            nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
+            keep = t < nt[0]
+            t, xyz, changed = np.r_[t[keep], nt], np.r_[xyz[keep], nx], True
+        if changed:
+            length = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
+            vp = replace(vp, t=t, xyz=xyz, length=length)
+        vehicles.append(vp)
+    return replace(original, vehicles=vehicles)
 
 
 def _ids(ids) -> str:

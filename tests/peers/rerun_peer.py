@@ -15,6 +15,10 @@ from ports import HeldPorts
 from rerun.chunk import RrdReader
 
 
+QUIET = 0.5  # [s] a received file that has not grown for this long is complete
+QUIET_WAIT = 10.0  # [s] at most
+
+
 def _rerun_exe() -> str:
     import rerun_cli
 
@@ -51,6 +55,14 @@ class Receiver:
         if self.proc is None:
             return
         p, self.proc = self.proc, None
+        # the viewer writes what it received some time after the sender's flush returned:
+        # wait until the file stops growing (at most QUIET_WAIT) before stopping it
+        deadline, size, still = time.monotonic() + QUIET_WAIT, -1, time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - still < QUIET:
+            now = self.path.stat().st_size if self.path.exists() else 0
+            if now != size:
+                size, still = now, time.monotonic()
+            time.sleep(0.05)
         os.killpg(p.pid, signal.SIGINT)  # it finishes the file on Ctrl-C
         try:
             p.wait(timeout=10)

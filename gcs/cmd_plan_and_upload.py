@@ -75,14 +75,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     o = p.add_argument_group("output")
     o.add_argument("--fly", action="store_true",
                    help="arm, AUTO, start all missions at once and follow them to the end")
-    r = p.add_argument_group("re-planning in flight (with --fly)")
-    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
-                   metavar="S",
-                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
-                        " other vehicles' clock (real vehicles: wall seconds) is lost"
-                        f" (default {LOST_TIMEOUT:g})")
-    r.add_argument("--no-replan", action="store_true",
-                   help="fly the plan as uploaded whatever happens (no re-planning)")
     o.add_argument("--out", type=output_file, metavar="PLAN.json",
                    help="also write the plan file here (default: none)")
     o.add_argument("--rrd", type=output_file, metavar="PATH",
@@ -107,6 +99,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="what a vehicle does on a fence breach: ArduCopter's FENCE_ACTION"
                         f" report 0, rtl 1, land 2, brake 4 (default {DEFAULT_ACTION}: RTL"
                         " would cross the others' routes)")
+    r = p.add_argument_group("re-planning in flight (with --fly; README \"Re-planning in flight\")")
+    r.add_argument("--lost-timeout", type=number(lo=0.1, hi=600), default=LOST_TIMEOUT,
+                   metavar="S",
+                   help="a vehicle with no HEARTBEAT or position for this many seconds of the"
+                        " other vehicles' clock (real vehicles: wall seconds) is lost"
+                        f" (default {LOST_TIMEOUT:g})")
+    r.add_argument("--no-replan", action="store_true",
+                   help="fly the plan as uploaded whatever happens (no re-planning)")
 
 
 def _urls(args, n: int) -> list[str] | None:
@@ -531,7 +531,8 @@ def _replanner(args, env: Env, settings: Settings, vehicles: _Vehicles,
     return Replanner(planned.world, planned.plan, planned.missions,
                      [vehicles.links[m.id] for m in planned.missions.missions
                       if m.id in vehicles.links],
-                     scenario=settings.scenario, lost_timeout=args.lost_timeout, tolerance=args.tolerance,
+                     scenario=settings.scenario, lost_timeout=args.lost_timeout,
+                     tolerance=args.tolerance,
                      timeouts=settings.timeouts, out=None if args.quiet else env.stdout,
                      err=env.stderr, seed=args.seed or 0)
 

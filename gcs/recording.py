@@ -205,7 +205,9 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIME, play_state="paused"),
+        # a flight where things changed opens at its end: every change drawn
+        rrb.TimePanel(state="collapsed", timeline=TIME,
+                      play_state="following" if changes else "paused"),
     )
 
 
@@ -747,7 +749,7 @@ def log_replans(rec, world: World, plan: Plan, replans) -> None:
     latency, as reported); for each re-planned vehicle, at the re-plan's time, its old track
     from then on as pale dashes (`world/uavN/replanK/old`; the dotted trajectory it replaces
     is cut there), its new track as dots (`world/uavN/replanK/new`), and where it holds from
-    the new track's start until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
+    the re-plan's time until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
     import rerun as rr
 
     size = _size(world)
@@ -763,11 +765,11 @@ def log_replans(rec, world: World, plan: Plan, replans) -> None:
             t, xyz = np.asarray(vp.t, float), _lift(world, vp.xyz)
             if r is not None:  # (the first plan's: log_plan's)
                 _one_row(rec, path, r.t, _planned_dots(xyz, col, size))
-            if r is not None and vp.departure_delay > t[0]:
+            if r is not None and vp.departure_delay > r.t:  # held from the event on
                 hold = f"world/uav{vid}/replan{r.number}/hold"
-                _one_row(rec, hold, t[0], rr.Points3D(
+                _one_row(rec, hold, r.t, rr.Points3D(
                     [xyz[0]], radii=0.011 * size, colors=[pale(col, 0.3)], show_labels=True,
-                    labels=[f"uav{vid} holds {t[0]:.1f}-{vp.departure_delay:.1f} s"]))
+                    labels=[f"uav{vid} holds {r.t:.1f}-{vp.departure_delay:.1f} s"]))
                 _one_row(rec, hold, vp.departure_delay, rr.Clear(recursive=False))
             if k + 1 == len(pieces):
                 continue

@@ -616,8 +616,10 @@ class Replanner:
 
 def flown_plan(original: Plan, replans) -> Plan:
     """The plan as it was flown: a re-planned vehicle's track is its old one until the
-    re-plan, then the new one (from the new track's first sample, where it holds; the flight
-    report and the recording judge this, not the first plan)."""
+    re-plan's time (the event: it is held from then on), then it holds where the new track
+    starts until that leaves, then the new track (the flight report and the recording judge
+    this, not the first plan). A re-plan that took several attempts has its new track start
+    at the last attempt's time, seconds after the hold began."""
     vehicles = []
     for vp in original.vehicles:
         t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
@@ -628,6 +630,8 @@ def flown_plan(original: Plan, replans) -> Plan:
             if new is None:
                 continue
             nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
+            if nt[0] > r.t:  # held since the event
+                nt, nx = np.r_[r.t, nt], np.r_[nx[:1], nx]
             keep = t < nt[0]
             t, xyz, changed = np.r_[t[keep], nt], np.r_[xyz[keep], nx], True
         if changed:

@@ -165,7 +165,7 @@ def test_a_replan_shows_the_old_track_dashed_the_new_one_and_the_hold(changed):
     assert t == 8.0 and np.allclose(ndots[0], new.xyz[0]) and np.allclose(ndots[-1], new.xyz[-1])
     hold = rec["/world/uav1/replan1/hold"]
     [(t, label)] = _at(hold, "Points3D:labels")
-    assert t == NOW and label == "uav1 holds 8.2-8.7 s"
+    assert t == 8.0 and label == "uav1 holds 8.0-8.7 s"
     assert [t for t, _ in _at(hold, "Clear:is_recursive")] == [RESUME]
     ghost = _at(rec["/world/uav1/planned"], "Points3D:positions")
     t20 = next(p for t, p in ghost if abs(t - 20.0) < 1e-6)

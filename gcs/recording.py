@@ -18,7 +18,12 @@ Entity layout (N = vehicle id):
   with the limits `checks/radius` and `checks/separation_required`; `flight/violations/*`;
 - `convergence/uavN` (best cost per iteration; the last point is the cost after the final
   polish, as printed), drawn for the default view in `convergence_plot/*`;
-- `summary` (markdown verdict), `events/*` and `violations` (text logs).
+- `summary` (markdown verdict), `events/*` and `violations` (text logs);
+- what changed in flight (issue 16): `world/scenario/NAME/{shape,label}` (a scenario
+  obstacle from its time, moving under a Transform3D, cleared at `until`),
+  `world/scenario/uavN_{lost,slow}`, `events/scenario`; per re-plan K and re-planned vehicle
+  `world/uavN/replanK/{old,new,hold}` (old track dashed, new dotted, the hold) and
+  `events/replans`; `world/fence_breaches/uavN_K` and `violations/fence`.
 
 Live: `Live` streams the same entities to a viewer (gRPC) while the command runs.
 """

@@ -157,9 +157,10 @@ def test_recording_reads_at_a_glance(flown):
         assert max(dev) == pytest.approx(float(row[6]), abs=2e-3)  # dev@t of the table
     assert len(colors) == len(plan["vehicles"])
     summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
-    assert summary.startswith("# map2 flight: all 11 checks passed")
+    assert summary.startswith("# map2 flight: all 12 checks passed")
     assert "| upload: verified by download | 5 of 5 | all | pass |" in summary
     assert "| flight: goals reached | 5 of 5 | all | pass |" in summary
+    assert "| flight: fence breaches | 0 | none | pass |" in summary
     assert summary.count("| uav3 |") == 3  # plan, upload and flight tables
     assert not rerun_peer.values(rec["/world/flight_violations"], "Points3D:positions")
     assert "/violations/flight" not in rec
@@ -189,4 +190,4 @@ def test_a_live_viewer_saw_the_plan_and_the_flight(flown):
         assert len(rerun_peer.values(live[f"/world/uav{vid}/flown"], "Points3D:positions")) > 100
         assert f"/world/uav{vid}/trajectory" in live and f"/flight/clearance/uav{vid}" in live
     texts = rerun_peer.values(live["/summary"], "TextDocument:text")
-    assert texts[-1].startswith("# map2 flight: all 11 checks passed")
+    assert texts[-1].startswith("# map2 flight: all 12 checks passed")

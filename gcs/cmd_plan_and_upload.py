@@ -369,6 +369,11 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
         if args.fly and not uploads.failed:
             replanner = None if args.no_replan else _replanner(args, env, settings, vehicles,
                                                                planned)
+            if live is not None:  # what changes, as it comes
+                if settings.scenario is not None:
+                    live.scenario(settings.scenario)
+                if replanner is not None:
+                    replanner.on_record = live.replan
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
                          on_position=live.position if live is not None else None,
                          replanner=replanner)

@@ -439,10 +439,12 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None, replans=()
     log_replans' (they change on the clock)."""
     import rerun as rr
 
-    from gcs.replanning import flown_plan
-
     end = time_end(plan) if end is None else end
-    flown = {v.id: v for v in flown_plan(plan, replans).vehicles}
+    flown = {}
+    if replans:
+        from gcs.replanning import flown_plan  # (imports pymavlink: not for `gcs plan`)
+
+        flown = {v.id: v for v in flown_plan(plan, replans).vehicles}
     obstacles = ObstacleSet(world.obstacles)
     bad_points, bad_rows = [], []
     size = _size(world)
@@ -697,21 +699,18 @@ def scenario_lines(scenario) -> list[tuple[float, str]]:
     return sorted(rows, key=lambda r: r[0])
 
 
-def log_scenario(rec, world: World, scenario, end: float, report=None) -> None:
+def log_scenario(rec, world: World, scenario, end: float) -> None:
     """The scenario's events on the clock: each obstacle (amber, labelled) from its `at`,
-    where it is at every instant if it moves, gone at `until`
-    (`world/scenario/NAME/{shape,label}` under a moving transform); a marker where a lost
-    or slowed vehicle was at its event's time (`world/scenario/uavN_lost|slowed`); one text
-    row per event (`events/scenario`)."""
+    where it is at every instant up to `end` if it moves, gone at `until`
+    (`world/scenario/NAME/{shape,label}` under a moving transform); one text row per event
+    (`events/scenario`)."""
     import rerun as rr
 
     size = _size(world)
     up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])
     for e in scenario.obstacles:
         base = f"world/scenario/{e.name}"
-        shape = world.embed(e.shape)
-        if world.dim == 2:
-            shape = _shown_world(replace(world, obstacles=(e.shape,))).obstacles[0]
+        shape = _shown_world(replace(world, obstacles=(e.shape,))).obstacles[0]
         _one_row(rec, f"{base}/shape", e.at, _solid(shape, SCENARIO))
         lo, hi = shape.aabb
         top = (lo + hi) / 2 + up * ((hi - lo) @ up / 2 + 0.02 * size)
@@ -726,16 +725,23 @@ def log_scenario(rec, world: World, scenario, end: float, report=None) -> None:
                              columns=rr.Transform3D.columns(translation=np.outer(t - e.at, v)))
         if e.until is not None:
             _one_row(rec, base, e.until, rr.Clear(recursive=True))
+    _text_rows(rec, "events/scenario", [(t, f"t={t:.1f} s: {text}", "WARN")
+                                        for t, text in scenario_lines(scenario)])
+
+
+def log_scenario_vehicles(rec, world: World, scenario, report) -> None:
+    """A labelled marker where a lost or slowed vehicle was at its event's time
+    (`world/scenario/uavN_lost|slow`)."""
+    import rerun as rr
+
     for e in [*scenario.lost, *scenario.slow]:
         p = _where(report, e.vehicle, e.at)
         if p is None:
             continue
         what = f"lost ({e.how})" if e.kind == "lost" else f"slowed x{e.factor:g}"
         _one_row(rec, f"world/scenario/uav{e.vehicle}_{e.kind}", e.at, rr.Points3D(
-            [p], radii=0.012 * size, colors=[BAD if e.kind == "lost" else SCENARIO],
+            [p], radii=0.012 * _size(world), colors=[BAD if e.kind == "lost" else SCENARIO],
             labels=[f"uav{e.vehicle} {what} t={e.at:g} s"], show_labels=True))
-    _text_rows(rec, "events/scenario", [(t, f"t={t:.1f} s: {text}", "WARN")
-                                        for t, text in scenario_lines(scenario)])
 
 
 def _replanned(replans) -> set[int]:
@@ -749,41 +755,41 @@ def _dashes(xyz: np.ndarray, dash: float) -> list[np.ndarray]:
     return [pts[i:i + 2] for i in range(0, len(pts) - 1, 2)]
 
 
-def log_replans(rec, world: World, plan: Plan, replans) -> None:
-    """Each re-plan on the clock: a text row at its time (`events/replans`: cause, vehicles,
-    latency, as reported); for each re-planned vehicle, at the re-plan's time, its old track
-    from then on as pale dashes (`world/uavN/replanK/old`; the dotted trajectory it replaces
-    is cut there), its new track as dots (`world/uavN/replanK/new`), and where it holds from
-    the re-plan's time until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
+def log_replans(rec, world: World, plan: Plan, replans, since: int = 0) -> None:
+    """Each re-plan on the clock (those from index `since` on; the earlier ones say what
+    their vehicles fly): a text row at its time (`events/replans`: cause, vehicles, latency,
+    as reported); for each re-planned vehicle, at the re-plan's time, its old track from then
+    on as pale dashes (`world/uavN/replanK/old`; the dotted trajectory it replaces is cut
+    there), its new track as dots (`world/uavN/replanK/new`), and where it holds from the
+    re-plan's time until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
     import rerun as rr
 
     size = _size(world)
     _text_rows(rec, "events/replans", [(r.t, r.line, "INFO" if r.ok else "WARN")
-                                       for r in replans])
-    for vid in sorted(_replanned(replans)):
-        col = vehicle_color(vid)
-        pieces = [(None, next(v for v in plan.vehicles if v.id == vid))]
-        pieces += [(r, n) for r in replans if r.plan is not None and vid in r.replanned
-                   for n in r.plan.vehicles if n.id == vid]
-        for k, (r, vp) in enumerate(pieces):
-            path = f"world/uav{vid}/trajectory" if r is None else f"world/uav{vid}/replan{r.number}/new"
-            t, xyz = np.asarray(vp.t, float), _lift(world, vp.xyz)
-            if r is not None:  # (the first plan's: log_plan's)
-                _one_row(rec, path, r.t, _planned_dots(xyz, col, size))
-            if r is not None and vp.departure_delay > r.t:  # held from the event on
-                hold = f"world/uav{vid}/replan{r.number}/hold"
-                _one_row(rec, hold, r.t, rr.Points3D(
-                    [xyz[0]], radii=0.011 * size, colors=[pale(col, 0.3)], show_labels=True,
-                    labels=[f"uav{vid} holds {r.t:.1f}-{vp.departure_delay:.1f} s"]))
-                _one_row(rec, hold, vp.departure_delay, rr.Clear(recursive=False))
-            if k + 1 == len(pieces):
+                                       for r in replans[since:]])
+    flying = {v.id: (f"world/uav{v.id}/trajectory", v) for v in plan.vehicles}
+    for k, r in enumerate(replans):
+        for vp in (r.plan.vehicles if r.plan is not None else ()):
+            if vp.id not in r.replanned or vp.id not in flying:
                 continue
-            cut = pieces[k + 1][0]
-            before = t < cut.t
-            _one_row(rec, path, cut.t, _planned_dots(xyz[before], col, size))
-            rest = np.r_[positions_at(np.array([cut.t]), t, xyz), xyz[~before]]
-            _one_row(rec, f"world/uav{vid}/replan{cut.number}/old", cut.t, rr.LineStrips3D(
+            (path, old), col = flying[vp.id], vehicle_color(vp.id)
+            base = f"world/uav{vp.id}/replan{r.number}"
+            flying[vp.id] = (f"{base}/new", vp)
+            if k < since:
+                continue
+            t, xyz = np.asarray(old.t, float), _lift(world, old.xyz)
+            before = t < r.t
+            _one_row(rec, path, r.t, _planned_dots(xyz[before], col, size))
+            rest = np.r_[positions_at(np.array([r.t]), t, xyz), xyz[~before]]
+            _one_row(rec, f"{base}/old", r.t, rr.LineStrips3D(
                 _dashes(rest, 0.012 * size), radii=0.0015 * size, colors=[pale(col, 0.7)]))
+            new = _lift(world, vp.xyz)
+            _one_row(rec, f"{base}/new", r.t, _planned_dots(new, col, size))
+            if vp.departure_delay > r.t:  # held from the event on
+                _one_row(rec, f"{base}/hold", r.t, rr.Points3D(
+                    [new[0]], radii=0.011 * size, colors=[pale(col, 0.3)], show_labels=True,
+                    labels=[f"uav{vp.id} holds {r.t:.1f}-{vp.departure_delay:.1f} s"]))
+                _one_row(rec, f"{base}/hold", vp.departure_delay, rr.Clear(recursive=False))
 
 
 def log_breaches(rec, world: World, report) -> None:
@@ -795,7 +801,7 @@ def log_breaches(rec, world: World, report) -> None:
     size = _size(world)
     rows = []
     for v in report.vehicles:
-        for k, b in enumerate(getattr(v, "breaches", ())):
+        for k, b in enumerate(v.breaches):
             p = _where(report, v.id, b.t)
             if p is not None:
                 _one_row(rec, f"world/fence_breaches/uav{v.id}_{k + 1}", b.t, rr.Points3D(
@@ -810,7 +816,9 @@ def log_changes(rec, world: World, plan: Plan, report, *, end: float, scenario=N
                 replans=()) -> None:
     """What changed in flight: the scenario's events, the re-plans, the fence breaches."""
     if scenario is not None:
-        log_scenario(rec, world, scenario, end, report)
+        log_scenario(rec, world, scenario, end)
+        if report is not None:
+            log_scenario_vehicles(rec, world, scenario, report)
     log_replans(rec, world, plan, replans)
     if report is not None:
         log_breaches(rec, world, report)
@@ -947,8 +955,8 @@ def _changes_markdown(scenario, replans, report) -> list[str]:
         lines += ["", "## Re-plans", "",
                   "| # | t s | cause | held | re-planned | resumed s | latency s | result |",
                   "|---|---|---|---|---|---|---|---|"]
+        ids = lambda x: ", ".join(map(str, x)) or "-"  # noqa: E731
         for r in replans:
-            ids = lambda x: ", ".join(map(str, x)) or "-"  # noqa: E731
             lines.append(
                 f"| {r.number} | {r.t:.1f} | {r.cause} | {ids(r.held)} | {ids(r.replanned)} |"
                 f" {'-' if r.resume_at is None else f'{r.resume_at:.1f}'} |"
@@ -986,6 +994,10 @@ class Live:
         self.web_url = None
         self.rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
         self.marker = 0.1
+        self.world: World | None = None
+        self.first: Plan | None = None  # the plan as made (re-plans change what is flown)
+        self.replans: list = []  # streamed as they came (gcs.replanning.Replan)
+        self.scenario_sent = False
         self._batch: dict[int, list] = {}
         self._sent = 0.0
         try:
@@ -1003,6 +1015,7 @@ class Live:
             raise
 
     def plan(self, world: World, plan: Plan) -> None:
+        self.world, self.first = world, plan
         self.marker = 0.007 * _size(world)
         self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
         log_world(self.rec, world)
@@ -1016,6 +1029,33 @@ class Live:
             self.rec.flush(timeout_sec=5.0)
         except RuntimeError:
             pass
+
+    def _changes(self) -> None:
+        """The layout with the "what changed" tab, once."""
+        if not (self.scenario_sent or self.replans):
+            self.rec.send_blueprint(blueprint(self.world, self.first, flight=True,
+                                              changes=True), make_active=True)
+
+    def scenario(self, scenario) -> None:
+        """The scenario's obstacles and events before the flight: the viewer shows each
+        when the flight clock reaches it."""
+        self._changes()
+        self.scenario_sent = True
+        # moving obstacles drawn as far as a flight may run (gcs.fly.follow gives up then)
+        log_scenario(self.rec, self.world, scenario, 1.5 * plan_end(self.first) + 10.0)
+
+    def replan(self, r) -> None:
+        """A re-plan as it is reported (gcs.replanning.Replanner.on_record): its row, the
+        old and new tracks, the hold, and the ghost markers of its vehicles on the new plan."""
+        from gcs.replanning import flown_plan
+
+        self._changes()
+        self.replans.append(r)
+        log_replans(self.rec, self.world, self.first, self.replans, since=len(self.replans) - 1)
+        flown = flown_plan(self.first, self.replans)
+        for v in flown.vehicles:
+            if v.id in r.replanned:
+                _ghost(self.rec, self.world, v, time_end(flown), _size(self.world))
 
     def position(self, vid: int, t: float, xyz) -> None:
         """One flown position [map units] at t [s] from the synchronised start (sent in
@@ -1040,22 +1080,21 @@ class Live:
 
     def flight(self, world: World, plan: Plan, missions, uploads, flight, report, *,
                scenario=None, replans=()) -> None:
-        """The flight's checks, what changed in it and the verdict, at its end (the planned
-        position of a re-planned vehicle sent again: these rows replace the first plan's)."""
+        """The flight's checks, what changed in it (what `scenario` and `replan` did not
+        send yet) and the verdict, at its end."""
         from gcs.replanning import flown_plan
 
         self._send_positions()
         end = time_end(plan, report)
-        flown = flown_plan(plan, replans)
-        size = _size(world)
-        for v in flown.vehicles:
-            if v.id in _replanned(replans):
-                _ghost(self.rec, world, v, end, size)
-        if scenario is not None or replans:
-            self.rec.send_blueprint(blueprint(world, plan, flight=True, changes=True),
-                                    make_active=True)
-        log_flight(self.rec, world, flight, report, flown, end=end, markers=False)
-        log_changes(self.rec, world, plan, report, end=end, scenario=scenario, replans=replans)
+        for r in replans[len(self.replans):]:
+            self.replan(r)
+        if scenario is not None:
+            if not self.scenario_sent:
+                self.scenario(scenario)
+            log_scenario_vehicles(self.rec, world, scenario, report)
+        log_flight(self.rec, world, flight, report, flown_plan(plan, replans), end=end,
+                   markers=False)
+        log_breaches(self.rec, world, report)
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report,
                                                scenario=scenario, replans=replans))
 

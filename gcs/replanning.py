@@ -176,6 +176,7 @@ class Replanner:
         self.job: _Job | None = None
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
+        self.on_record = None  # called with each Replan as it is made (a live view)
         self.per_vehicle = PER_VEHICLE  # [s wall] planning time per re-planned vehicle
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
         self.synced = False  # `start` final
@@ -669,7 +670,7 @@ class Replanner:
             line = (f"{head}: {job.problem}; vehicles {held} hold where they are"
                     f" (no safe re-plan after {job.attempt} attempts)")
             self._say(line, warning=True)
-            self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(
+            self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(
                 job.causes), held=job.held, replanned=(), ok=False,
                 planning_time=job.planning_time, attempts=job.attempt, line=line))
             return
@@ -737,11 +738,16 @@ class Replanner:
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
                 f" missions); resumed from t={leave:.1f} s")
         self._say(line)
-        self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
+        self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
                                    held=job.held, replanned=job.held, ok=True,
                                    resume_at=job.resume_at, latency=latency,
                                    planning_time=job.planning_time, attempts=job.attempt,
                                    line=line, plan=job.result.plan))
+
+    def _record(self, r: Replan) -> None:
+        self.records.append(r)
+        if self.on_record is not None:
+            self.on_record(r)
 
     # --- after the flight ---------------------------------------------------------------
     def flown_plan(self) -> Plan:

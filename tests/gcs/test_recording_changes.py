@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import rerun_peer
 from gcs_synthetic import make_plan, map2_slalom, vehicle_plan
+from rerun.chunk import RrdReader
 
 from gcs.flight_report import analyse
 from gcs.flight_telemetry import Breach, Flight, VehicleFlight
@@ -92,7 +93,7 @@ def changed(tmp_path_factory):
     report = analyse(flight, ms, flown_plan(plan, [r]), world)
     args = (world, plan, ms, [], flight, report)
     write_flight_recording(d / "f.rrd", *args, scenario=scenario, replans=[r])
-    return d, args, scenario, r
+    return d, args, scenario, r, rerun_peer.read(d / "f.rrd")
 
 
 def _at(chunks, name):
@@ -105,8 +106,7 @@ def _at(chunks, name):
 
 
 def test_scenario_obstacles_appear_move_and_disappear_on_the_flight_clock(changed):
-    d, (world, *_), scenario, _ = changed
-    rec = rerun_peer.read(d / "f.rrd")
+    _, _, scenario, _, rec = changed
     [(t, centre)] = _at(rec["/world/scenario/popup/shape"], "Boxes3D:centers")
     [(_, half)] = _at(rec["/world/scenario/popup/shape"], "Boxes3D:half_sizes")
     assert t == 8.0 and np.allclose(np.subtract(centre, half), [7.6, 0.0, 2.2], atol=1e-6)
@@ -140,8 +140,7 @@ def test_scenario_obstacles_appear_move_and_disappear_on_the_flight_clock(change
 
 
 def test_a_replan_shows_the_old_track_dashed_the_new_one_and_the_hold(changed):
-    d, (world, plan, *_), _, r = changed
-    rec = rerun_peer.read(d / "f.rrd")
+    _, (_, plan, *_), _, r, rec = changed
     [(t, line)] = _at(rec["/events/replans"], "TextLog:text")
     assert t == 8.0 and line == r.line
     old = plan.vehicles[0]
@@ -174,8 +173,7 @@ def test_a_replan_shows_the_old_track_dashed_the_new_one_and_the_hold(changed):
 
 
 def test_fence_breaches_are_marked_where_and_when_with_their_kind(changed):
-    d, (*_, report), _, _ = changed
-    rec = rerun_peer.read(d / "f.rrd")
+    _, (*_, report), _, _, rec = changed
     [(t, label)] = _at(rec["/world/fence_breaches/uav3_1"], "Points3D:labels")
     assert t == pytest.approx(BREACH) and label == "uav3 exclusion fence breach t=12.0 s"
     [(_, where)] = _at(rec["/world/fence_breaches/uav3_1"], "Points3D:positions")
@@ -186,8 +184,7 @@ def test_fence_breaches_are_marked_where_and_when_with_their_kind(changed):
 
 
 def test_the_verdict_lists_the_scenario_the_replans_and_the_breaches(changed):
-    d, *_ = changed
-    rec = rerun_peer.read(d / "f.rrd")
+    d, *_, rec = changed
     summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
     assert "| flight: fence breaches | 1 | none | **FAIL** |" in summary
     assert "## Scenario changes" in summary
@@ -200,19 +197,33 @@ def test_the_verdict_lists_the_scenario_the_replans_and_the_breaches(changed):
     assert "what changed: events, re-plans, breaches" in names
 
 
-def test_the_live_view_gets_what_changed_at_the_end_of_the_flight(changed, tmp_path):
-    _, args, scenario, r = changed
+def test_the_live_view_gets_the_scenario_first_each_replan_as_it_comes_then_the_rest(
+        changed, tmp_path):
+    _, args, scenario, r, _ = changed
     world, plan, ms, uploads, flight, report = args
     with rerun_peer.Receiver(tmp_path / "live.rrd") as viewer:
         live = Live(connect=viewer.url)
-        try:
+        try:  # as gcs plan-and-upload calls it
             live.plan(world, plan)
             live.missions(world, plan, ms, uploads)
-            live.flight(*args, scenario=scenario, replans=[r])
+            live.scenario(scenario)  # before the flight
+            live.replan(r)  # gcs.replanning.Replanner.on_record, in flight
+            live.flight(*args, scenario=scenario, replans=(r,))
         finally:
             live.close()
     rec = rerun_peer.read(tmp_path / "live.rrd")
-    assert _at(rec["/events/replans"], "TextLog:text") == [(8.0, r.line)]
+    assert _at(rec["/events/replans"], "TextLog:text") == [(8.0, r.line)]  # once
+    assert len(_at(rec["/events/scenario"], "TextLog:text")) == 6
     assert [t for t, _ in _at(rec["/world/uav1/trajectory"], "Points3D:positions")] == [0.0, 8.0]
-    assert "/world/uav1/replan1/old" in rec and "/world/scenario/popup/shape" in rec
+    assert len(_at(rec["/world/uav1/replan1/old"], "LineStrips3D:strips")) == 1
+    assert "/world/scenario/popup/shape" in rec and "/world/scenario/uav3_lost" in rec
     assert "/world/fence_breaches/uav3_1" in rec
+    new = r.plan.vehicles[0]
+    ghost = [p for t, p in _at(rec["/world/uav1/planned"], "Points3D:positions")
+             if abs(t - 20.0) < 1e-6]
+    assert np.allclose(ghost[-1], positions_at(np.array([20.0]), new.t, new.xyz)[0])
+    reader = RrdReader(str(tmp_path / "live.rrd"))  # the layout sent last: the plan's first
+    names = [n for ch in reader.stream(store=reader.blueprints()[-1])
+             for n in rerun_peer.values([rerun_peer._columns(ch.to_record_batch())],
+                                        "ViewBlueprint:display_name")]
+    assert "what changed: events, re-plans, breaches" in names

@@ -56,6 +56,7 @@ BAD = (255, 40, 40)  # violations
 LIMIT = (230, 230, 230)  # limit lines
 OBSTACLE = (200, 90, 60)
 SCENARIO = (250, 200, 40)  # a scenario's obstacles and slowed vehicles (amber)
+SCENARIO_TEXT = (170, 110, 0)  # their labels (amber text on the label's pale ground is faint)
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 LIVE_BATCH = 0.1  # [s wall] between live position messages
 
@@ -154,12 +155,15 @@ def _hidden(plan: Plan) -> dict:
 
 
 def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: bool = False,
-              series: tuple[str, ...] = (), changes: bool = False):
+              series: tuple[str, ...] = (), changes: bool = False, end: float | None = None):
     """The default layout: 3D view and verdict on the left; clearance, separation (and for a
     flight the deviation) beside them, each with its limit; convergence, events and
     violations as tabs (with `changes`, a flight with a scenario or re-plans: first a "what
-    changed" tab, open). Without a plan: one time series view per name in `series`."""
+    changed" tab, open; the viewer opens at the end, the plots showing 0 to `end` [s] if
+    given). Without a plan: one time series view per name in `series`."""
+    import rerun as rr
     import rerun.blueprint as rrb
+    from rerun.blueprint.encodings import TextLogColumn, TimelineColumn
 
     if plan is None:
         return rrb.Blueprint(
@@ -175,16 +179,20 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
+    # opened at the end (following), a plot would show the last minute only
+    axis_x = rrb.TimeAxis(view_range=rr.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seconds=0.0),
+        end=rr.TimeRangeBoundary.absolute(seconds=end))) if changes and end else None
     plots = [
         rrb.TimeSeriesView(
-            origin="/", name="clearance to obstacles vs vehicle radius",
+            origin="/", name="clearance to obstacles vs vehicle radius", axis_x=axis_x,
             contents=["/checks/clearance/**", "/flight/clearance/**", "/checks/radius",
                       "/flight/violations/clearance_*"],
             axis_y=rrb.ScalarAxis(range=(0.0, max(6 * plan.radius, 0.5)), zoom_lock=False),
             plot_legend=rrb.PlotLegend(corner="RightTop"))]
     if len(plan.vehicles) > 1:
         plots.append(rrb.TimeSeriesView(
-            origin="/", name="separation (closest pair) vs required",
+            origin="/", name="separation (closest pair) vs required", axis_x=axis_x,
             contents=["/checks/separation", "/flight/separation",
                       "/checks/separation_required", "/flight/violations/separation"],
             axis_y=rrb.ScalarAxis(range=(0.0, 3 * plan.separation), zoom_lock=False),
@@ -192,10 +200,16 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
     if flight:
         plots.append(rrb.TimeSeriesView(
             origin="/flight/deviation", name="deviation: flown from planned at the same time",
+            axis_x=axis_x,
             plot_legend=rrb.PlotLegend(corner="LeftTop")))
-    changed = [rrb.TextLogView(origin="/", name="what changed: events, re-plans, breaches",
-                               contents=["/events/scenario", "/events/replans",
-                                         "/violations/fence"])] if changes else []
+    changed = [rrb.TextLogView(
+        origin="/", name="what changed: events, re-plans, breaches",
+        contents=["/events/scenario", "/events/replans", "/violations/fence"],
+        columns=rrb.archetypes.TextLogColumns(  # the time and the text, wide
+            timeline_columns=[TimelineColumn(TIME)],
+            text_log_columns=[TextLogColumn("EntityPath", visible=False),
+                              TextLogColumn("LogLevel", visible=False),
+                              TextLogColumn("Body")]))] if changes else []
     tabs = rrb.Tabs(
         *changed,
         rrb.Spatial2DView(origin="/convergence_plot", name="convergence"),
@@ -715,7 +729,7 @@ def log_scenario(rec, world: World, scenario, end: float) -> None:
         lo, hi = shape.aabb
         top = (lo + hi) / 2 + up * ((hi - lo) @ up / 2 + 0.02 * size)
         _one_row(rec, f"{base}/label", e.at, rr.Points3D(
-            [top], radii=0.001, colors=[SCENARIO], labels=[f"{e.name} (t={e.at:g} s)"],
+            [top], radii=0.001, colors=[SCENARIO_TEXT], labels=[f"{e.name} (t={e.at:g} s)"],
             show_labels=True))
         stop = min(end, e.until if e.until is not None else end)
         if e.moving and stop > e.at:
@@ -725,8 +739,7 @@ def log_scenario(rec, world: World, scenario, end: float) -> None:
                              columns=rr.Transform3D.columns(translation=np.outer(t - e.at, v)))
         if e.until is not None:
             _one_row(rec, base, e.until, rr.Clear(recursive=True))
-    _text_rows(rec, "events/scenario", [(t, f"t={t:.1f} s: {text}", "WARN")
-                                        for t, text in scenario_lines(scenario)])
+    _text_rows(rec, "events/scenario", [(t, text, "WARN") for t, text in scenario_lines(scenario)])
 
 
 def log_scenario_vehicles(rec, world: World, scenario, report) -> None:
@@ -740,7 +753,7 @@ def log_scenario_vehicles(rec, world: World, scenario, report) -> None:
             continue
         what = f"lost ({e.how})" if e.kind == "lost" else f"slowed x{e.factor:g}"
         _one_row(rec, f"world/scenario/uav{e.vehicle}_{e.kind}", e.at, rr.Points3D(
-            [p], radii=0.012 * _size(world), colors=[BAD if e.kind == "lost" else SCENARIO],
+            [p], radii=0.012 * _size(world), colors=[BAD if e.kind == "lost" else SCENARIO_TEXT],
             labels=[f"uav{e.vehicle} {what} t={e.at:g} s"], show_labels=True))
 
 
@@ -834,7 +847,7 @@ def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, mi
 
     flown = flight is not None and report is not None
     end = time_end(plan, report if flown else None)
-    bp = blueprint(world, plan, flight=flown, changes=bool(scenario or replans))
+    bp = blueprint(world, plan, flight=flown, changes=bool(scenario or replans), end=end)
     with recording(path, default_blueprint=bp) as rec:
         log_world(rec, world)
         log_plan(rec, world, plan, end=end, replans=replans)

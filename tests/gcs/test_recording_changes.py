@@ -125,10 +125,9 @@ def test_scenario_obstacles_appear_move_and_disappear_on_the_flight_clock(change
     assert [t for t, _ in _at(rec["/world/scenario/drifter"], "Clear:is_recursive")] == [40.0]
     rows = _at(rec["/events/scenario"], "TextLog:text")
     assert [t for t, _ in rows] == [5.0, 8.0, 10.0, 20.0, 30.0, 40.0]
-    assert rows[1][1] == ("t=8.0 s: obstacle popup appears: box (7.60, 0.00, 2.20)-"
-                          "(8.40, 5.00, 3.80)")
+    assert rows[1][1] == "obstacle popup appears: box (7.60, 0.00, 2.20)-(8.40, 5.00, 3.80)"
     assert rows[2][1].endswith("moving at (0.00, 0.20, 0.00) per s")
-    assert rows[3][1] == "t=20.0 s: vehicle 3 lost (stops answering)"
+    assert rows[3][1] == "vehicle 3 lost (stops answering)"
     [(t, lost)] = _at(rec["/world/scenario/uav3_lost"], "Points3D:labels")
     assert t == 20.0 and lost == "uav3 lost (silent) t=20 s"
     [(_, where)] = _at(rec["/world/scenario/uav3_lost"], "Points3D:positions")
@@ -222,8 +221,10 @@ def test_the_live_view_gets_the_scenario_first_each_replan_as_it_comes_then_the_
     ghost = [p for t, p in _at(rec["/world/uav1/planned"], "Points3D:positions")
              if abs(t - 20.0) < 1e-6]
     assert np.allclose(ghost[-1], positions_at(np.array([20.0]), new.t, new.xyz)[0])
-    reader = RrdReader(str(tmp_path / "live.rrd"))  # the layout sent last: the plan's first
-    names = [n for ch in reader.stream(store=reader.blueprints()[-1])
-             for n in rerun_peer.values([rerun_peer._columns(ch.to_record_batch())],
-                                        "ViewBlueprint:display_name")]
-    assert "what changed: events, re-plans, breaches" in names
+    reader = RrdReader(str(tmp_path / "live.rrd"))  # the plan's layout, then this one
+    layouts = [[n for ch in reader.stream(store=b)
+                for n in rerun_peer.values([rerun_peer._columns(ch.to_record_batch())],
+                                           "ViewBlueprint:display_name")]
+               for b in reader.blueprints()]
+    assert len(layouts) == 2
+    assert sum("what changed: events, re-plans, breaches" in names for names in layouts) == 1

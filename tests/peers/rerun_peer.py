@@ -14,7 +14,6 @@ import pyarrow as pa
 from ports import HeldPorts
 from rerun.chunk import RrdReader
 
-
 QUIET = 0.5  # [s] a received file that has not grown for this long is complete
 QUIET_WAIT = 10.0  # [s] at most
 

@@ -966,7 +966,7 @@ def _changes_markdown(scenario, replans, report) -> list[str]:
         lines += [f"| {t:.1f} | {text} |" for t, text in scenario_lines(scenario)]
     if replans:
         lines += ["", "## Re-plans", "",
-                  "| # | t s | cause | held | re-planned | resumed s | latency s | result |",
+                  "| # | t s | cause | held | re-planned | resume at s | latency s | result |",
                   "|---|---|---|---|---|---|---|---|"]
         ids = lambda x: ", ".join(map(str, x)) or "-"  # noqa: E731
         for r in replans:

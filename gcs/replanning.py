@@ -739,10 +739,10 @@ class Replanner:
                 f" missions); resumed from t={leave:.1f} s")
         self._say(line)
         self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
-                                   held=job.held, replanned=job.held, ok=True,
-                                   resume_at=job.resume_at, latency=latency,
-                                   planning_time=job.planning_time, attempts=job.attempt,
-                                   line=line, plan=job.result.plan))
+                            held=job.held, replanned=job.held, ok=True,
+                            resume_at=job.resume_at, latency=latency,
+                            planning_time=job.planning_time, attempts=job.attempt,
+                            line=line, plan=job.result.plan))
 
     def _record(self, r: Replan) -> None:
         self.records.append(r)

@@ -15,7 +15,7 @@ from rerun.chunk import RrdReader
 from gcs.flight_report import analyse
 from gcs.flight_telemetry import Breach, Flight, VehicleFlight
 from gcs.mission_build import build_missions, lift
-from gcs.recording import Live, pale, vehicle_color, write_flight_recording
+from gcs.recording import Live, pale, time_end, vehicle_color, write_flight_recording
 from gcs.replanning import Replan, flown_plan
 from missions import load_map, load_scenario
 from planner.checks import positions_at
@@ -194,6 +194,13 @@ def test_the_verdict_lists_the_scenario_the_replans_and_the_breaches(changed):
     bp = rerun_peer.read(d / "f.rrd", blueprint=True)
     names = [n for c in bp.values() for n in rerun_peer.values(c, "ViewBlueprint:display_name")]
     assert "what changed: events, re-plans, breaches" in names
+    # it opens at its end: the plots still show the whole flight
+    (world, plan, *_, report) = changed[1]
+    ranges = [r for p, c in bp.items() if p.endswith("/TimeAxis")
+              for r in rerun_peer.values(c, "TimeAxis:view_range")]
+    assert len(ranges) == 3  # clearance, separation, deviation
+    for r in ranges:
+        assert r["start"] == 0 and r["end"] / 1e9 == pytest.approx(time_end(plan, report))
 
 
 def test_the_live_view_gets_the_scenario_first_each_replan_as_it_comes_then_the_rest(

@@ -795,7 +795,7 @@ def log_replans(rec, world: World, plan: Plan, replans, since: int = 0) -> None:
             _one_row(rec, path, r.t, _planned_dots(xyz[before], col, size))
             rest = np.r_[positions_at(np.array([r.t]), t, xyz), xyz[~before]]
             _one_row(rec, f"{base}/old", r.t, rr.LineStrips3D(
-                _dashes(rest, 0.012 * size), radii=0.0015 * size, colors=[pale(col, 0.7)]))
+                _dashes(rest, 0.012 * size), radii=0.002 * size, colors=[pale(col, 0.5)]))
             new = _lift(world, vp.xyz)
             _one_row(rec, f"{base}/new", r.t, _planned_dots(new, col, size))
             if vp.departure_delay > r.t:  # held from the event on

@@ -157,7 +157,7 @@ def test_a_replan_shows_the_old_track_dashed_the_new_one_and_the_hold(changed):
     assert gap.max() < 0.05  # the dashes lie on the abandoned track
     color = _at(rec["/world/uav1/replan1/old"], "LineStrips3D:colors")[0][1]
     assert ((color >> 24) & 255, (color >> 16) & 255, (color >> 8) & 255) == \
-        pale(vehicle_color(1), 0.7)
+        pale(vehicle_color(1), 0.5)
     new = r.plan.vehicles[0]
     [(t, ndots)] = _at(rec["/world/uav1/replan1/new"], "Points3D:positions")
     assert t == 8.0 and np.allclose(ndots[0], new.xyz[0]) and np.allclose(ndots[-1], new.xyz[-1])

@@ -805,6 +805,20 @@ def log_replans(rec, world: World, plan: Plan, replans, since: int = 0) -> None:
                 _one_row(rec, f"{base}/hold", vp.departure_delay, rr.Clear(recursive=False))
 
 
+def log_failed_holds(rec, world: World, replans, report) -> None:
+    """Where the vehicles of a re-plan that found no safe plan hold for good, from its time
+    (`world/uavN/replanK/hold`, labelled: they stay there)."""
+    import rerun as rr
+
+    for r in replans:
+        for vid in (r.held if not r.ok else ()):
+            p = _where(report, vid, r.t)
+            if p is not None:
+                _one_row(rec, f"world/uav{vid}/replan{r.number}/hold", r.t, rr.Points3D(
+                    [p], radii=0.011 * _size(world), colors=[BAD], show_labels=True,
+                    labels=[f"uav{vid} holds from {r.t:.1f} s: no safe re-plan"]))
+
+
 def log_breaches(rec, world: World, report) -> None:
     """Fence breaches where and when they happened: a red labelled marker at the vehicle's
     flown position from the breach's time on (`world/fence_breaches/uavN_K`) and a row with
@@ -834,6 +848,7 @@ def log_changes(rec, world: World, plan: Plan, report, *, end: float, scenario=N
             log_scenario_vehicles(rec, world, scenario, report)
     log_replans(rec, world, plan, replans)
     if report is not None:
+        log_failed_holds(rec, world, replans, report)
         log_breaches(rec, world, report)
 
 
@@ -1107,6 +1122,7 @@ class Live:
             log_scenario_vehicles(self.rec, world, scenario, report)
         log_flight(self.rec, world, flight, report, flown_plan(plan, replans), end=end,
                    markers=False)
+        log_failed_holds(self.rec, world, replans, report)
         log_breaches(self.rec, world, report)
         log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report,
                                                scenario=scenario, replans=replans))

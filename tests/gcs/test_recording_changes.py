@@ -171,6 +171,24 @@ def test_a_replan_shows_the_old_track_dashed_the_new_one_and_the_hold(changed):
     assert "/world/uav3/replan1/old" not in rec  # untouched vehicles keep their plan
 
 
+def test_a_replan_without_a_safe_plan_shows_the_vehicles_holding_for_good(changed, tmp_path):
+    _, args, scenario, r, _ = changed
+    line = ("re-plan 2 at t=25.0 s: vehicle 3 is 0.300 off its planned position: no safe"
+            " re-plan (...); vehicles 3 hold where they are (no safe re-plan after 3 attempts)")
+    failed = Replan(number=2, t=25.0, cause="vehicle 3 is 0.300 off its planned position",
+                    held=(3,), replanned=(), ok=False, attempts=3, line=line)
+    write_flight_recording(tmp_path / "f.rrd", *args, replans=[r, failed])
+    rec = rerun_peer.read(tmp_path / "f.rrd")
+    assert _at(rec["/events/replans"], "TextLog:text") == [(8.0, r.line), (25.0, line)]
+    assert _at(rec["/events/replans"], "TextLog:level")[1][1] == "WARN"
+    [(t, label)] = _at(rec["/world/uav3/replan2/hold"], "Points3D:labels")
+    assert t == 25.0 and label == "uav3 holds from 25.0 s: no safe re-plan"
+    assert "/world/uav3/replan2/old" not in rec  # it flies nothing new
+    summary = rerun_peer.values(rec["/summary"], "TextDocument:text")[0]
+    assert ("| 2 | 25.0 | vehicle 3 is 0.300 off its planned position | 3 | - | - | - |"
+            " **held: no safe re-plan** |") in summary
+
+
 def test_fence_breaches_are_marked_where_and_when_with_their_kind(changed):
     _, (*_, report), _, _, rec = changed
     [(t, label)] = _at(rec["/world/fence_breaches/uav3_1"], "Points3D:labels")

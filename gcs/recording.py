@@ -757,11 +757,6 @@ def log_scenario_vehicles(rec, world: World, scenario, report) -> None:
             labels=[f"uav{e.vehicle} {what} t={e.at:g} s"], show_labels=True))
 
 
-def _replanned(replans) -> set[int]:
-    """The vehicles that flew a new plan after a re-plan."""
-    return {vid for r in replans if r.plan is not None for vid in r.replanned}
-
-
 def _dashes(xyz: np.ndarray, dash: float) -> list[np.ndarray]:
     """A polyline as dashes `dash` long with gaps as long (the abandoned plan's style)."""
     pts = _dots(xyz, dash)

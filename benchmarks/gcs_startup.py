@@ -5,12 +5,19 @@ which heavy packages each loads and what importing them costs (python -X importt
     python benchmarks/gcs_startup.py [--runs 7] [--rev main~5]
 
 Rows:
-- `gcs plan` the whole command: parse, plan, plan file, Rerun recording;
+- `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
+  process that imports rerun while the first plans, gcs.cmd_plan.RecordingWriter);
 - `... no recording` the same process with the recording not written (gcs.recording's
   write_plan_recording replaced by a no-op: rerun is never imported);
 - `floor` python + numpy + numba + the planner's compiled kernels loaded from numba's cache,
-  what any planning process pays before it plans;
+  what any planning process pays before it plans; `numpy + numba` its imports alone;
+- `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
 - `python` the interpreter alone.
+
+Then the stages of one `gcs plan` run in one process (wall and CPU seconds of each, from
+perf_counter and process_time): the imports, kernels.load() (numba's set-up on the first
+compiled call, then each kernel from the cache), planning, the recording (importing rerun,
+writing), the plan file, and the exit (Python's finalization, with and without gc.freeze()).
 
 Run as a user would have it: bytecode caches on (PYTHONDONTWRITEBYTECODE removed; the .pyc
 go to a temporary PYTHONPYCACHEPREFIX, not into the tree), numba's kernel cache warm (one
@@ -38,6 +45,27 @@ PLAN = ["-m", "gcs", "plan", "--map", "map2", "--seed", "0", "--quiet"]
 NO_RECORDING = ("import sys, gcs.recording as r; r.write_plan_recording = lambda *a: None;"
                 " from gcs.cli import main; sys.exit(main(sys.argv[1:]))")
 FLOOR = "import numpy, numba, planner.kernels as k; k.load()"
+STAGES = """import time, gc, sys
+marks = [("start", time.perf_counter(), time.process_time())]
+def mark(name):
+    marks.append((name, time.perf_counter(), time.process_time()))
+import numpy; mark("import numpy")
+import numba; mark("import numba")
+import gcs.cmd_plan; mark("import gcs.cmd_plan (planner, scipy, FCL)")
+from planner import kernels, plan_routes, save_plan
+kernels.load(); mark("kernels.load()")
+from missions import load_map
+world = load_map("map2"); plan = plan_routes(world, seed=0); mark("plan_routes")
+import rerun; mark("import rerun")
+from gcs.recording import write_plan_recording
+write_plan_recording(sys.argv[1] + "/s.rrd", world, plan); mark("write the recording")
+save_plan(plan, sys.argv[1] + "/s.json"); mark("write the plan file")
+if sys.argv[2] == "freeze":
+    gc.freeze()
+for (_, w0, c0), (name, w1, c1) in zip(marks, marks[1:]):
+    print(f"{name}\t{w1 - w0}\t{c1 - c0}")
+print(f"exit\t{time.time()}", flush=True)
+"""
 PACKAGES = ["numpy", "numba", "scipy", "scipy.interpolate", "scipy.spatial", "fcl", "rerun",
             "pymavlink", "matplotlib", "planner.multi", "gcs.recording"]
 
@@ -65,6 +93,8 @@ def commands(out: Path) -> dict[str, list[str]]:
         "gcs plan --map map2": [sys.executable, *PLAN, *files],
         "... no recording": [sys.executable, "-c", NO_RECORDING, *PLAN[2:], *files],
         "floor: numpy+numba+kernels": [sys.executable, "-c", FLOOR],
+        "numpy + numba": [sys.executable, "-c", "import numpy, numba"],
+        "import rerun": [sys.executable, "-c", "import numpy, rerun"],
         "python": [sys.executable, "-c", "pass"],
     }
 
@@ -93,6 +123,28 @@ def import_times(tree: Path, out: Path) -> dict[str, float | None]:
         if m[2] in found and found[m[2]] is None:
             found[m[2]] = int(m[1]) / 1e6
     return found
+
+
+def stages(tree: Path, out: Path, runs: int) -> dict[str, tuple[float, float]]:
+    """Median (wall, CPU) seconds of each stage of STAGES over `runs` runs; the exit's wall
+    time (from the last line to the end of the process) with and without gc.freeze()."""
+    found: dict[str, list[tuple[float, float]]] = {}
+    for _ in range(runs):
+        for how in ("", "freeze"):
+            t0 = time.perf_counter()
+            p = subprocess.run([sys.executable, "-c", STAGES, str(out), how], env=env_for(tree),
+                               cwd=out, capture_output=True, text=True, check=True)
+            end, wall = time.time(), time.perf_counter() - t0
+            rows = [line.split("\t") for line in p.stdout.splitlines()]
+            if how:
+                found.setdefault("exit after gc.freeze()", []).append((end - float(rows[-1][1]), 0))
+                continue
+            found.setdefault("exit", []).append((end - float(rows[-1][1]), 0))
+            for name, w, c in rows[:-1]:
+                found.setdefault(name, []).append((float(w), float(c)))
+            found.setdefault("whole process", []).append((wall, 0))
+    return {k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
+            for k, v in found.items()}
 
 
 def main() -> None:
@@ -133,6 +185,13 @@ def main() -> None:
         if args.rev:
             row += f"{med['this tree'] / med[args.rev]:>12.2f}"
         print(row)
+    print(f"\nstages of one `gcs plan` in one process, median of {args.runs}, wall / CPU s"
+          " (the exit: wall only)")
+    split = {t: stages(tree, out, args.runs) for t, tree in trees.items()}
+    print(f"{'':42}" + "".join(f"{t:>22}" for t in trees))
+    for name in split["this tree"]:
+        cells = (split[t].get(name, (0.0, 0.0)) for t in trees)
+        print(f"{name:42}" + "".join(f"{w:>13.3f} / {c:5.3f}" for w, c in cells))
     print("\nimport time of each package in `gcs plan` (inclusive, s; - not imported)")
     imports = {t: import_times(tree, out) for t, tree in trees.items()}
     print(f"{'':28}" + "".join(f"{t:>22}" for t in trees))

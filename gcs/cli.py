@@ -31,6 +31,9 @@ class Env:
 
     stdout: TextIO = field(default_factory=lambda: sys.stdout)
     stderr: TextIO = field(default_factory=lambda: sys.stderr)
+    # the `gcs` program itself, not a test calling main() in its own process: a command may
+    # then start helper processes (gcs plan's recording writer)
+    program: bool = False
 
     def error(self, message: str) -> None:
         print(f"gcs: error: {message}", file=self.stderr, flush=True)
@@ -154,7 +157,7 @@ class _MissingDependency:
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
     """Run one command. Ctrl-C, and SIGTERM once its handler is in place, end it with one
     line and exit status 130 wherever they come, start-up and clean-up included."""
-    env = env or Env()
+    env = env or Env(program=argv is None)
     try:
         return _main(argv, env)
     except KeyboardInterrupt:

@@ -1,7 +1,14 @@
-"""`gcs plan` in-process: the table, the plan file and the Rerun recording read back."""
+"""`gcs plan` in-process: the table, the plan file and the Rerun recording read back; and as
+the program, whose recording a second process writes."""
 
 import io
 import json
+import os
+import signal
+import subprocess
+import sys
+import uuid
+from pathlib import Path
 
 import pytest
 
@@ -85,3 +92,80 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, message):
     assert code == ExitStatus.BAD_INPUT
     assert message in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+# --- the program: its recording is written by a second process (gcs.cmd_plan.RecordingWriter)
+
+ROOT = Path(__file__).resolve().parents[2]  # this checkout, not whichever is installed
+
+
+def marked(marker):
+    """Processes whose environment holds `marker` (the program and its recording writer)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            if marker.encode() in Path(f"/proc/{pid}/environ").read_bytes():
+                found.append(int(pid))
+        except OSError:
+            pass  # gone meanwhile, or not ours
+    return found
+
+
+def program(tmp_path, *args):
+    marker = f"SALPGCS_TEST_MARK={uuid.uuid4().hex}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT),
+               SALPGCS_TEST_MARK=marker.partition("=")[2])
+    argv = [sys.executable, "-m", "gcs", "plan", *args, "--out", str(tmp_path / "p.json"),
+            "--rrd", str(tmp_path / "p.rrd")]
+    return marker, subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True, cwd=tmp_path, env=env)
+
+
+def test_the_program_writes_the_recording_and_leaves_no_process(tmp_path):
+    marker, p = program(tmp_path, "--map", "map2d", "--pop", "4", "--iters", "3")
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == ExitStatus.OK, err
+    assert f"recording {tmp_path / 'p.rrd'}" in out
+    ents = entities(tmp_path / "p.rrd")
+    assert "/world/uav1/trajectory" in ents and "/summary" in ents
+    assert len(column(ents["/convergence/uav1"], "Scalars:scalars")) == 3
+    assert json.loads((tmp_path / "p.json").read_text())["map"] == "map2d"
+    assert marked(marker) == []
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["p.json", "p.rrd"]  # no temporary
+
+
+def test_sigterm_while_planning_leaves_no_file_and_no_writer(tmp_path):
+    marker, p = program(tmp_path, "--map", "map2")
+    try:
+        for line in p.stderr:
+            if line.startswith("planning map2"):  # the writer started before this line
+                break
+        assert len(marked(marker)) == 2  # the program and its writer
+        p.send_signal(signal.SIGTERM)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == ExitStatus.INTERRUPTED and "gcs: error: interrupted" in err
+    assert "Traceback" not in err
+    assert marked(marker) == []
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_writer_that_cannot_create_the_file_says_so(tmp_path):
+    from gcs.cmd_plan import RecordingWriter
+    from missions import load_map
+    from planner import plan_routes
+
+    world = load_map("map2d")
+    plan = plan_routes(world, pop=4, iters=2)
+    writer = RecordingWriter()
+    try:
+        with pytest.raises(OSError) as e:
+            writer.write(str(tmp_path / "gone" / "p.rrd"), world, plan)
+    finally:
+        writer.close()
+    assert e.value.filename == str(tmp_path / "gone" / "p.rrd")
+    assert "cannot create the recording" in e.value.strerror
+    assert list(tmp_path.iterdir()) == []

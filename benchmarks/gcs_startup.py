@@ -8,7 +8,7 @@ Rows:
 - `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
   process that imports rerun while the first plans, gcs.cmd_plan.RecordingWriter);
 - `... no recording` the same process with the recording not written (gcs.recording's
-  write_plan_recording replaced by a no-op: rerun is never imported);
+  write_plan_recording a no-op, no RecordingWriter: rerun is never imported);
 - `floor` python + numpy + numba + the planner's compiled kernels loaded from numba's cache,
   what any planning process pays before it plans; `numpy + numba` its imports alone;
 - `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
@@ -42,8 +42,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TMP = Path(tempfile.gettempdir()) / "gcs-startup"
 PLAN = ["-m", "gcs", "plan", "--map", "map2", "--seed", "0", "--quiet"]
-NO_RECORDING = ("import sys, gcs.recording as r; r.write_plan_recording = lambda *a: None;"
-                " from gcs.cli import main; sys.exit(main(sys.argv[1:]))")
+NO_RECORDING = ("import sys, gcs.recording as r, gcs.cmd_plan as c;"
+                " r.write_plan_recording = lambda *a: None;"
+                " w = getattr(c, 'RecordingWriter', None);"  # older trees have none
+                " w and setattr(w, 'worth_it', staticmethod(lambda: False));"
+                " from gcs.cli import main; sys.exit(main())")
 FLOOR = "import numpy, numba, planner.kernels as k; k.load()"
 STAGES = """import time, gc, sys
 marks = [("start", time.perf_counter(), time.process_time())]

@@ -169,9 +169,12 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
 
 
 def _main(argv: list[str] | None, env: Env) -> int:
+    if argv is None:
+        gc.disable()  # the imports build ~100 000 objects that live to the end: no collections
     parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
     if argv is None:
-        gc.freeze()  # what the imports built lives to the end: later collections skip it
+        gc.freeze()  # ... and later collections skip them
+        gc.enable()
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
             args, rest = parser.parse_known_args(argv)

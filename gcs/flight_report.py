@@ -1,14 +1,18 @@
 """What a flight achieved, from the telemetry: per vehicle whether it reached its goal, flight
 time, flown against planned length, largest deviation from the planned trajectory, min
-clearance to obstacles; and the min pairwise separation over the whole flight."""
+clearance to obstacles, fence breaches; and the min pairwise separation over the whole
+flight. A fence breach makes the flight not OK. The plan given is the one flown: after a
+re-plan in flight (gcs.replanning) a vehicle's planned track is the old one until the re-plan
+and the new one after. A lost vehicle is reported lost (its track up to then still counts for
+clearance and separation), not as one that missed its goal."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from gcs.flight_telemetry import Flight
+from gcs.flight_telemetry import Breach, Flight
 from gcs.mission_build import MissionSet, lift
 from geometry import ObstacleSet
 from missions import World
@@ -50,6 +54,8 @@ class VehicleReport:
     max_timed_deviation: float  # [map units] ... from where the trajectory is at that time
     min_clearance: float  # [map units] to any obstacle, along the flown track
     final_error: float  # [map units] distance from the goal at the end
+    breaches: tuple[Breach, ...] = ()  # fence breaches, t [s] from the synchronised start
+    lost: bool = False  # fell silent or left its mission (gcs.replanning): not judged on its goal
 
 
 @dataclass(kw_only=True, eq=False)
@@ -73,7 +79,8 @@ class FlightReport:
     @property
     def ok(self) -> bool:
         return (not self.aborted and self.separated
-                and all(v.reached_goal and not v.crashed and v.min_clearance >= self.radius
+                and all((v.reached_goal or v.lost) and not v.crashed
+                        and v.min_clearance >= self.radius and not v.breaches
                         for v in self.vehicles))
 
 
@@ -136,7 +143,8 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
             flown_length=flown, planned_length=float(vp.length), mission_length=vm.length,
             max_deviation=dev, max_timed_deviation=lag,
             min_clearance=float(min(min_c, c.min() if len(c) else np.inf)),
-            final_error=final,
+            final_error=final, lost=vf.lost,
+            breaches=tuple(replace(b, t=b.t - t0) for b in vf.breaches),
         ))
     usable = [(vid, tr) for vid, tr in tracks.items() if len(tr[0]) > 1]
     if len(usable) > 1:
@@ -157,7 +165,8 @@ def format_table(r: FlightReport) -> str:
             f" {'dev@t':>6} {'clear':>6}")
     rows = [head, "-" * len(head)]
     for v in r.vehicles:
-        goal = "CRASH" if v.crashed else ("yes" if v.reached_goal else "NO")
+        goal = "CRASH" if v.crashed else ("yes" if v.reached_goal else
+                                          ("LOST" if v.lost else "NO"))
         ft = f"{v.flight_time:7.2f}" if v.flight_time is not None else f"{'-':>7}"
         rows.append(f"{v.id:>3} {goal:>5} {ft} {v.flown_length:7.3f} {v.planned_length:7.3f}"
                     f" {v.max_deviation:6.3f} {v.max_timed_deviation:6.3f}"
@@ -170,8 +179,15 @@ def format_table(r: FlightReport) -> str:
     rows.append("map units; dev: largest distance from the planned trajectory, dev@t: from the"
                 " planned position at that moment,")
     rows.append(f"clear: least distance to an obstacle (vehicle radius {r.radius:g})")
+    rows += breach_lines(r)
     if r.aborted:
         rows.append("flight ABORTED by the operator: vehicles told to hold (LOITER)")
     if r.timed_out:
         rows.append("flight TIMED OUT: not every vehicle finished")
     return "\n".join(rows)
+
+
+def breach_lines(r: FlightReport) -> list[str]:
+    """One line per fence breach, in time order."""
+    found = sorted(((b, v.id) for v in r.vehicles for b in v.breaches), key=lambda e: e[0].t)
+    return [f"FENCE BREACH uav{vid} at t={b.t:.1f} s ({b.kind}): {b.text}" for b, vid in found]

@@ -4,6 +4,7 @@ holds, and the Rerun recording agrees with the simulator's own flight log."""
 
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -60,6 +61,16 @@ def test_all_five_reach_their_goals_without_collision(flown):
     final = _log_tracks(log)
     for v in world.vehicles:
         assert np.linalg.norm(final[v.id][1][-1] - np.asarray(v.goal)) < 0.02
+
+
+def test_fences_were_uploaded_enabled_and_never_breached(flown):
+    code, out, err, log, _ = flown
+    assert re.search(r"fences verified and enabled on 5 of 5 vehicles in [\d.]+ s"
+                     r" \(FENCE_ACTION brake\)", out), out
+    events = [r.get("event", "") for r in log]
+    assert events.count("fence_replaced 8") == 5  # the bounds and map 2's seven walls
+    assert not [e for e in events if "fence breach" in e]
+    assert "FENCE BREACH" not in err
 
 
 def test_start_was_synchronised(flown):

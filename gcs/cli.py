@@ -31,6 +31,9 @@ class Env:
 
     stdout: TextIO = field(default_factory=lambda: sys.stdout)
     stderr: TextIO = field(default_factory=lambda: sys.stderr)
+    # the `gcs` program itself, not a test calling main() in its own process: a command may
+    # then start helper processes (gcs plan's recording writer)
+    program: bool = False
 
     def error(self, message: str) -> None:
         print(f"gcs: error: {message}", file=self.stderr, flush=True)
@@ -154,7 +157,7 @@ class _MissingDependency:
 def main(argv: list[str] | None = None, env: Env | None = None) -> int:
     """Run one command. Ctrl-C, and SIGTERM once its handler is in place, end it with one
     line and exit status 130 wherever they come, start-up and clean-up included."""
-    env = env or Env()
+    env = env or Env(program=argv is None)
     try:
         return _main(argv, env)
     except KeyboardInterrupt:
@@ -166,9 +169,12 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
 
 
 def _main(argv: list[str] | None, env: Env) -> int:
+    if argv is None:
+        gc.disable()  # the imports build ~100 000 objects that live to the end: no collections
     parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
     if argv is None:
-        gc.freeze()  # what the imports built lives to the end: later collections skip it
+        gc.freeze()  # ... and later collections skip them
+        gc.enable()
     try:
         with contextlib.redirect_stdout(env.stdout):  # --help goes to the injected stdout
             args, rest = parser.parse_known_args(argv)

@@ -67,7 +67,7 @@ from geometry import ObstacleSet
 from missions import World
 from missions.mavlink import Cmd
 from planner.checks import min_separation, positions_at
-from planner.plan import Plan, VehiclePlan
+from planner.plan import Plan
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +85,8 @@ UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurr
 LATENCY_FACTOR = 2.0  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
+UNREAD = (30, 32, 24, 74)  # ATTITUDE, LOCAL_POSITION_NED, GPS_RAW_INT, VFR_HUD: switched off
+# (MAV_CMD_SET_MESSAGE_INTERVAL, interval -1) for a flight that may re-plan
 OWN_MODES = ("AUTO", "LOITER", "BRAKE", "GUIDED")  # modes we command or fly missions in
 LEFT_MISSION = ("LAND", "RTL")  # a vehicle that switches to these on its own is lost
 
@@ -104,6 +106,7 @@ class Replan:
     planning_time: float = 0.0  # [s wall] planner.replan, last attempt
     attempts: int = 1
     line: str = ""  # as reported
+    plan: Plan | None = None  # the plan flown from then on (planner.replan's; None if it failed)
 
 
 @dataclass(kw_only=True, eq=False)
@@ -113,7 +116,6 @@ class _Job:
     number: int
     attempt: int
     causes: list[str]
-    affected: tuple[int, ...]
     held: tuple[int, ...]
     now: float  # [s flight clock] positions taken
     resume_at: float
@@ -130,6 +132,9 @@ class _Job:
     verified_wall: float | None = None
     planning_time: float = 0.0
     resumed: set[int] = field(default_factory=set)  # switched back to AUTO
+    clients: list[MissionClient] = field(default_factory=list)  # its uploads
+    handover: threading.Event = field(default_factory=threading.Event)  # links wanted
+    go: threading.Event = field(default_factory=threading.Event)  # links handed over
 
 
 class Replanner:
@@ -161,21 +166,21 @@ class Replanner:
         self.flight: Flight | None = None
         self.vehicles: dict[int, VehicleFlight] = {}
         self.observer = None
-        self.static: list = []  # geometry shapes known to stand for good
-        self.moving: list = []  # planner.replan.MovingObstacle
+        self.known: list = []  # the scenario's obstacle events learnt so far
         self.gone: set[int] = set()
         self.held: set[int] = set()  # held by us, not yet resumed
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
         self.slow_reports: dict[int, int] = {}
+        self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
-        self.history: dict[int, list[tuple[float, VehiclePlan]]] = {}  # id -> (from t, plan)
+        self.on_record = None  # called with each Replan as it is made (a live view)
         self.per_vehicle = PER_VEHICLE  # [s wall] planning time per re-planned vehicle
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
         self.synced = False  # `start` final
@@ -194,22 +199,34 @@ class Replanner:
         """Start the planning process: a fork of this one (the planner's compiled kernels
         already loaded), so re-planning does not share the interpreter with the telemetry
         loop (at high speedups thousands of messages a second; sharing halved the
-        planner's speed). Without fork (not Linux): re-plans run in a thread."""
+        planner's speed). Without fork (not Linux): re-plans run in a thread. And ask the
+        vehicles to stop the streams the gcs does not read (UNREAD): a re-plan needs the
+        telemetry read as it comes, and with many vehicles at a high speedup parsing them
+        all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
+        for _ in range(2):  # best effort: a vehicle that refuses streams them on
+            for lk in self.links.values():
+                for msg_id in UNREAD:
+                    lk.command_long(Cmd.SET_MESSAGE_INTERVAL, msg_id, -1)
 
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
         in one line), the planning process stopped."""
         job = self.job or self.resume
         if job is not None:
+            for c in job.clients:
+                c.cancel()
             self._say(f"re-plan {job.number} abandoned at the end of the flight: vehicles"
                       f" {_ids(set(job.held) - job.resumed)} hold"
                       + (" (their uploads were under way: each has its old or its new"
                          " mission)" if job.missions and not job.done.is_set() else ""),
                       warning=True)
         if self.pool is not None:
+            if job is not None:  # a planning under way: not waited for at exit
+                for proc in list(getattr(self.pool, "_processes", {}).values()):
+                    proc.terminate()
             self.pool.shutdown(wait=False, cancel_futures=True)
             self.pool = None
 
@@ -291,6 +308,11 @@ class Replanner:
             if self.start is None:
                 return
         self._detect()
+        if self.job is not None and self.job.handover.is_set() and not self.job.go.is_set():
+            for vid in self.job.missions:  # read by the helper thread until it is done
+                self.busy.add(vid)
+                self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
+            self.job.go.set()
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
@@ -301,7 +323,6 @@ class Replanner:
             self._react(causes)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
-        log.info("%s", line)
         stream = self.err if warning else self.out
         if stream is not None:
             print(f"gcs: WARNING: {line}" if warning else line, file=stream, flush=True)
@@ -317,15 +338,7 @@ class Replanner:
             ev = self.obstacles.pop(0)
             if ev.until is not None and ev.until <= clock:
                 continue
-            from planner.replan import MovingObstacle
-
-            if ev.moving or ev.until is not None:
-                vel = ev.velocity if ev.velocity is not None else np.zeros(self.world.dim)
-                self.moving.append(MovingObstacle(
-                    shape=ev.shape, velocity=np.asarray(vel, float), t0=ev.at,
-                    until=ev.until if ev.until is not None else np.inf))
-            else:
-                self.static.append(ev.shape)
+            self.known.append(ev)
             self._cause("obstacle", f"{'moving ' if ev.moving else ''}obstacle {ev.name}")
         for vid, v in self.vehicles.items():
             if vid in self.silent_lost and self.reported[vid] > self.lost_at[vid]:
@@ -414,7 +427,7 @@ class Replanner:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
         t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
         pos = positions_at(t, *mine)[:, : self.world.dim]
-        for mo in self.moving:
+        for mo in self.hazards().moving:
             live = (t >= mo.t0) & (t < mo.until)
             if not live.any():
                 continue
@@ -445,6 +458,7 @@ class Replanner:
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
         if self.slow_reports[v.id] >= SLOW_REPORTS:
             self.slow_reports[v.id] = 0
+            self.speeds[v.id] = speed  # re-planned at what it shows, from now on
             self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
                                 f" {m.cruise_speed:.3g})", (v.id,))
             self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
@@ -459,9 +473,11 @@ class Replanner:
         return {vid: np.asarray(v.xyz[-1], float)[:d] for vid, v in self.vehicles.items() if v.xyz}
 
     def hazards(self):
-        from planner.replan import Hazards
+        """What the planner avoids: the scenario's obstacles learnt and there now
+        (planner.replan.hazards_of)."""
+        from planner.replan import hazards_of
 
-        return Hazards(static=tuple(self.static), moving=tuple(self.moving))
+        return hazards_of(self.known, self.clock)
 
     def _react(self, causes: list[tuple[str, str, tuple[int, ...]]]) -> None:
         from planner.replan import assess
@@ -483,8 +499,8 @@ class Replanner:
             (f"; conflicts for vehicles {_ids(affected)}" if affected else ""))
         for c in conflicts:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
-        self._start(number=len(self.records) + 1, attempt=1, causes=[cause],
-                    affected=tuple(affected), need=need, event_wall=event_wall, event_t=event_t)
+        self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
+                    event_wall=event_wall, event_t=event_t)
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
@@ -516,19 +532,15 @@ class Replanner:
         wall = BASE_LATENCY + UPLOAD_GUESS + self.per_vehicle * n
         return LATENCY_FACTOR * wall * self.clock_rate()
 
-    def _start(self, *, number: int, attempt: int, causes: list[str], affected: tuple[int, ...],
-               need: tuple[int, ...], event_wall: float, event_t: float) -> None:
+    def _start(self, *, number: int, attempt: int, causes: list[str], need: tuple[int, ...],
+               event_wall: float, event_t: float) -> None:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
         self._hold(need)
         positions, now = self._positions(), self.clock
-        speeds = {}
-        for vid in need:  # a slowed vehicle flies on at what it showed
-            for text in causes:
-                if f"vehicle {vid} slowed" in text:
-                    speeds[vid] = float(text.split("slowed to ")[1].split()[0])
-        job = _Job(number=number, attempt=attempt, causes=causes, affected=affected, held=need,
+        speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
+        job = _Job(number=number, attempt=attempt, causes=causes, held=need,
                    now=now, resume_at=now + self._latency_sim(len(need)), event_wall=event_wall,
                    event_t=event_t, started_wall=time.monotonic(), positions=positions,
                    speeds=speeds)
@@ -584,17 +596,16 @@ class Replanner:
             return
         job.missions = new
         ids = sorted(new)
-        for vid in ids:  # the main loop leaves these links to us until done
-            self.busy.add(vid)
-            self.links[vid].tap = lambda m, lk=self.links[vid]: self.observer(lk, m)
-        clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
+        job.handover.set()  # the main loop hands these links over between two of its reads
+        job.go.wait()
+        clients = job.clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
         outcomes = upload_all(clients, [self.links[vid].dialect.mission(new[vid].items)
                                         for vid in ids])
         job.uploads = {vid: None if o.ok else str(o.error) for vid, o in zip(ids, outcomes)}
         job.verified_wall = time.monotonic()
 
     def _build(self, job: _Job, plan: Plan) -> dict[int, VehicleMission]:
-        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.static]
+        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.hazards().static]
         obstacles = ObstacleSet(shapes)
         out = {}
         for vp in plan.vehicles:
@@ -641,7 +652,7 @@ class Replanner:
             extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
             log.info("re-plan %d also needs vehicles %s: holding them too", job.number, extra)
             self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
-                        affected=job.affected, need=tuple(sorted(set(job.held) | set(extra))),
+                        need=tuple(sorted(set(job.held) | set(extra))),
                         event_wall=job.event_wall, event_t=job.event_t)
             return
         if job.problem is None:
@@ -662,14 +673,14 @@ class Replanner:
                 self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
                           warning=True)
                 self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
-                            affected=job.affected, need=job.held, event_wall=job.event_wall,
+                            need=job.held, event_wall=job.event_wall,
                             event_t=job.event_t)
                 return
             self.abandoned |= set(job.held)
             line = (f"{head}: {job.problem}; vehicles {held} hold where they are"
                     f" (no safe re-plan after {job.attempt} attempts)")
             self._say(line, warning=True)
-            self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(
+            self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(
                 job.causes), held=job.held, replanned=(), ok=False,
                 planning_time=job.planning_time, attempts=job.attempt, line=line))
             return
@@ -697,11 +708,7 @@ class Replanner:
             v.last_seq = len(self.links[vid].dialect.mission(m.items)) - 1
             v.complete, v.goal_time = False, None
             self.missions[vid] = m
-        new_plan = job.result.plan
-        for vp in new_plan.vehicles:
-            if vp.id in job.missions:
-                self.history.setdefault(vp.id, []).append((job.now, vp))
-        self.plan = new_plan
+        self.plan = job.result.plan
         self.resume = job
 
     def _resume(self, job: _Job) -> None:
@@ -739,31 +746,50 @@ class Replanner:
         leave = min(m.departure_delay for m in job.missions.values())
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
-                f" missions); resumed from t={leave:.1f} s")
+                f" missions; planning {job.planning_time:.2f} s); resumed from t={leave:.1f} s")
         self._say(line)
-        self.records.append(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
-                                   held=job.held, replanned=job.held, ok=True,
-                                   resume_at=job.resume_at, latency=latency,
-                                   planning_time=job.planning_time, attempts=job.attempt,
-                                   line=line))
+        self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(job.causes),
+                            held=job.held, replanned=job.held, ok=True,
+                            resume_at=job.resume_at, latency=latency,
+                            planning_time=job.planning_time, attempts=job.attempt,
+                            line=line, plan=job.result.plan))
+
+    def _record(self, r: Replan) -> None:
+        self.records.append(r)
+        if self.on_record is not None:
+            self.on_record(r)
 
     # --- after the flight ---------------------------------------------------------------
     def flown_plan(self) -> Plan:
-        """The plan as it was flown: a re-planned vehicle's track is its old one until the
-        re-plan, then the new one (the flight report judges this, not the first plan)."""
-        vehicles = []
-        for vp in self.original.vehicles:
-            t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
-            for since, new in self.history.get(vp.id, []):
-                keep = t < since
-                nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
-                later = nt >= since
-                t, xyz = np.r_[t[keep], nt[later]], np.r_[xyz[keep], nx[later]]
-            if vp.id in self.history:
-                length = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
-                vp = replace(vp, t=t, xyz=xyz, length=length)
-            vehicles.append(vp)
-        return replace(self.original, vehicles=vehicles)
+        """The plan as it was flown (module function `flown_plan`)."""
+        return flown_plan(self.original, self.records)
+
+
+def flown_plan(original: Plan, replans) -> Plan:
+    """The plan as it was flown: a re-planned vehicle's track is its old one until the
+    re-plan's time (the event: it is held from then on), then it holds where the new track
+    starts until that leaves, then the new track (the flight report and the recording judge
+    this, not the first plan). A re-plan that took several attempts has its new track start
+    at the last attempt's time, seconds after the hold began."""
+    vehicles = []
+    for vp in original.vehicles:
+        t, xyz = np.asarray(vp.t, float), np.asarray(vp.xyz, float)
+        changed = False
+        for r in replans:
+            new = next((n for n in r.plan.vehicles if n.id == vp.id), None) \
+                if r.plan is not None and vp.id in r.replanned else None
+            if new is None:
+                continue
+            nt, nx = np.asarray(new.t, float), np.asarray(new.xyz, float)
+            if nt[0] > r.t:  # held since the event
+                nt, nx = np.r_[r.t, nt], np.r_[nx[:1], nx]
+            keep = t < nt[0]
+            t, xyz, changed = np.r_[t[keep], nt], np.r_[xyz[keep], nx], True
+        if changed:
+            length = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
+            vp = replace(vp, t=t, xyz=xyz, length=length)
+        vehicles.append(vp)
+    return replace(original, vehicles=vehicles)
 
 
 def _replan(world: World, plan: Plan, args: dict):

@@ -114,7 +114,7 @@ def pytest_collection_modifyitems(items):
     known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
     units: dict[str, list] = {}
     for item in items:
-        if _shares_a_fixture(item):
+        if _shares_a_fixture(item) and not _is_picture(item):  # (it runs last, alone)
             module = item.nodeid.split("::")[0]
             item.add_marker(pytest.mark.xdist_group(module))
             units.setdefault(module, []).append(item)

@@ -203,6 +203,9 @@ class Replanner:
         telemetry read as it comes, and with many vehicles at a high speedup parsing them
         all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
+            from planner.replan import seed_graph
+
+            seed_graph(self.world)  # built or found now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
         for _ in range(2):  # best effort: a vehicle that refuses streams them on

@@ -191,7 +191,9 @@ class Replanner:
         self.pool: ProcessPoolExecutor | None = None
         self.command_rtt: list[float] = []  # [s wall] a command sent to its ACK, measured
         self.lead: float | None = None  # [s flight] a resume is sent this early
-        self.departing: dict[int, tuple[float, VehicleMission]] = {}  # resumed, not yet seen off
+        # vehicles not yet seen off: (the resume's lead or None at the start, the mission,
+        # the first report that may show the departure)
+        self.departing: dict[int, tuple[float | None, VehicleMission, int]] = {}
 
     # --- wiring into gcs.fly ------------------------------------------------------------
     def open(self) -> None:
@@ -238,6 +240,7 @@ class Replanner:
         self.vehicles = {v.id: v for v in flight.vehicles}
         self.observer = observer
         self.reported = dict.fromkeys(self.vehicles, flight.t0)
+        self.departing = {vid: (None, m, 0) for vid, m in self.missions.items()}
 
     def observe(self, lk: VehicleLink, m) -> None:
         """Every message of every link (gcs.fly's observer calls it, from the helper thread
@@ -320,7 +323,7 @@ class Replanner:
             self._finish(job)
         if self.resume is not None:
             self._resume(self.resume)
-        if self.job is None and self.resume is None and self.pending:
+        if self.job is None and self.pending:  # (a resume may still be waiting)
             causes, self.pending = self.pending, []
             self._react(causes)
 
@@ -387,22 +390,28 @@ class Replanner:
         return max(others) if others else self.predicted_clock() + self.start
 
     def _departed(self) -> None:
-        """Date the departures of resumed vehicles (the first report away from the hold
-        point, back along the leg at the mission's speed). A command's timing on the vehicle
+        """Date the departures, at the start and after a resume (the first report away from
+        the start or hold point, back along the leg at the mission's speed). A command's timing on the vehicle
         varies by a few milliseconds of wall time, which a fast simulator makes tenths of a
         second of flight: a vehicle that left early or late has its expected times shifted
         by as much if its mission, so shifted, still keeps the separation from everyone and
         its distance from the moving obstacles (else it is late: re-planned). The resume
-        lead is corrected by the median error."""
+        lead is corrected by the median error of the resumes."""
         errors = []
-        for vid, (lead, m) in list(self.departing.items()):
+        for vid, (lead, m, first) in list(self.departing.items()):
             v = self.vehicles[vid]
-            d = float(np.linalg.norm(np.asarray(v.xyz[-1]) - m.points[0]))
-            if d < 1e-3:
+            xyz = np.asarray(v.xyz[first:], float).reshape(-1, 3)
+            away = np.flatnonzero(np.linalg.norm(xyz - m.points[0], axis=1) > 1e-3)
+            if not len(away):
                 continue
             del self.departing[vid]
-            err = v.t[-1] - self.start - d / m.cruise_speed - m.departure_delay
-            errors.append(lead + err)
+            k = first + int(away[0])
+            d = float(np.linalg.norm(xyz[away[0]] - m.points[0]))
+            if len(m.points) < 2 or d > float(np.linalg.norm(m.points[1] - m.points[0])):
+                continue  # already past its first leg: cannot be dated
+            err = v.t[k] - self.start - d / m.cruise_speed - m.departure_delay
+            if lead is not None:
+                errors.append(lead + err)
             log.info("vehicle %d left %.3f s %s its time", vid, abs(err),
                      "after" if err > 0 else "before")
             if abs(err) * m.cruise_speed <= self.track_tolerance / 2:
@@ -539,6 +548,12 @@ class Replanner:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
+        if (waiting := self.resume) is not None and set(need) & set(waiting.held):
+            taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
+            waiting.held = tuple(v for v in waiting.held if v not in taken)
+            if taken:
+                self._say(f"re-plan {waiting.number}: vehicles {_ids(taken)} are re-planned"
+                          f" again before they left (re-plan {number})")
         self._hold(need)
         positions, now = self._positions(), self.clock
         speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
@@ -720,6 +735,9 @@ class Replanner:
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
         report the re-plan."""
+        if not job.held:  # all taken over by a later re-plan (said then)
+            self.resume = None
+            return
         # sent early by the lag between the clock we see (a report's travel behind) and the
         # vehicles acting on a command (its travel): first half a command round trip, then
         # as measured from the departures seen (`_departed`)
@@ -741,15 +759,14 @@ class Replanner:
             for vid in due:
                 self.vehicles[vid].events.append((self.vehicles[vid].now,
                                                   "resumed on its new mission"))
-                m = job.missions[vid]
-                self.departing[vid] = (lead, m)
+                self.departing[vid] = (lead, job.missions[vid], len(self.vehicles[vid].t))
             job.resumed |= set(due)
             self.held -= set(due)
         if job.resumed < set(job.held):
             return
         self.resume = None
         latency = job.verified_wall - job.event_wall
-        leave = min(m.departure_delay for m in job.missions.values())
+        leave = min(job.missions[vid].departure_delay for vid in job.held)
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
                 f" missions; planning {job.planning_time:.2f} s); resumed from t={leave:.1f} s")

@@ -67,7 +67,9 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
             Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT, Cmd.DO_CHANGE_SPEED]
         assert new.first_waypoint == 2
         flown_before = len(vf[2].t)
+        one.tap = lambda m: observer(one, m)  # its telemetry still recorded meanwhile
         MissionClient(one).upload_verified(one.dialect.mission(new.items))  # 2 flies on
+        one.tap = None
         vf[1].last_seq = len(new.items) - 1
         ack_all([one], lambda lk: Command(what="set current", command=Cmd.DO_SET_MISSION_CURRENT,
                                           params=(new.first_waypoint,)), 5.0, observer)
@@ -79,6 +81,7 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
     t, xyz = vf[1].track
     t = t - flight.t0
     waiting = (t > now) & (t < resume_at - 0.1)
+    assert waiting.sum() > 3
     assert np.abs(xyz[waiting] - hold).max() < 1e-3  # held where it stopped until resume_at
     moved = np.flatnonzero((t > now) & (np.linalg.norm(xyz - hold, axis=1) > 1e-3))[0]
     left = t[moved] - np.linalg.norm(xyz[moved] - hold) / 0.4  # when it left the hold point

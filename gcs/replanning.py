@@ -22,11 +22,12 @@ Detection (flight clock: seconds from the synchronised start, the vehicles' own 
   separation), or its speed (GLOBAL_POSITION_INT vx, vy, vz) under SLOW_SHARE of its mission's
   speed on three reports in a row while it should be flying.
 
-Reaction, one re-plan at a time (events that come meanwhile wait for it): assess
+Reaction, one re-plan at a time (events that come while one is planned and uploaded wait for
+it; once it is verified a new one may take over its vehicles not yet gone): assess
 (planner.replan.assess) which still-flying vehicles' remaining tracks are no longer safe; hold
 those (and a late one) at once (the dialect's hold, gcs.dialect) and wait until they report
 standing still; re-plan them from there (planner.replan) to leave at resume_at = now + the
-expected latency in flight time (the wall latency measured so far, x1.5, times the vehicles'
+expected latency in flight time (the planning time measured so far, x2, times the vehicles'
 clock rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
 will be flown against everyone's missions and the known static hazards, upload and verify them
 (upload_all) in a helper thread while the main loop keeps following everyone else; then

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from geometry import ObstacleSet, densify
-from missions import Ball, Box, load_map
+from missions import Ball, Box, load_map, load_scenario
 from planner import plan_routes
 from planner.checks import min_separation, positions_at
-from planner.replan import Hazards, MovingObstacle, assess, replan
+from planner.replan import Hazards, MovingObstacle, assess, hazards_of, replan
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from worlds import make_world  # noqa: E402
@@ -224,3 +224,36 @@ def test_a_random_cluttered_world_replans_around_a_popup_box_and_a_moving_ball()
         if x.id in r.replanned:
             assert_resumes(x, pos[x.id], x.goal, now, now + 0.5)
     assert_safe(world, r, now, [box])
+
+
+def test_a_box_popped_up_on_a_vehicle_holds_it_and_says_so(map2):
+    world, plan = map2
+    now = 5.0
+    pos = where(plan, now)
+    box = Box(lo=pos[2] - 0.3, hi=pos[2] + 0.3, name="lid")
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, replan_ids=[2],
+               hazards=Hazards(static=(box,)))
+    assert not r.ok and set(r.failures) == {2}
+    assert r.failures[2].startswith("no safe re-plan (it is inside obstacle lid); it holds at")
+
+
+@pytest.mark.parametrize("name, now, touched", [
+    ("map2-popup", 8.0, {1, 2, 3, 4, 5}), ("map2-moving-sphere", 10.0, {4, 5}),
+    ("map2-lost", 28.0, {2})])
+def test_the_shipped_map2_scenarios_replan_safe_at_their_events(map2, name, now, touched):
+    world, plan = map2
+    scenario = load_scenario(name, world)
+    hazards = hazards_of(scenario.obstacles, now)
+    gone = {e.vehicle for e in scenario.lost if e.at <= now}
+    pos = where(plan, now)
+    conflicts = assess(world, plan, now=now, hazards=hazards, gone=gone, positions=pos)
+    assert {c.vehicle for c in conflicts} == touched
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, gone=gone,
+               replan_ids=sorted(touched), hazards=hazards)
+    assert r.ok and set(r.replanned) == touched, r.failures
+    assert {v.id for v in r.plan.vehicles} == {1, 2, 3, 4, 5} - gone
+    until = max(v.t[-1] for v in r.plan.vehicles)
+    for v in r.plan.vehicles:
+        for m in hazards.moving:
+            assert closest_to_ball(v, m, now, until) >= m.shape.radius + world.radius - 1e-9
+    assert_safe(world, r, now, list(hazards.static))

@@ -1,5 +1,8 @@
 """Compiled kernels of the adaptive seed search (planner/grid.py, AdaptiveGraph): classify
-cells against the grown obstacles, and A* over a graph in CSR form.
+cells against the grown obstacles, join touching cells (a hash table of the cells) into a
+graph in CSR form, find the nodes nearest a point, and A* over the graph. Also the exact
+distance to the nearest box or ball of many points (least_signed: the plan's verification,
+multi._Clearance).
 
 Obstacles are geometry.PackedObstacles (grown by the vehicle radius, with the flyable box),
 whose flyable box's 2 * dim faces count as obstacles too (the half-spaces outside it).

@@ -153,7 +153,8 @@ class AdaptiveGraph:
                 cand = (base[:, None, :] + block[None]).reshape(-1, dim)
                 cand = cand[(np.abs(self.lo + (cand + 0.5) * s - np.repeat(close, len(block), axis=0))
                              .max(axis=1) <= 1.5 * s)]
-                near_end = seed_kernels.touching(coords[mixed], cand, n0 * 2**level, np.zeros((1, dim), np.int64))
+                same = np.zeros((1, dim), np.int64)  # the cell itself
+                near_end = seed_kernels.touching(coords[mixed], cand, n0 * 2**level, same)
                 split[np.flatnonzero(mixed)[near_end]] = True
             self.stats.append((len(state), int(gap.sum()), int(mixed.sum()), int(split.sum())))
             if total + len(children) * split.sum() > max_cells:
@@ -179,8 +180,8 @@ class AdaptiveGraph:
         # for every placement of a cell of half, quarter ... the size): free cells need no test
         index = seed_kernels.level_index(coords, level, self.n0)
         offs = _offsets(dim)
-        parts = _in_parallel(lambda u0, u1: seed_kernels.link_cells(coords, level, self.n0, offs, *index, u0, u1),
-                             len(coords))
+        parts = _in_parallel(
+            lambda u0, u1: seed_kernels.link_cells(coords, level, self.n0, offs, *index, u0, u1), len(coords))
         a, b = (np.concatenate(x) for x in zip(*parts))
         self.indptr, self.indices, self.weights = seed_kernels.to_csr(a, b, self.xyz)
         # nearest nodes of a start or goal (_joins): the nodes by the level-0 cell they lie in
@@ -188,7 +189,8 @@ class AdaptiveGraph:
         for k in range(dim):
             cell0 = cell0 * self.n0[k] + (coords[:, k] >> level)
         self._bucket = np.argsort(cell0, kind="stable")
-        self._bucket_ptr = np.r_[0, np.cumsum(np.bincount(cell0, minlength=int(np.prod(self.n0))))].astype(np.int64)
+        per_cell = np.bincount(cell0, minlength=int(np.prod(self.n0)))
+        self._bucket_ptr = np.r_[0, np.cumsum(per_cell)].astype(np.int64)
         self.edges = len(a)
 
     @property

@@ -18,7 +18,12 @@ Entity layout (N = vehicle id):
   with the limits `checks/radius` and `checks/separation_required`; `flight/violations/*`;
 - `convergence/uavN` (best cost per iteration; the last point is the cost after the final
   polish, as printed), drawn for the default view in `convergence_plot/*`;
-- `summary` (markdown verdict), `events/*` and `violations` (text logs).
+- `summary` (markdown verdict), `events/*` and `violations` (text logs);
+- what changed in flight (issue 16): `world/scenario/NAME/{shape,label}` (a scenario
+  obstacle from its time, moving under a Transform3D, cleared at `until`),
+  `world/scenario/uavN_{lost,slow}`, `events/scenario`; per re-plan K and re-planned vehicle
+  `world/uavN/replanK/{old,new,hold}` (old track dashed, new dotted, the hold) and
+  `events/replans`; `world/fence_breaches/uavN_K` and `violations/fence`.
 
 Live: `Live` streams the same entities to a viewer (gRPC) while the command runs.
 """
@@ -31,7 +36,7 @@ import os
 import signal
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +55,8 @@ PALETTE = [(70, 150, 255), (255, 150, 40), (70, 200, 90), (190, 120, 255), (40, 
 BAD = (255, 40, 40)  # violations
 LIMIT = (230, 230, 230)  # limit lines
 OBSTACLE = (200, 90, 60)
+SCENARIO = (250, 200, 40)  # a scenario's obstacles and slowed vehicles (amber)
+SCENARIO_TEXT = (170, 110, 0)  # their labels (amber text on the label's pale ground is faint)
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 LIVE_BATCH = 0.1  # [s wall] between live position messages
 
@@ -70,6 +77,12 @@ def _lift(world: World, xyz: np.ndarray) -> np.ndarray:
     if xyz.shape[-1] == 3:
         return xyz
     return np.concatenate([xyz, np.full((*xyz.shape[:-1], 1), world.altitude)], axis=-1)
+
+
+def _size(world: World) -> float:
+    """The world's largest extent [map units]: what marker sizes are a share of."""
+    w3 = world.embedded()
+    return max(float(np.max(w3.hi - w3.lo)), 1.0)
 
 
 def _dots(xyz: np.ndarray, spacing: float) -> np.ndarray:
@@ -142,11 +155,15 @@ def _hidden(plan: Plan) -> dict:
 
 
 def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: bool = False,
-              series: tuple[str, ...] = ()):
+              series: tuple[str, ...] = (), changes: bool = False, end: float | None = None):
     """The default layout: 3D view and verdict on the left; clearance, separation (and for a
     flight the deviation) beside them, each with its limit; convergence, events and
-    violations as tabs. Without a plan: one time series view per name in `series`."""
+    violations as tabs (with `changes`, a flight with a scenario or re-plans: first a "what
+    changed" tab, open; the viewer opens at the end, the plots showing 0 to `end` [s] if
+    given). Without a plan: one time series view per name in `series`."""
+    import rerun as rr
     import rerun.blueprint as rrb
+    from rerun.blueprint.encodings import TextLogColumn, TimelineColumn
 
     if plan is None:
         return rrb.Blueprint(
@@ -154,21 +171,28 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             collapse_panels=True)
     f = framing(world, plan)
     view3d = rrb.Spatial3DView(
-        origin="/world", name=("3D: planned (pale dots, ghost) and flown (line, marker)"
-                               if flight else "3D: planned (pale dots, ghost marker on the clock)"),
+        origin="/world", name=(
+            "3D: planned (pale dots, ghost), flown (line, marker); abandoned plan dashed,"
+            " scenario obstacles amber" if changes else
+            "3D: planned (pale dots, ghost) and flown (line, marker)" if flight else
+            "3D: planned (pale dots, ghost marker on the clock)"),
         overrides=_hidden(plan),
         eye_controls=rrb.EyeControls3D(position=f.eye, look_target=f.target, eye_up=f.up),
         line_grid=rrb.LineGrid3D(visible=False))
+    # opened at the end (following), a plot would show the last minute only
+    axis_x = rrb.TimeAxis(view_range=rr.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seconds=0.0),
+        end=rr.TimeRangeBoundary.absolute(seconds=end))) if changes and end else None
     plots = [
         rrb.TimeSeriesView(
-            origin="/", name="clearance to obstacles vs vehicle radius",
+            origin="/", name="clearance to obstacles vs vehicle radius", axis_x=axis_x,
             contents=["/checks/clearance/**", "/flight/clearance/**", "/checks/radius",
                       "/flight/violations/clearance_*"],
             axis_y=rrb.ScalarAxis(range=(0.0, max(6 * plan.radius, 0.5)), zoom_lock=False),
             plot_legend=rrb.PlotLegend(corner="RightTop"))]
     if len(plan.vehicles) > 1:
         plots.append(rrb.TimeSeriesView(
-            origin="/", name="separation (closest pair) vs required",
+            origin="/", name="separation (closest pair) vs required", axis_x=axis_x,
             contents=["/checks/separation", "/flight/separation",
                       "/checks/separation_required", "/flight/violations/separation"],
             axis_y=rrb.ScalarAxis(range=(0.0, 3 * plan.separation), zoom_lock=False),
@@ -176,8 +200,18 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
     if flight:
         plots.append(rrb.TimeSeriesView(
             origin="/flight/deviation", name="deviation: flown from planned at the same time",
+            axis_x=axis_x,
             plot_legend=rrb.PlotLegend(corner="LeftTop")))
+    changed = [rrb.TextLogView(
+        origin="/", name="what changed: events, re-plans, breaches",
+        contents=["/events/scenario", "/events/replans", "/violations/fence"],
+        columns=rrb.archetypes.TextLogColumns(  # the time and the text, wide
+            timeline_columns=[TimelineColumn(TIME)],
+            text_log_columns=[TextLogColumn("EntityPath", visible=False),
+                              TextLogColumn("LogLevel", visible=False),
+                              TextLogColumn("Body")]))] if changes else []
     tabs = rrb.Tabs(
+        *changed,
         rrb.Spatial2DView(origin="/convergence_plot", name="convergence"),
         rrb.TextLogView(origin="/violations", name="violations"),
         rrb.TextLogView(origin="/events", name="events"),
@@ -190,7 +224,9 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
             column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=TIME, play_state="paused"),
+        # a flight where things changed opens at its end: every change drawn
+        rrb.TimePanel(state="collapsed", timeline=TIME,
+                      play_state="following" if changes else "paused"),
     )
 
 
@@ -230,8 +266,6 @@ def recording(path: str | os.PathLike, series: tuple[str, ...] = ("convergence",
 def _shown_world(world: World) -> World:
     """The embedded world as drawn: a 2D map's prisms end just below the flight altitude
     (seen from above the route lies on top of them)."""
-    from dataclasses import replace
-
     w3 = world.embedded()
     if world.dim == 3:
         return w3
@@ -261,7 +295,7 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
             places.setdefault(key, []).append(f"{kind}{v.id}")
             colors.setdefault(key, vehicle_color(v.id))
     keys = sorted(places, key=lambda k: (k[0], k[1], k[2]))
-    size = max(float(np.max(w3.hi - w3.lo)), 1.0)
+    size = _size(world)
     near, step = 0.08 * size, 0.045 * size
     anchors = []
     for k in keys:
@@ -271,6 +305,20 @@ def _place_labels(world: World) -> tuple[np.ndarray, list[str], list]:
         anchors.append(p + up * ((0.035 if world.dim == 2 else 0.02) * size + level * step))
     return (np.array(anchors, float).reshape(-1, 3), [" ".join(places[k]) for k in keys],
             [colors[k] for k in keys])
+
+
+def _solid(o, color):
+    """A 3D shape (geometry's Box / Ball / Convex) as a solid of one colour."""
+    import rerun as rr
+
+    solid = rr.components.FillMode.Solid
+    if isinstance(o, Box):
+        return rr.Boxes3D(mins=[o.lo], sizes=[o.hi - o.lo], colors=[color], fill_mode=solid)
+    if isinstance(o, Ball):
+        return rr.Ellipsoids3D(centers=[o.center], half_sizes=[[o.radius] * 3], colors=[color],
+                               fill_mode=solid)
+    return rr.Mesh3D(vertex_positions=o.vertices, triangle_indices=o.faces,
+                     vertex_colors=[color] * len(o.vertices))
 
 
 def log_world(rec, world: World) -> None:
@@ -288,15 +336,9 @@ def log_world(rec, world: World) -> None:
             colors=[OBSTACLE] * len(boxes), fill_mode=rr.components.FillMode.Solid),
             static=True)
     for i, o in enumerate(shown.obstacles):
-        if isinstance(o, Convex):
-            rec.log(f"world/obstacles/convex{i + 1}", rr.Mesh3D(
-                vertex_positions=o.vertices, triangle_indices=o.faces,
-                vertex_colors=[OBSTACLE] * len(o.vertices)), static=True)
-        elif isinstance(o, Ball):
-            rec.log(f"world/obstacles/ball{i + 1}", rr.Ellipsoids3D(
-                centers=[o.center], half_sizes=[[o.radius] * 3], colors=[OBSTACLE],
-                fill_mode=rr.components.FillMode.Solid), static=True)
-    size = max(float(np.max(shown.hi - shown.lo)), 1.0)
+        if not isinstance(o, Box):
+            rec.log(f"world/obstacles/{o.kind}{i + 1}", _solid(o, OBSTACLE), static=True)
+    size = _size(world)
     for v in shown.vehicles:
         c = vehicle_color(v.id)
         rec.log(f"world/uav{v.id}/start", rr.Points3D([v.start], radii=0.004 * size,
@@ -404,15 +446,22 @@ def _clearances(obstacles: ObstacleSet, xyz: np.ndarray) -> np.ndarray:
     return out
 
 
-def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
+def log_plan(rec, world: World, plan: Plan, end: float | None = None, replans=()) -> None:
     """Routes, quintic trajectories and the planned position on the clock, convergence
-    curves and the plan's checks."""
+    curves and the plan's checks. After re-plans in flight (gcs.replanning.Replan) the ghost
+    marker follows the plan as flown, and the re-planned vehicles' trajectories are
+    log_replans' (they change on the clock)."""
     import rerun as rr
 
     end = time_end(plan) if end is None else end
+    flown = {}
+    if replans:
+        from gcs.replanning import flown_plan  # (imports pymavlink: not for `gcs plan`)
+
+        flown = {v.id: v for v in flown_plan(plan, replans).vehicles}
     obstacles = ObstacleSet(world.obstacles)
     bad_points, bad_rows = [], []
-    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+    size = _size(world)
     for v in plan.vehicles:
         base = f"world/uav{v.id}"
         col = vehicle_color(v.id)
@@ -420,13 +469,9 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
                                                  colors=[col]), static=True)
         rec.log(f"{base}/route_points", rr.Points3D(_lift(world, v.waypoints), radii=0.05,
                                                     colors=[col]), static=True)
-        xyz3 = _lift(world, v.xyz)
-        rec.log(f"{base}/trajectory", rr.Points3D(_dots(xyz3, 0.012 * size),
-                                                  radii=0.0035 * size, colors=[pale(col)]),
-                static=True)
-        ghost_t = np.arange(0.0, end + 1e-9, GHOST_STEP)
-        _positions(rec, f"{base}/planned", ghost_t, positions_at(ghost_t, v.t, xyz3),
-                   radius=0.009 * size, color=pale(col, 0.45))
+        # on the clock from 0, not static: a re-plan cuts it (log_replans)
+        _one_row(rec, f"{base}/trajectory", 0.0, _planned_dots(_lift(world, v.xyz), col, size))
+        _ghost(rec, world, flown.get(v.id, v), end, size)
         curve = convergence_curve(v)
         _scalars(rec, f"convergence/uav{v.id}", np.arange(1, len(curve) + 1), curve,
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
@@ -466,6 +511,20 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None) -> None:
         f"plan {plan.map} ({plan.algorithm}, seed {plan.seed}): {status}; min separation "
         f"{plan.min_separation:.3f} (required {plan.separation:g})",
         level=rr.TextLogLevel.INFO if plan.ok else rr.TextLogLevel.ERROR), static=True)
+
+
+def _ghost(rec, world: World, vp, end: float, size: float) -> None:
+    """The planned position on the clock from 0 to `end` (a pale marker)."""
+    t = np.arange(0.0, end + 1e-9, GHOST_STEP)
+    _positions(rec, f"world/uav{vp.id}/planned", t, positions_at(t, vp.t, _lift(world, vp.xyz)),
+               radius=0.009 * size, color=pale(vehicle_color(vp.id), 0.45))
+
+
+def _planned_dots(xyz3: np.ndarray, col, size: float):
+    """A planned trajectory's style: pale dots."""
+    import rerun as rr
+
+    return rr.Points3D(_dots(xyz3, 0.012 * size), radii=0.0035 * size, colors=[pale(col)])
 
 
 def _violation_rows(rec, rows, path: str) -> None:
@@ -529,7 +588,7 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
 
     end = np.inf if end is None else end
     planned = {v.id: v for v in plan.vehicles} if plan is not None else {}
-    size = max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+    size = _size(world)
     bad_points, bad_rows = [], []
     for vid, (t, xyz) in report.tracks.items():
         keep = (t >= 0) & (t <= end)
@@ -598,21 +657,218 @@ def log_flight(rec, world: World, flight, report, plan: Plan | None = None,
         level=rr.TextLogLevel.INFO if report.ok else rr.TextLogLevel.ERROR), static=True)
 
 
+# --- what changed in flight: scenario events, re-plans, fence breaches (issue 16) ---------
+
+def _one_row(rec, path: str, t: float, archetype) -> None:
+    """`archetype` at flight time t [s] (send_columns, one row: `log` would add the log_time
+    and log_tick timelines, and the viewer opens on the alphabetically first)."""
+    import rerun as rr
+
+    cols = [b.partition([len(b.as_arrow_array())]) for b in archetype.as_component_batches()]
+    rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=[max(0.0, float(t))])],
+                     columns=cols)
+
+
+def _text_rows(rec, path: str, rows: list[tuple[float, str, str]]) -> None:
+    """(t, text, level) rows of a text log, at their times."""
+    import rerun as rr
+
+    if rows:
+        rows = sorted(rows, key=lambda r: r[0])
+        rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=[max(0.0, r[0])
+                                                                     for r in rows])],
+                         columns=rr.TextLog.columns(text=[r[1] for r in rows],
+                                                    level=[r[2] for r in rows]))
+
+
+def _where(report, vid: int, t: float) -> np.ndarray | None:
+    """Vehicle vid's flown position at t [s] (None: no track)."""
+    track = report.tracks.get(vid) if report is not None else None
+    if track is None or not len(track[0]):
+        return None
+    return positions_at(np.array([t]), *track)[0]
+
+
+def _xyz(p) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
+
+
+def scenario_lines(scenario) -> list[tuple[float, str]]:
+    """The scenario's events as (t, one line), in time order (the verdict's table and the
+    recording's `events/scenario`)."""
+    rows = []
+    for e in scenario.events:
+        if e.kind == "obstacle":
+            lo, hi = e.shape.aabb
+            how = (f", moving at {_xyz(e.velocity)} per s" if e.moving else "")
+            rows.append((e.at, f"obstacle {e.name} appears: {e.shape.kind} {_xyz(lo)}-"
+                               f"{_xyz(hi)}{how}"))
+            if e.until is not None:
+                rows.append((e.until, f"obstacle {e.name} disappears"))
+        elif e.kind == "lost":
+            how = "stops answering" if e.how == "silent" else "lands, still talking"
+            rows.append((e.at, f"vehicle {e.vehicle} lost ({how})"))
+        else:
+            rows.append((e.at, f"vehicle {e.vehicle} slowed to {e.factor:g} x its speed"))
+    return sorted(rows, key=lambda r: r[0])
+
+
+def log_scenario(rec, world: World, scenario, end: float) -> None:
+    """The scenario's events on the clock: each obstacle (amber, labelled) from its `at`,
+    where it is at every instant up to `end` if it moves, gone at `until`
+    (`world/scenario/NAME/{shape,label}` under a moving transform); one text row per event
+    (`events/scenario`)."""
+    import rerun as rr
+
+    size = _size(world)
+    up = np.array([0.0, 1.0, 0.0] if world.dim == 2 else [0.0, 0.0, 1.0])
+    for e in scenario.obstacles:
+        base = f"world/scenario/{e.name}"
+        shape = _shown_world(replace(world, obstacles=(e.shape,))).obstacles[0]
+        _one_row(rec, f"{base}/shape", e.at, _solid(shape, SCENARIO))
+        lo, hi = shape.aabb
+        top = (lo + hi) / 2 + up * ((hi - lo) @ up / 2 + 0.02 * size)
+        _one_row(rec, f"{base}/label", e.at, rr.Points3D(
+            [top], radii=0.001, colors=[SCENARIO_TEXT], labels=[f"{e.name} (t={e.at:g} s)"],
+            show_labels=True))
+        stop = min(end, e.until if e.until is not None else end)
+        if e.moving and stop > e.at:
+            t = np.r_[np.arange(e.at, stop, GHOST_STEP), stop]
+            v = np.r_[e.velocity, 0.0] if world.dim == 2 else e.velocity
+            rec.send_columns(base, indexes=[rr.TimeColumn(TIME, duration=t)],
+                             columns=rr.Transform3D.columns(translation=np.outer(t - e.at, v)))
+        if e.until is not None:
+            _one_row(rec, base, e.until, rr.Clear(recursive=True))
+    _text_rows(rec, "events/scenario", [(t, text, "WARN") for t, text in scenario_lines(scenario)])
+
+
+def log_scenario_vehicles(rec, world: World, scenario, report) -> None:
+    """A labelled marker where a lost or slowed vehicle was at its event's time
+    (`world/scenario/uavN_lost|slow`)."""
+    import rerun as rr
+
+    for e in [*scenario.lost, *scenario.slow]:
+        p = _where(report, e.vehicle, e.at)
+        if p is None:
+            continue
+        what = f"lost ({e.how})" if e.kind == "lost" else f"slowed x{e.factor:g}"
+        _one_row(rec, f"world/scenario/uav{e.vehicle}_{e.kind}", e.at, rr.Points3D(
+            [p], radii=0.012 * _size(world), colors=[BAD if e.kind == "lost" else SCENARIO_TEXT],
+            labels=[f"uav{e.vehicle} {what} t={e.at:g} s"], show_labels=True))
+
+
+def _dashes(xyz: np.ndarray, dash: float) -> list[np.ndarray]:
+    """A polyline as dashes `dash` long with gaps as long (the abandoned plan's style)."""
+    pts = _dots(xyz, dash)
+    return [pts[i:i + 2] for i in range(0, len(pts) - 1, 2)]
+
+
+def log_replans(rec, world: World, plan: Plan, replans, since: int = 0) -> None:
+    """Each re-plan on the clock (those from index `since` on; the earlier ones say what
+    their vehicles fly): a text row at its time (`events/replans`: cause, vehicles, latency,
+    as reported); for each re-planned vehicle, at the re-plan's time, its old track from then
+    on as pale dashes (`world/uavN/replanK/old`; the dotted trajectory it replaces is cut
+    there), its new track as dots (`world/uavN/replanK/new`), and where it holds from the
+    re-plan's time until it leaves (`world/uavN/replanK/hold`, gone when it leaves)."""
+    import rerun as rr
+
+    size = _size(world)
+    _text_rows(rec, "events/replans", [(r.t, r.line, "INFO" if r.ok else "WARN")
+                                       for r in replans[since:]])
+    flying = {v.id: (f"world/uav{v.id}/trajectory", v) for v in plan.vehicles}
+    for k, r in enumerate(replans):
+        for vp in (r.plan.vehicles if r.plan is not None else ()):
+            if vp.id not in r.replanned or vp.id not in flying:
+                continue
+            (path, old), col = flying[vp.id], vehicle_color(vp.id)
+            base = f"world/uav{vp.id}/replan{r.number}"
+            flying[vp.id] = (f"{base}/new", vp)
+            if k < since:
+                continue
+            t, xyz = np.asarray(old.t, float), _lift(world, old.xyz)
+            before = t < r.t
+            _one_row(rec, path, r.t, _planned_dots(xyz[before], col, size))
+            rest = np.r_[positions_at(np.array([r.t]), t, xyz), xyz[~before]]
+            _one_row(rec, f"{base}/old", r.t, rr.LineStrips3D(
+                _dashes(rest, 0.012 * size), radii=0.002 * size, colors=[pale(col, 0.5)]))
+            new = _lift(world, vp.xyz)
+            _one_row(rec, f"{base}/new", r.t, _planned_dots(new, col, size))
+            if vp.departure_delay > r.t:  # held from the event on
+                _one_row(rec, f"{base}/hold", r.t, rr.Points3D(
+                    [new[0]], radii=0.011 * size, colors=[pale(col, 0.3)], show_labels=True,
+                    labels=[f"uav{vp.id} holds {r.t:.1f}-{vp.departure_delay:.1f} s"]))
+                _one_row(rec, f"{base}/hold", vp.departure_delay, rr.Clear(recursive=False))
+
+
+def log_failed_holds(rec, world: World, replans, report) -> None:
+    """Where the vehicles of a re-plan that found no safe plan hold for good, from its time
+    (`world/uavN/replanK/hold`, labelled: they stay there)."""
+    import rerun as rr
+
+    for r in replans:
+        for vid in (r.held if not r.ok else ()):
+            p = _where(report, vid, r.t)
+            if p is not None:
+                _one_row(rec, f"world/uav{vid}/replan{r.number}/hold", r.t, rr.Points3D(
+                    [p], radii=0.011 * _size(world), colors=[BAD], show_labels=True,
+                    labels=[f"uav{vid} holds from {r.t:.1f} s: no safe re-plan"]))
+
+
+def log_breaches(rec, world: World, report) -> None:
+    """Fence breaches where and when they happened: a red labelled marker at the vehicle's
+    flown position from the breach's time on (`world/fence_breaches/uavN_K`) and a row with
+    time, kind, the vehicle's text and the place (`violations/fence`)."""
+    import rerun as rr
+
+    size = _size(world)
+    rows = []
+    for v in report.vehicles:
+        for k, b in enumerate(v.breaches):
+            p = _where(report, v.id, b.t)
+            if p is not None:
+                _one_row(rec, f"world/fence_breaches/uav{v.id}_{k + 1}", b.t, rr.Points3D(
+                    [p], radii=0.014 * size, colors=[BAD], show_labels=True,
+                    labels=[f"uav{v.id} {b.kind} fence breach t={b.t:.1f} s"]))
+            rows.append((b.t, f"t={b.t:.2f} s uav{v.id} {b.kind} fence breach: {b.text}"
+                              + (f" at {_xyz(p)}" if p is not None else ""), "ERROR"))
+    _text_rows(rec, "violations/fence", rows)
+
+
+def log_changes(rec, world: World, plan: Plan, report, *, end: float, scenario=None,
+                replans=()) -> None:
+    """What changed in flight: the scenario's events, the re-plans, the fence breaches."""
+    if scenario is not None:
+        log_scenario(rec, world, scenario, end)
+        if report is not None:
+            log_scenario_vehicles(rec, world, scenario, report)
+    log_replans(rec, world, plan, replans)
+    if report is not None:
+        log_failed_holds(rec, world, replans, report)
+        log_breaches(rec, world, report)
+
+
 def write_flight_recording(path: str | os.PathLike, world: World, plan: Plan, missions,
-                           uploads, flight=None, report=None) -> None:
+                           uploads, flight=None, report=None, *, scenario=None,
+                           replans=()) -> None:
     """`gcs plan-and-upload`'s recording: the plan, the missions and uploads, the flight,
-    and the verdict."""
+    what changed in it (`scenario`: missions.Scenario; `replans`: gcs.replanning.Replan
+    records, in order) and the verdict."""
+    from gcs.replanning import flown_plan
+
     flown = flight is not None and report is not None
     end = time_end(plan, report if flown else None)
-    bp = blueprint(world, plan, flight=flown)
+    bp = blueprint(world, plan, flight=flown, changes=bool(scenario or replans), end=end)
     with recording(path, default_blueprint=bp) as rec:
         log_world(rec, world)
-        log_plan(rec, world, plan, end=end)
+        log_plan(rec, world, plan, end=end, replans=replans)
         log_missions(rec, world, missions, uploads)
         if flown:
-            log_flight(rec, world, flight, report, plan, end=end)
+            log_flight(rec, world, flight, report, flown_plan(plan, replans), end=end)
+        log_changes(rec, world, plan, report if flown else None, end=end, scenario=scenario,
+                    replans=replans)
         log_summary(rec, summary_markdown(world, plan, missions, uploads,
-                                          report if flown else None))
+                                          report if flown else None, scenario=scenario,
+                                          replans=replans))
 
 
 # --- the verdict ---------------------------------------------------------------------------
@@ -622,8 +878,9 @@ def _check(name: str, value: str, limit: str, ok: bool) -> str:
 
 
 def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
-                     report=None) -> str:
-    """The verdict: every check with pass/fail, then the plan, upload and flight tables."""
+                     report=None, *, scenario=None, replans=()) -> str:
+    """The verdict: every check with pass/fail, then the plan, upload and flight tables, and
+    what changed in flight (the scenario's events, the re-plans, the fence breaches)."""
     checks = []
     n = len(plan.vehicles)
     free = sum(v.collision_free for v in plan.vehicles)
@@ -654,9 +911,13 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
         ok = sum(u.ok for u in uploads)
         checks.append(_check("upload: verified by download", f"{ok} of {n}", "all", ok == n))
     if report is not None:
-        reached = sum(v.reached_goal and not v.crashed for v in report.vehicles)
-        checks.append(_check("flight: goals reached", f"{reached} of {n}", "all",
-                             reached == n and not report.aborted))
+        lost = [v.id for v in report.vehicles if v.lost]
+        reached = sum(v.reached_goal and not v.crashed and not v.lost for v in report.vehicles)
+        checks.append(_check("flight: goals reached", f"{reached} of {n - len(lost)}" + (
+            f" (lost: {', '.join(f'uav{i}' for i in lost)})" if lost else ""), "all",
+            reached == n - len(lost) and not report.aborted))
+        breaches = sum(len(v.breaches) for v in report.vehicles)
+        checks.append(_check("flight: fence breaches", str(breaches), "none", not breaches))
         fc = min(report.vehicles, key=lambda v: v.min_clearance)
         checks.append(_check("flight: min clearance", f"{_fmt(fc.min_clearance)} (uav{fc.id})",
                              f">= radius {report.radius:g}",
@@ -691,7 +952,8 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
                   "| uav | goal | time s | flown | planned | dev | dev@t | clear |",
                   "|---|---|---|---|---|---|---|---|"]
         for v in report.vehicles:
-            goal = "**CRASH**" if v.crashed else ("yes" if v.reached_goal else "**NO**")
+            goal = "**CRASH**" if v.crashed else ("yes" if v.reached_goal else
+                                                  "lost" if v.lost else "**NO**")
             ft = f"{v.flight_time:.2f}" if v.flight_time is not None else "-"
             lines.append(f"| uav{v.id} | {goal} | {ft} | {v.flown_length:.3f} |"
                          f" {v.planned_length:.3f} | {_fmt(v.max_deviation)} |"
@@ -700,9 +962,37 @@ def summary_markdown(world: World, plan: Plan, missions=None, uploads=None,
             lines.append("\nflight **ABORTED** by the operator: vehicles told to hold")
         if report.timed_out:
             lines.append("\nflight **TIMED OUT**: not every vehicle finished")
+    lines += _changes_markdown(scenario, replans, report)
     lines += ["", "map units, times in s from the synchronised start; dev@t: distance from the"
               " planned position at that moment"]
     return "\n".join(lines)
+
+
+def _changes_markdown(scenario, replans, report) -> list[str]:
+    """The verdict's tables of what changed in flight."""
+    lines = []
+    if scenario is not None:
+        lines += ["", f"## Scenario {scenario.name}", "", "| t s | event |", "|---|---|"]
+        lines += [f"| {t:.1f} | {text} |" for t, text in scenario_lines(scenario)]
+    if replans:
+        lines += ["", "## Re-plans", "",
+                  "| # | t s | cause | held | re-planned | resume at s | latency s | result |",
+                  "|---|---|---|---|---|---|---|---|"]
+        ids = lambda x: ", ".join(map(str, x)) or "-"  # noqa: E731
+        for r in replans:
+            lines.append(
+                f"| {r.number} | {r.t:.1f} | {r.cause} | {ids(r.held)} | {ids(r.replanned)} |"
+                f" {'-' if r.resume_at is None else f'{r.resume_at:.1f}'} |"
+                f" {'-' if r.latency is None else f'{r.latency:.2f}'} |"
+                f" {'flown' if r.ok else '**held: no safe re-plan**'} |")
+        lines.append("\nlatency: wall seconds from the event to the new missions verified")
+    found = sorted(((b, v.id) for v in report.vehicles for b in v.breaches),
+                   key=lambda e: e[0].t) if report is not None else []
+    if found:
+        lines += ["", "## Fence breaches", "", "| uav | t s | kind | the vehicle said |",
+                  "|---|---|---|---|"]
+        lines += [f"| uav{vid} | {b.t:.1f} | {b.kind} | {b.text} |" for b, vid in found]
+    return lines
 
 
 def log_summary(rec, text: str) -> None:
@@ -727,6 +1017,10 @@ class Live:
         self.web_url = None
         self.rec = rr.RecordingStream("salpgcs", recording_id=str(uuid.uuid4()))
         self.marker = 0.1
+        self.world: World | None = None
+        self.first: Plan | None = None  # the plan as made (re-plans change what is flown)
+        self.replans: list = []  # streamed as they came (gcs.replanning.Replan)
+        self.scenario_sent = False
         self._batch: dict[int, list] = {}
         self._sent = 0.0
         try:
@@ -744,7 +1038,8 @@ class Live:
             raise
 
     def plan(self, world: World, plan: Plan) -> None:
-        self.marker = 0.007 * max(float(np.max(world.embedded().hi - world.embedded().lo)), 1.0)
+        self.world, self.first = world, plan
+        self.marker = 0.007 * _size(world)
         self.rec.send_blueprint(blueprint(world, plan, flight=True), make_active=True)
         log_world(self.rec, world)
         log_plan(self.rec, world, plan)
@@ -757,6 +1052,33 @@ class Live:
             self.rec.flush(timeout_sec=5.0)
         except RuntimeError:
             pass
+
+    def _changes(self) -> None:
+        """The layout with the "what changed" tab, once."""
+        if not (self.scenario_sent or self.replans):
+            self.rec.send_blueprint(blueprint(self.world, self.first, flight=True,
+                                              changes=True), make_active=True)
+
+    def scenario(self, scenario) -> None:
+        """The scenario's obstacles and events before the flight: the viewer shows each
+        when the flight clock reaches it."""
+        self._changes()
+        self.scenario_sent = True
+        # moving obstacles drawn as far as a flight may run (gcs.fly.follow gives up then)
+        log_scenario(self.rec, self.world, scenario, 1.5 * plan_end(self.first) + 10.0)
+
+    def replan(self, r) -> None:
+        """A re-plan as it is reported (gcs.replanning.Replanner.on_record): its row, the
+        old and new tracks, the hold, and the ghost markers of its vehicles on the new plan."""
+        from gcs.replanning import flown_plan
+
+        self._changes()
+        self.replans.append(r)
+        log_replans(self.rec, self.world, self.first, self.replans, since=len(self.replans) - 1)
+        flown = flown_plan(self.first, self.replans)
+        for v in flown.vehicles:
+            if v.id in r.replanned:
+                _ghost(self.rec, self.world, v, time_end(flown), _size(self.world))
 
     def position(self, vid: int, t: float, xyz) -> None:
         """One flown position [map units] at t [s] from the synchronised start (sent in
@@ -779,11 +1101,26 @@ class Live:
         self._batch = {}
         self._sent = time.monotonic()
 
-    def flight(self, world: World, plan: Plan, missions, uploads, flight, report) -> None:
+    def flight(self, world: World, plan: Plan, missions, uploads, flight, report, *,
+               scenario=None, replans=()) -> None:
+        """The flight's checks, what changed in it (what `scenario` and `replan` did not
+        send yet) and the verdict, at its end."""
+        from gcs.replanning import flown_plan
+
         self._send_positions()
         end = time_end(plan, report)
-        log_flight(self.rec, world, flight, report, plan, end=end, markers=False)
-        log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report))
+        for r in replans[len(self.replans):]:
+            self.replan(r)
+        if scenario is not None:
+            if not self.scenario_sent:
+                self.scenario(scenario)
+            log_scenario_vehicles(self.rec, world, scenario, report)
+        log_flight(self.rec, world, flight, report, flown_plan(plan, replans), end=end,
+                   markers=False)
+        log_failed_holds(self.rec, world, replans, report)
+        log_breaches(self.rec, world, report)
+        log_summary(self.rec, summary_markdown(world, plan, missions, uploads, report,
+                                               scenario=scenario, replans=replans))
 
     def close(self) -> None:
         import subprocess

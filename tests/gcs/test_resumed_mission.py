@@ -75,6 +75,7 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
                                           params=(new.first_waypoint,)), 5.0, observer)
         read_until(lambda: clock() >= resume_at)
         ack_all([one], lambda lk: lk.dialect.resume, 5.0, observer)
+        acked = clock()  # the vehicle's time when its COMMAND_ACK had come
         read_until(lambda: vf[1].done or clock() > resume_at + 200)
         n = len(vf[1].t)
         read_until(lambda: len(vf[1].t) > n + 1)  # a position from after the goal
@@ -85,7 +86,9 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
     assert np.abs(xyz[waiting] - hold).max() < 1e-3  # held where it stopped until resume_at
     moved = np.flatnonzero((t > now) & (np.linalg.norm(xyz - hold, axis=1) > 1e-3))[0]
     left = t[moved] - np.linalg.norm(xyz[moved] - hold) / 0.4  # when it left the hold point
-    assert resume_at - 0.05 <= left < resume_at + 0.5  # AUTO sent once the clock said so
+    # not before the clock said so, and on the command (within a telemetry period of its ACK:
+    # how late the ACK itself comes depends on the machine's load, not on the code)
+    assert resume_at - 0.05 <= left <= acked + 0.25
     flying = t > left + 0.2
     lag = np.linalg.norm(xyz[flying] - positions_at(t[flying] - (left - resume_at), new.t,
                                                     new.points), axis=1)

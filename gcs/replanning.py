@@ -22,11 +22,12 @@ Detection (flight clock: seconds from the synchronised start, the vehicles' own 
   separation), or its speed (GLOBAL_POSITION_INT vx, vy, vz) under SLOW_SHARE of its mission's
   speed on three reports in a row while it should be flying.
 
-Reaction, one re-plan at a time (events that come meanwhile wait for it): assess
+Reaction, one re-plan at a time (events that come while one is planned and uploaded wait for
+it; once it is verified a new one may take over its vehicles not yet gone): assess
 (planner.replan.assess) which still-flying vehicles' remaining tracks are no longer safe; hold
 those (and a late one) at once (the dialect's hold, gcs.dialect) and wait until they report
 standing still; re-plan them from there (planner.replan) to leave at resume_at = now + the
-expected latency in flight time (the wall latency measured so far, x1.5, times the vehicles'
+expected latency in flight time (the planning time measured so far, x2, times the vehicles'
 clock rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
 will be flown against everyone's missions and the known static hazards, upload and verify them
 (upload_all) in a helper thread while the main loop keeps following everyone else; then
@@ -192,7 +193,9 @@ class Replanner:
         self.pool: ProcessPoolExecutor | None = None
         self.command_rtt: list[float] = []  # [s wall] a command sent to its ACK, measured
         self.lead: float | None = None  # [s flight] a resume is sent this early
-        self.departing: dict[int, tuple[float, VehicleMission]] = {}  # resumed, not yet seen off
+        # vehicles not yet seen off: (the resume's lead or None at the start, the mission,
+        # the first report that may show the departure)
+        self.departing: dict[int, tuple[float | None, VehicleMission, int]] = {}
 
     # --- wiring into gcs.fly ------------------------------------------------------------
     def open(self) -> None:
@@ -204,6 +207,9 @@ class Replanner:
         telemetry read as it comes, and with many vehicles at a high speedup parsing them
         all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
+            from planner.replan import seed_graph
+
+            seed_graph(self.world)  # built or found now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
@@ -236,6 +242,7 @@ class Replanner:
         self.vehicles = {v.id: v for v in flight.vehicles}
         self.observer = observer
         self.reported = dict.fromkeys(self.vehicles, flight.t0)
+        self.departing = {vid: (None, m, 0) for vid, m in self.missions.items()}
 
     def observe(self, lk: VehicleLink, m) -> None:
         """Every message of every link (gcs.fly's observer calls it, from the helper thread
@@ -318,7 +325,7 @@ class Replanner:
             self._finish(job)
         if self.resume is not None:
             self._resume(self.resume)
-        if self.job is None and self.resume is None and self.pending:
+        if self.job is None and self.pending:  # (a resume may still be waiting)
             causes, self.pending = self.pending, []
             self._react(causes)
 
@@ -385,22 +392,28 @@ class Replanner:
         return max(others) if others else self.predicted_clock() + self.start
 
     def _departed(self) -> None:
-        """Date the departures of resumed vehicles (the first report away from the hold
-        point, back along the leg at the mission's speed). A command's timing on the vehicle
+        """Date the departures, at the start and after a resume (the first report away from
+        the start or hold point, back along the leg at the mission's speed). A command's timing on the vehicle
         varies by a few milliseconds of wall time, which a fast simulator makes tenths of a
         second of flight: a vehicle that left early or late has its expected times shifted
         by as much if its mission, so shifted, still keeps the separation from everyone and
         its distance from the moving obstacles (else it is late: re-planned). The resume
-        lead is corrected by the median error."""
+        lead is corrected by the median error of the resumes."""
         errors = []
-        for vid, (lead, m) in list(self.departing.items()):
+        for vid, (lead, m, first) in list(self.departing.items()):
             v = self.vehicles[vid]
-            d = float(np.linalg.norm(np.asarray(v.xyz[-1]) - m.points[0]))
-            if d < 1e-3:
+            xyz = np.asarray(v.xyz[first:], float).reshape(-1, 3)
+            away = np.flatnonzero(np.linalg.norm(xyz - m.points[0], axis=1) > 1e-3)
+            if not len(away):
                 continue
             del self.departing[vid]
-            err = v.t[-1] - self.start - d / m.cruise_speed - m.departure_delay
-            errors.append(lead + err)
+            k = first + int(away[0])
+            d = float(np.linalg.norm(xyz[away[0]] - m.points[0]))
+            if len(m.points) < 2 or d > float(np.linalg.norm(m.points[1] - m.points[0])):
+                continue  # already past its first leg: cannot be dated
+            err = v.t[k] - self.start - d / m.cruise_speed - m.departure_delay
+            if lead is not None:
+                errors.append(lead + err)
             log.info("vehicle %d left %.3f s %s its time", vid, abs(err),
                      "after" if err > 0 else "before")
             if abs(err) * m.cruise_speed <= self.track_tolerance / 2:
@@ -537,6 +550,12 @@ class Replanner:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
+        if (waiting := self.resume) is not None and set(need) & set(waiting.held):
+            taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
+            waiting.held = tuple(v for v in waiting.held if v not in taken)
+            if taken:
+                self._say(f"re-plan {waiting.number}: vehicles {_ids(taken)} are re-planned"
+                          f" again before they left (re-plan {number})")
         self._hold(need)
         positions, now = self._positions(), self.clock
         speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
@@ -714,6 +733,9 @@ class Replanner:
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
         report the re-plan."""
+        if not job.held:  # all taken over by a later re-plan (said then)
+            self.resume = None
+            return
         # sent early by the lag between the clock we see (a report's travel behind) and the
         # vehicles acting on a command (its travel): first half a command round trip, then
         # as measured from the departures seen (`_departed`)
@@ -735,15 +757,14 @@ class Replanner:
             for vid in due:
                 self.vehicles[vid].events.append((self.vehicles[vid].now,
                                                   "resumed on its new mission"))
-                m = job.missions[vid]
-                self.departing[vid] = (lead, m)
+                self.departing[vid] = (lead, job.missions[vid], len(self.vehicles[vid].t))
             job.resumed |= set(due)
             self.held -= set(due)
         if job.resumed < set(job.held):
             return
         self.resume = None
         latency = job.verified_wall - job.event_wall
-        leave = min(m.departure_delay for m in job.missions.values())
+        leave = min(job.missions[vid].departure_delay for vid in job.held)
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
                 f" re-planned {_ids(job.held)}; verified in {latency:.2f} s (event to verified"
                 f" missions; planning {job.planning_time:.2f} s); resumed from t={leave:.1f} s")

@@ -67,22 +67,28 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
             Cmd.NAV_WAYPOINT, Cmd.NAV_TAKEOFF, Cmd.NAV_WAYPOINT, Cmd.DO_CHANGE_SPEED]
         assert new.first_waypoint == 2
         flown_before = len(vf[2].t)
+        one.tap = lambda m: observer(one, m)  # its telemetry still recorded meanwhile
         MissionClient(one).upload_verified(one.dialect.mission(new.items))  # 2 flies on
+        one.tap = None
         vf[1].last_seq = len(new.items) - 1
         ack_all([one], lambda lk: Command(what="set current", command=Cmd.DO_SET_MISSION_CURRENT,
                                           params=(new.first_waypoint,)), 5.0, observer)
         read_until(lambda: clock() >= resume_at)
         ack_all([one], lambda lk: lk.dialect.resume, 5.0, observer)
+        acked = clock()  # the vehicle's time when its COMMAND_ACK had come
         read_until(lambda: vf[1].done or clock() > resume_at + 200)
         n = len(vf[1].t)
         read_until(lambda: len(vf[1].t) > n + 1)  # a position from after the goal
     t, xyz = vf[1].track
     t = t - flight.t0
     waiting = (t > now) & (t < resume_at - 0.1)
+    assert waiting.sum() > 3
     assert np.abs(xyz[waiting] - hold).max() < 1e-3  # held where it stopped until resume_at
     moved = np.flatnonzero((t > now) & (np.linalg.norm(xyz - hold, axis=1) > 1e-3))[0]
     left = t[moved] - np.linalg.norm(xyz[moved] - hold) / 0.4  # when it left the hold point
-    assert resume_at - 0.05 <= left < resume_at + 0.5  # AUTO sent once the clock said so
+    # not before the clock said so, and on the command (within a telemetry period of its ACK:
+    # how late the ACK itself comes depends on the machine's load, not on the code)
+    assert resume_at - 0.05 <= left <= acked + 0.25
     flying = t > left + 0.2
     lag = np.linalg.norm(xyz[flying] - positions_at(t[flying] - (left - resume_at), new.t,
                                                     new.points), axis=1)

@@ -96,11 +96,8 @@ def test_fault_channel_is_seeded_and_honest():
 
 
 def test_lossy_link_upload_still_exact(sim_factory):
-    # 10x: heartbeats and the position stream at 10 times their sim-time rate of wall time; the
-    # faults, latency and protocol timers are wall-clock whatever the speedup
     sim = sim_factory("--loss", "0.2", "--duplicate", "0.2", "--reorder", "0.2",
-                      "--latency", "20", "--seed", "11", "--rate", "50", "--speedup", "10",
-                      vehicles=1)
+                      "--latency", "20", "--seed", "11", "--rate", "50", vehicles=1)
     conn = sim.conns[0]
     hello(conn, timeout=10)
     items = sample_items(15)

@@ -59,20 +59,25 @@ def latencies(text: str) -> list[tuple[int, float, float]]:
 
 
 def run_latency(label: str, cases, speedup: float, target: float) -> None:
-    got, planning = [], []
+    # the event's latency is its first re-plan's; later ones in the same flight (a vehicle
+    # found late after resuming) are counted, not averaged in
+    got, planning, later = [], [], 0
     for map_arg, scenario, seed in cases:
         with tempfile.TemporaryDirectory() as d:
             code, text = fly(map_arg, scenario, seed=seed, speedup=speedup,
                              log=Path(d) / "log.jsonl")
         lat = latencies(text)
-        got += [s for _, s, _ in lat]
-        planning += [p for _, _, p in lat]
+        if lat:
+            got.append(lat[0][1])
+            planning.append(lat[0][2])
+            later += len(lat) - 1
         print(f"  {label} seed {seed}: exit {code}, re-plans {lat}", file=sys.stderr)
     if got:
         med = statistics.median(got)
-        print(f"{label}: median event-to-verified latency {med:.2f} s over {len(got)} re-plans"
+        print(f"{label}: median event-to-verified latency {med:.2f} s over {len(got)} events"
               f" (target {target:g} s: {'met' if med < target else 'NOT met'}), of which"
-              f" planning (planner.replan) {statistics.median(planning):.2f} s")
+              f" planning (planner.replan) {statistics.median(planning):.2f} s; {later} later"
+              " re-plans in the same flights")
     else:
         print(f"{label}: no re-plan was verified")
 

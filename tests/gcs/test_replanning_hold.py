@@ -55,6 +55,11 @@ def test_no_safe_replan_holds_the_vehicle_and_says_so_while_the_others_fly_on():
     assert not by_id[1].reached_goal and not by_id[1].lost and not by_id[1].crashed
     assert all(by_id[v].reached_goal for v in (2, 3, 4, 5))
     t, xyz = flight.vehicles[0].track
-    held = t - flight.t0 > 3.0 + 5.0  # some seconds after the shed appeared: not moving
-    assert np.ptp(xyz[held], axis=0).max() < 1e-3
+    # held: from some moment on it stays where it is (how soon after the shed appeared
+    # depends on the machine's load at speedup 40, so that moment is found, not assumed),
+    # and it stays there for good while the others fly to their goals
+    moving = np.flatnonzero(np.linalg.norm(xyz - xyz[-1], axis=1) >= 1e-3)
+    stopped = t[moving[-1] + 1] if len(moving) else t[0]
+    assert stopped - flight.t0 > 3.0  # it did fly on until the shed appeared
+    assert t[-1] - stopped > 20.0  # then held for good while the others flew on
     assert not flight.timed_out

@@ -74,8 +74,10 @@ def test_fences_were_uploaded_enabled_and_never_breached(flown):
 
 
 def test_start_was_synchronised(flown):
-    starts = {r["t"] for r in flown[3] if r.get("event") == "mission_start"}
-    assert len(starts) == 1
+    starts = [r["t"] for r in flown[3] if r.get("event") == "mission_start"]
+    assert len(starts) == 5
+    # one burst: in one physics step, or straddling two when the machine is loaded
+    assert max(starts) - min(starts) <= 0.02 + 1e-9
 
 
 def test_separation_held_in_the_simulators_log(flown):

@@ -20,6 +20,15 @@ max), median planning time, for both seed searches.
 
     python benchmarks/plan_scale.py [--quick] [--seeds 3] [--classes window,boxes]
     python benchmarks/plan_scale.py --worlds boxes:100:100:100,swap:60:30:100 --search adaptive
+
+Side by side (--trees BEFORE,AFTER): every plan in a fresh process of each tree in turn
+(the tree's planner and world generator, numba's loading not timed), --repeat times per
+world and seed; prints per world and tree the medians of planning wall and CPU seconds
+(process_time: all threads) of plan_routes, safe plans by the checks above, and length /
+this tree's polished seed path (mean, p95, max):
+
+    python benchmarks/plan_scale.py --worlds swap:60:30:100 --seeds 2 --repeat 3 \
+        --trees /work/main,.
 """
 
 from __future__ import annotations
@@ -35,8 +44,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from worlds import make_world  # noqa: E402
 
 # (class, size, obstacles, vehicles)
 CONFIGS = [
@@ -179,6 +186,66 @@ def references(world) -> tuple[list[float], str]:
     return out, "study"
 
 
+# ---------------------------------------------------------------- side by side
+
+
+def _one(tree: str, spec: str) -> int:
+    """Child of --trees: plan the world kind:size:obstacles:vehicles:seed with `tree`'s
+    planner; print planning wall and CPU seconds and the plan's vehicles' lengths (JSON)."""
+    import json
+
+    sys.path[:0] = [tree, str(Path(tree) / "benchmarks")]
+    from worlds import make_world
+
+    from planner import kernels, plan_routes, seed_kernels
+
+    kernels.load()
+    seed_kernels.load()
+    kind, size, n_obs, n_veh, seed = spec.split(":")
+    world = make_world(kind, int(size), int(n_obs), int(n_veh), int(seed))
+    c0, w0 = time.process_time(), time.perf_counter()
+    plan = plan_routes(world, seed=int(seed))
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    ok, lengths = check(world, plan)
+    print(json.dumps({"wall": wall, "cpu": cpu, "ok": ok, "lengths": lengths,
+                      "delayed": sum(1 for v in plan.vehicles if v.departure_delay)}))
+    return 0
+
+
+def side_by_side(trees: list[str], configs, seeds: int, repeat: int) -> int:
+    """Each world planned by each tree in turn, `repeat` times (see the docstring)."""
+    import json
+    import subprocess
+
+    from worlds import make_world
+
+    print(f"{'world':22} {'tree':24} {'ok':>5} {'wall s':>7} {'cpu s':>7} {'len/ref mean':>12} "
+          f"{'p95':>6} {'max':>6} {'delayed':>7}")
+    for kind, size, n_obs, n_veh in configs:
+        runs = {t: [] for t in trees}
+        refs = []
+        for seed in range(seeds):
+            refs.append(references(make_world(kind, size, n_obs, n_veh, seed))[0])
+            for _ in range(repeat):
+                for t in trees:
+                    out = subprocess.run(
+                        [sys.executable, __file__, "--one", f"{kind}:{size}:{n_obs}:{n_veh}:{seed}",
+                         "--tree", str(Path(t).resolve())],
+                        capture_output=True, text=True, check=True)
+                    runs[t].append((seed, json.loads(out.stdout.strip().splitlines()[-1])))
+        for t in trees:
+            ratios = np.concatenate([np.array(r["lengths"]) / np.array(refs[s]) for s, r in runs[t]
+                                     if r["ok"]])
+            ok = sum(r["ok"] for _, r in runs[t])
+            q = (f"{ratios.mean():12.4f} {np.percentile(ratios, 95):6.4f} {ratios.max():6.4f}"
+                 if len(ratios) else f"{'-':>12} {'-':>6} {'-':>6}")
+            print(f"{kind}-{size}-{n_obs}-{n_veh:<7} {t[-24:]:24} {ok:2}/{len(runs[t]):<2} "
+                  f"{statistics.median(r['wall'] for _, r in runs[t]):7.2f} "
+                  f"{statistics.median(r['cpu'] for _, r in runs[t]):7.2f} {q} "
+                  f"{statistics.median(r['delayed'] for _, r in runs[t]):7.0f}", flush=True)
+    return 0
+
+
 # ---------------------------------------------------------------- the run
 
 
@@ -193,7 +260,13 @@ def main(argv=None) -> int:
     ap.add_argument("--search", default="adaptive,uniform", help="seed searches to run (comma-separated)")
     ap.add_argument("--pop", type=int, default=25)
     ap.add_argument("--iters", type=int, default=40)
+    ap.add_argument("--trees", default="", help="BEFORE,AFTER: source trees planned side by side")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per tree, world and seed (--trees)")
+    ap.add_argument("--one", default="", help=argparse.SUPPRESS)
+    ap.add_argument("--tree", default="", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.one:
+        return _one(args.tree, args.one)
     from planner import grid, kernels, plan_routes, seed_kernels
 
     kernels.load()
@@ -205,11 +278,15 @@ def main(argv=None) -> int:
     if args.classes:
         configs = [c for c in configs if c[0] in args.classes.split(",")]
     seeds = 2 if args.quick else args.seeds
+    if args.trees:
+        return side_by_side(args.trees.split(","), configs, seeds, args.repeat)
     print(f"{'class':8} {'size':>4} {'obs':>4} {'veh':>4} {'seed search':11} {'ok':>5} "
           f"{'len/ref mean':>12} {'p95':>6} {'max':>6} {'median s':>8} ref")
     for kind, size, n_obs, n_veh in configs:
         rows = {name: ([], [], []) for name in args.search.split(",")}
         for seed in range(seeds):
+            from worlds import make_world
+
             world = make_world(kind, size, n_obs, n_veh, seed)
             t0 = time.perf_counter()
             refs, ref_kind = references(world)

@@ -36,11 +36,15 @@ class RouteSpec(NamedTuple):
     delay: float  # [s] waits at start before leaving
     speed: float  # [map units / s]
     separation: float  # [map units] required distance to the traffic
+    # a candidate's separation scan stops once its shortfall exceeds this (its column then
+    # holds a lower bound): 0 asks only "clear or not" (inf: the exact worst shortfall)
+    enough: float = INF
 
     @classmethod
-    def of(cls, start, goal, cos_turn, weights, delay, speed, separation) -> RouteSpec:
+    def of(cls, start, goal, cos_turn, weights, delay, speed, separation, enough=INF) -> RouteSpec:
         return cls(np.ascontiguousarray(start, float), np.ascontiguousarray(goal, float), float(cos_turn),
-                   np.ascontiguousarray(weights, float), float(delay), float(speed), float(separation))
+                   np.ascontiguousarray(weights, float), float(delay), float(speed), float(separation),
+                   float(enough))
 
 
 class TrafficGrid(NamedTuple):
@@ -329,9 +333,10 @@ def route_costs(x, route, obs, traffic):
     at its first obstacle; turning points count up to there; the separation shortfall is the
     worst (separation + extra[row] - distance) over the traffic's time grid, flying at
     route.speed after route.delay. A traffic block whose box is not nearer to the route's box
-    over the same steps than it would have to be to make the shortfall worse is skipped."""
+    over the same steps than it would have to be to make the shortfall worse is skipped; the
+    scan stops once the shortfall exceeds route.enough."""
     start, goal, cos_turn, weights = route.start, route.goal, route.cos_turn, route.weights
-    delay, speed, separation = route.delay, route.speed, route.separation
+    delay, speed, separation, enough = route.delay, route.speed, route.separation, route.enough
     pos, mask, blk_lo, blk_hi = traffic.pos, traffic.mask, traffic.blk_lo, traffic.blk_hi
     block, dt, extra = traffic.block, traffic.dt, traffic.extra
     pop = x.shape[0]
@@ -395,6 +400,8 @@ def route_costs(x, route, obs, traffic):
         worst = 0.0
         j = 0
         for blk in range(n_blocks):
+            if worst > enough:
+                break
             t0 = blk * block
             t1 = min(t0 + block, T) - 1
             # the route's box over the block: where it is at both ends, and the vertices between
@@ -410,6 +417,8 @@ def route_costs(x, route, obs, traffic):
                     box_hi[k] = max(box_hi[k], R[p, i, k])
             placed = False  # the route's positions over the block's steps, once needed
             for v in range(n_traffic):
+                if worst > enough:
+                    break
                 need = separation + extra[v]  # row v's required distance
                 reach = need - worst  # only a distance below this makes the shortfall worse
                 if reach <= 0.0:

@@ -45,6 +45,9 @@ SAMPLE_SPACING = 0.05  # [map units] between trajectory samples in the plan file
 MAX_TRAFFIC_DT = 0.2  # [s] longest time step of the space-time separation penalty
 SEPARATION_MARGIN = 1.2  # plan against this multiple of the separation (smoothing slack)
 DELAYS = (2.0, 5.0, 10.0, 20.0)  # [s] departure delays tried for a conflicting vehicle
+# in large teams (see SEED_SHORTCUT_TEAM) the delays screened with the seed's lanes: every
+# second up to the last of DELAYS
+SCREEN_DELAYS = tuple(float(d) for d in range(int(DELAYS[-1]) + 1))
 DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure worth trying
 # in teams larger than this, a vehicle whose seed path is already clear of obstacles, keeps
 # the separation and is at most SEED_SHORTCUT_GAP longer than the straight line (a lower
@@ -129,6 +132,30 @@ def _lanes(bends: np.ndarray, offset: float) -> list[np.ndarray]:
                     shifted[:, k] += sign * mag
                     rows.append(shifted.ravel())
     return rows
+
+
+def _bumps(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
+    """The seed's bends pushed sideways by a smooth bump (zero at the ends, `amp` midway
+    along the route) across the straight line start -> goal, in every direction across it
+    (two in 2D, eight in 3D) by one, two and three separations: to let another vehicle pass
+    in the middle of a route, as a lane (_lanes) does at every bend. (n, K * dim)."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    pts = np.vstack([start, bends, goal])
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    profile = np.sin(np.pi * cum[1:-1] / max(cum[-1], 1e-12))[:, None]  # (K, 1)
+    d = goal - start
+    d = d / max(float(np.linalg.norm(d)), 1e-12)
+    if len(d) == 2:
+        across = [np.array([-d[1], d[0]])]
+    else:
+        e1 = np.cross(d, [0.0, 0.0, 1.0])
+        if np.linalg.norm(e1) < 1e-6:
+            e1 = np.cross(d, [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(d, e1)
+        across = [e1, e2, (e1 + e2) / np.sqrt(2), (e1 - e2) / np.sqrt(2)]
+    dirs = [sign * a for a in across for sign in (1, -1)]
+    return np.array([(bends + m * offset * profile * u).ravel() for m in (1, 2, 3) for u in dirs])
 
 
 class _Clearance:
@@ -228,9 +255,11 @@ class _Planner:
         return _traffic(tracks, pending, horizon, self.sep * SEPARATION_MARGIN,
                         self.settings.cruise_speed, self.sampled)
 
-    def plan_one(self, idx: int, rng, tracks, pending, delay: float) -> tuple[VehiclePlan, float]:
-        """Optimise, smooth and verify one vehicle; also returns the length it would need
-        with nobody to give way to (its seed path, else the straight line)."""
+    def _setup(self, idx: int, tracks, pending, delay: float, traffic: Traffic | None = None):
+        """One vehicle's route problem at this departure delay (against `traffic` if given,
+        else the tracks and pending starts up to the horizon this delay needs), its first
+        candidates (the seed's lanes, the straight line), the length it would need with nobody
+        to give way to (its seed path, else the straight line) and the straight line's."""
         world, settings = self.world, self.settings
         v = world.vehicles[idx]
         straight = float(np.linalg.norm(np.subtract(v.goal, v.start)))
@@ -240,28 +269,75 @@ class _Planner:
         if seed_route is not None:
             k = max(k, len(seed_route) - 2, ROUND_K if self.round else 0)
             unconstrained = grid.length(seed_route)
-        # check separation until everyone planned so far has arrived and this one most likely has
-        expected = 1.5 * unconstrained if seed_route is not None else 2.0 * straight
-        horizon = max([t[-1] for t, _ in tracks] + [delay + expected / settings.cruise_speed])
         margin_sep = self.sep * SEPARATION_MARGIN
+        if traffic is None:
+            traffic = self.traffic(tracks, pending, self.horizon(idx, tracks, delay))
         problem = RouteProblem(
             world, v.start, v.goal, k=k, weights=settings.weights, obstacles=self.obstacles,
-            traffic=self.traffic(tracks, pending, horizon),
-            separation=margin_sep, speed=settings.cruise_speed, delay=delay,
+            traffic=traffic, separation=margin_sep, speed=settings.cruise_speed, delay=delay,
         )
         x0 = [problem.straight_line()]
         if seed_route is not None:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
-        if (seed_route is not None and len(world.vehicles) > SEED_SHORTCUT_TEAM and not self.round
-                and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight
-                and self._clear(problem, x0[0])):
-            # the seed itself is near the straight line, clear of obstacles and keeps the
-            # margin separation from all traffic
-            best, history = x0[0], np.array([float(problem(x0[0][None])[0])])
+        return problem, np.array(x0), unconstrained, straight
+
+    def candidates(self, idx: int, problem: RouteProblem, x0: np.ndarray) -> np.ndarray:
+        """What a large team's vehicle tries before the optimizer: the seed's lanes (x0 less
+        the straight line) and its bumps (_bumps)."""
+        v = self.world.vehicles[idx]
+        bends = x0[0].reshape(problem.k, problem.dim)
+        return np.vstack([x0[:-1], _bumps(v.start, v.goal, bends, self.sep * SEPARATION_MARGIN)])
+
+    def horizon(self, idx: int, tracks, delay: float) -> float:
+        """Separation is checked until everyone planned so far has arrived and this vehicle
+        most likely has (leaving after `delay`)."""
+        v = self.world.vehicles[idx]
+        seed_route = self.seeds[idx]
+        expected = (1.5 * grid.length(seed_route) if seed_route is not None
+                    else 2.0 * float(np.linalg.norm(np.subtract(v.goal, v.start))))
+        return max([t[-1] for t, _ in tracks] + [delay + expected / self.settings.cruise_speed])
+
+    def shortcuts(self) -> bool:
+        """May a clear seed lane skip the optimizer (and the delays' screening choose the
+        departure)? In teams larger than SEED_SHORTCUT_TEAM, with the hybrid."""
+        return self.settings.algorithm == "hssa" and len(self.world.vehicles) > SEED_SHORTCUT_TEAM
+
+    def clear_lane(self, problem: RouteProblem, x0: np.ndarray, within: float) -> int | None:
+        """The first of the candidates x0 that reaches its goal with no obstacle in the way, no
+        separation shortfall against the traffic (at the margin separation planned against)
+        and is at most `within` long; None if none is."""
+        t = problem.terms(x0)
+        ok = (t["gap"] == 0) & ~t["collided"] & (t["separation"] <= 0) & (t["fuel"] <= within)
+        return int(np.argmax(ok)) if ok.any() else None
+
+    def plan_one(self, idx: int, rng, tracks, pending, delay: float) -> tuple[VehiclePlan, float]:
+        """Optimise, smooth and verify one vehicle; also returns the length it would need
+        with nobody to give way to (its seed path, else the straight line)."""
+        world, settings = self.world, self.settings
+        v = world.vehicles[idx]
+        problem, x0, unconstrained, straight = self._setup(idx, tracks, pending, delay)
+        k = problem.k
+        lane = None
+        if self.seeds[idx] is not None and tracks and self.shortcuts():
+            cands = self.candidates(idx, problem, x0)
+            if not self.round and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight:
+                # a lane or bump of the seed near the straight line, clear of obstacles and
+                # keeping the margin separation from all traffic: the optimizer could gain little
+                lane = self.clear_lane(problem, cands, (1 + SEED_SHORTCUT_GAP) * straight)
+            else:  # the optimizer starts from the first clear one
+                first = self.clear_lane(problem, cands, unconstrained * (1 + DETOUR_TOLERANCE))
+                if first is not None and first >= len(x0) - 1:
+                    x0 = np.vstack([cands[first], x0[:settings.pop - 1]])
+        elif (self.seeds[idx] is not None and self.shortcuts() and not self.round
+              and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight):
+            cands = x0[:1]
+            lane = self.clear_lane(problem, cands, (1 + SEED_SHORTCUT_GAP) * straight)
+        if lane is not None:
+            best, history = cands[lane], np.array([float(problem(cands[lane][None])[0])])
         else:
             per_waypoint = {"block": world.dim} if settings.algorithm == "hssa" else {}
             opt = make(settings.algorithm, lb=problem.lb, ub=problem.ub, pop=settings.pop,
-                       iters=settings.iters, rng=rng, x0=np.array(x0), **per_waypoint)
+                       iters=settings.iters, rng=rng, x0=x0, **per_waypoint)
             res = minimize(problem, opt)
             best, history = res.x, res.history
         if settings.algorithm == "hssa":
@@ -282,12 +358,21 @@ class _Planner:
             repairs=repairs,
         ), unconstrained
 
-    @staticmethod
-    def _clear(problem: RouteProblem, x: np.ndarray) -> bool:
-        """Does the candidate x reach its goal with no obstacle in the way and no separation
-        shortfall against the traffic (at the margin separation planned against)?"""
-        t = problem.terms(x[None])
-        return bool(t["gap"][0] == 0 and not t["collided"][0] and t["separation"][0] <= 0)
+    def first_clear_delay(self, idx: int, tracks, pending) -> float | None:
+        """The earliest of the departure delays (0, DELAYS) at which one of the seed's lanes
+        is clear and separated from the traffic and within DETOUR_TOLERANCE of the seed path
+        (one cost evaluation of the lanes per delay, against the traffic up to the latest
+        delay's horizon); None if none is (or the vehicle has no seed)."""
+        if self.seeds[idx] is None:
+            return None
+        traffic = self.traffic(tracks, pending, self.horizon(idx, tracks, SCREEN_DELAYS[-1]))
+        problem, x0, unconstrained, _ = self._setup(idx, tracks, pending, 0.0, traffic)
+        cands = self.candidates(idx, problem, x0)
+        within = unconstrained * (1 + DETOUR_TOLERANCE)
+        for delay in SCREEN_DELAYS:
+            if self.clear_lane(problem.at_delay(delay, clear_only=True), cands, within) is not None:
+                return delay
+        return None
 
     def _polished(self, problem: RouteProblem, best: np.ndarray, k: int) -> np.ndarray:
         """The food with its bends polished (obstacles only), if the full cost agrees."""
@@ -349,7 +434,14 @@ class _Planner:
         still conflicts, or when giving way cost it a detour of more than DETOUR_TOLERANCE:
         the shortest separated candidate wins."""
         best = None
-        for delay in (0.0, *DELAYS):
+        delays = (0.0, *DELAYS)
+        if tracks and self.shortcuts():
+            # in large teams, the delays are screened first with the seed's lanes (cheap):
+            # the optimizer runs from the earliest at which one is clear
+            first = self.first_clear_delay(idx, tracks, pending)
+            if first is not None:
+                delays = (first, *(d for d in delays if d > first))
+        for delay in delays:
             vp, unconstrained = self.plan_one(idx, rng, tracks, pending, delay)
             if not tracks or not vp.collision_free:
                 return vp  # nobody to give way to, or blocked by obstacles: no delay helps

@@ -20,6 +20,7 @@ is compiled (kernels.py, one pass per candidate); FCL is only for verification (
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -147,6 +148,15 @@ class RouteProblem:
             delay=delay, speed=speed, separation=separation,
         )
         self._traffic = tr.grid
+
+    def at_delay(self, delay: float, clear_only: bool = False) -> RouteProblem:
+        """The same problem leaving after `delay` instead (same traffic, no new arrays).
+        `clear_only`: its separation term tells only whether a candidate keeps the
+        separation (0) or not (> 0, a lower bound of the shortfall): faster."""
+        other = copy.copy(self)
+        other.delay = float(delay)
+        other._spec = self._spec._replace(delay=float(delay), enough=0.0 if clear_only else np.inf)
+        return other
 
     @property
     def n_var(self) -> int:

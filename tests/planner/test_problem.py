@@ -91,6 +91,14 @@ def test_separation_shortfall_is_the_worst_approach_over_the_time_grid(delay):
     want = [_brute_force_shortfall(r, traffic, sep, 0.5, delay) for r in p.routes(X)]
     assert np.allclose(got, want, atol=1e-12)
     assert (got > 0).sum() > 10 and (got == 0).sum() > 0  # both cases were exercised
+    # the screening's cheaper form says which candidates keep the separation, and its
+    # shortfall never exceeds the true one; at another delay it agrees with a problem built so
+    other = 2.0 - delay
+    fast = p.at_delay(other, clear_only=True).terms(X)["separation"]
+    want = [_brute_force_shortfall(r, traffic, sep, 0.5, other) for r in p.routes(X)]
+    assert np.array_equal(fast > 0, np.array(want) > 0)
+    assert np.all(fast <= np.array(want) + 1e-12) and np.any(fast < np.array(want) - 1e-6)
+    assert np.allclose(p.at_delay(other).terms(X)["separation"], want, atol=1e-12)
 
 
 def test_segment_test_agrees_with_fcl_on_random_segments_and_boxes():

@@ -39,3 +39,35 @@ def test_a_large_team_plans_safe_and_as_short_as_its_seeds():
     again = plan_routes(world, seed=3)
     for a, b in zip(plan.vehicles, again.vehicles):
         assert np.array_equal(a.xyz, b.xyz) and np.array_equal(a.convergence, b.convergence)
+
+
+def swap_world(n: int, ring: float = 12.0) -> World:
+    """n vehicles on a circle, each flying to the opposite point: every route crosses the
+    centre (benchmarks/worlds.py's dense swap, without obstacles)."""
+    c = np.array([15.0, 15.0, 5.0])
+    ang = 2 * np.pi * np.arange(n) / n
+    starts = [c + ring * np.array([np.cos(a), np.sin(a), 0.0]) for a in ang]
+    vehicles = tuple(Vehicle(id=i + 1, start=tuple(s), goal=tuple(2 * c - s)) for i, s in enumerate(starts))
+    return World(name="swap", lo=np.zeros(3), hi=np.array([30.0, 30.0, 10.0]), vehicles=vehicles,
+                 radius=0.1, separation=0.5)
+
+
+def test_a_dense_swap_gives_way_by_departing_later_on_its_seed_lanes():
+    """In a large team the departure delays are screened with the seed's lanes and bumps
+    before any optimizer runs: vehicles that wait fly a lane within 1 % of the straight line,
+    unoptimised, departing on a whole second; the plan is separated on a common clock."""
+    world = swap_world(SEED_SHORTCUT_TEAM + 6)
+    plan = plan_routes(world, seed=1)
+    assert plan.ok, [v.failure for v in plan.vehicles if v.failure]
+    exact = min_separation([v.track for v in plan.vehicles], ids=[v.id for v in plan.vehicles])
+    assert exact.distance >= world.separation - 1e-9
+    waited = [v for v in plan.vehicles if v.departure_delay > 0]
+    assert len(waited) >= len(plan.vehicles) // 4
+    flown_as_seeded = [v for v in waited if len(v.convergence) == 1]
+    assert len(flown_as_seeded) >= len(waited) // 2
+    for v in flown_as_seeded:
+        straight = float(np.linalg.norm(np.subtract(v.goal, v.start)))
+        assert v.length <= 1.01 * straight + 0.01, v.id
+        assert float(v.departure_delay).is_integer(), v.departure_delay
+    for v in plan.vehicles:
+        assert v.length <= 1.03 * float(np.linalg.norm(np.subtract(v.goal, v.start))) + 0.01, v.id

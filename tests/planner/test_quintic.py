@@ -68,3 +68,28 @@ def test_dense_sampling_spacing_and_timing():
 def test_degenerate_input():
     with pytest.raises(ValueError, match="two distinct points"):
         QuinticTrajectory.through([[1, 1, 1], [1, 1, 1]], 0.5)
+
+
+@pytest.mark.parametrize("derivative", [0, 1, 2])
+def test_same_polynomials_as_scipys_bernstein_form(derivative):
+    """The closed-form quintic Hermite segments are the ones scipy's BPoly.from_derivatives
+    builds from the same knots (positions, velocities, accelerations), in 2D and 3D, with a
+    stop at a corner and with non-zero accelerations at the knots."""
+    from scipy.interpolate import BPoly
+
+    from planner.quintic import _hermite
+
+    rng = np.random.default_rng(3)
+    for pts, stops in ((PTS, ()), (PTS[:, :2], ()), (PTS, (2,))):
+        q = QuinticTrajectory.through(pts, speed=0.7, stop_at=stops)
+        vel = q.sample(q.times, 1)
+        ref = BPoly.from_derivatives(q.times, np.stack([q.points, vel, np.zeros_like(vel)], axis=1))
+        t = np.r_[q.times, rng.uniform(0, q.duration, 200)]
+        assert np.allclose(q.sample(t, derivative), ref(t, nu=derivative), rtol=0, atol=1e-9)
+    acc = rng.normal(size=PTS.shape)
+    times = np.r_[0.0, np.cumsum(rng.uniform(0.5, 3, len(PTS) - 1))]
+    q = QuinticTrajectory(points=PTS, times=times,
+                          coef=_hermite(PTS, vel := rng.normal(size=PTS.shape), acc, np.diff(times)))
+    ref = BPoly.from_derivatives(times, np.stack([PTS, vel, acc], axis=1))
+    t = rng.uniform(0, times[-1], 300)
+    assert np.allclose(q.sample(t, derivative), ref(t, nu=derivative), rtol=0, atol=1e-9)

@@ -356,6 +356,16 @@ def route_costs(x, route, obs, traffic):
     box_lo = np.empty(dim)
     box_hi = np.empty(dim)
     WHERE = np.empty((max(block, 1), dim))
+    # each row's box over all its blocks, and per candidate the rows whose box comes within
+    # their required distance of the candidate's route's box (no other row can ever count)
+    row_lo = np.full((n_traffic, dim), INF)
+    row_hi = np.full((n_traffic, dim), -INF)
+    for v in range(n_traffic):
+        for b in range(n_blocks):
+            for k in range(dim):
+                row_lo[v, k] = min(row_lo[v, k], blk_lo[v, b, k])
+                row_hi[v, k] = max(row_hi[v, k], blk_hi[v, b, k])
+    near = np.empty(n_traffic, np.int64)
     for p in range(pop):  # the routes, their legs and lengths
         for k in range(dim):
             R[p, 0, k] = start[k]
@@ -396,7 +406,23 @@ def route_costs(x, route, obs, traffic):
                     c += L[p, i, k] * L[p, i + 1, k]
                 if c / (SEG[p, i] * SEG[p, i + 1]) < cos_turn:
                     turns += 1
-        # separation, block by block of the time grid
+        # separation, block by block of the time grid, against the rows near the route
+        for k in range(dim):
+            box_lo[k] = R[p, 0, k]
+            box_hi[k] = R[p, 0, k]
+            for i in range(1, S + 1):
+                box_lo[k] = min(box_lo[k], R[p, i, k])
+                box_hi[k] = max(box_hi[k], R[p, i, k])
+        n_near = 0
+        for v in range(n_traffic):
+            need = separation + extra[v]
+            gap2 = 0.0
+            for k in range(dim):
+                e = max(row_lo[v, k] - box_hi[k], box_lo[k] - row_hi[v, k], 0.0)
+                gap2 += e * e
+            if need > 0.0 and gap2 < need * need:
+                near[n_near] = v
+                n_near += 1
         worst = 0.0
         j = 0
         for blk in range(n_blocks):
@@ -416,7 +442,8 @@ def route_costs(x, route, obs, traffic):
                     box_lo[k] = min(box_lo[k], R[p, i, k])
                     box_hi[k] = max(box_hi[k], R[p, i, k])
             placed = False  # the route's positions over the block's steps, once needed
-            for v in range(n_traffic):
+            for vi in range(n_near):
+                v = near[vi]
                 if worst > enough:
                     break
                 need = separation + extra[v]  # row v's required distance

@@ -134,16 +134,10 @@ def _lanes(bends: np.ndarray, offset: float) -> list[np.ndarray]:
     return rows
 
 
-def _bumps(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
-    """The seed's bends pushed sideways by a smooth bump (zero at the ends, `amp` midway
-    along the route) across the straight line start -> goal, in every direction across it
-    (two in 2D, eight in 3D) by one, two and three separations: to let another vehicle pass
-    in the middle of a route, as a lane (_lanes) does at every bend. (n, K * dim)."""
-    start, goal = np.asarray(start, float), np.asarray(goal, float)
-    pts = np.vstack([start, bends, goal])
-    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-    profile = np.sin(np.pi * cum[1:-1] / max(cum[-1], 1e-12))[:, None]  # (K, 1)
-    d = goal - start
+def _across(start, goal) -> list[np.ndarray]:
+    """Unit directions across the straight line start -> goal: both ways along its normal
+    in 2D; in 3D both ways along two normals and their two diagonals (eight)."""
+    d = np.asarray(goal, float) - np.asarray(start, float)
     d = d / max(float(np.linalg.norm(d)), 1e-12)
     if len(d) == 2:
         across = [np.array([-d[1], d[0]])]
@@ -154,8 +148,35 @@ def _bumps(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(d, e1)
         across = [e1, e2, (e1 + e2) / np.sqrt(2), (e1 - e2) / np.sqrt(2)]
-    dirs = [sign * a for a in across for sign in (1, -1)]
+    return [sign * a for a in across for sign in (1, -1)]
+
+
+def _bumps(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
+    """The seed's bends pushed sideways by a smooth bump (zero at the ends, largest midway
+    along the route) in every direction across the straight line (_across) by one, two and
+    three separations: to let another vehicle pass in the middle of a route, as a lane
+    (_lanes) does at every bend. (n, K * dim)."""
+    pts = np.vstack([start, bends, goal])
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    profile = np.sin(np.pi * cum[1:-1] / max(cum[-1], 1e-12))[:, None]  # (K, 1)
+    dirs = _across(start, goal)
     return np.array([(bends + m * offset * profile * u).ravel() for m in (1, 2, 3) for u in dirs])
+
+
+def _dents(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
+    """The seed's bends with one, or two neighbouring, pushed sideways (_across) by one and
+    two separations: around a vehicle holding on the way (at its goal, or waiting to
+    leave). (n, K * dim)."""
+    k = len(bends)
+    rows = []
+    for width in (1, 2):
+        for i in range(k - width + 1):
+            for m in (1, 2):
+                for u in _across(start, goal):
+                    b = bends.copy()
+                    b[i:i + width] += m * offset * u
+                    rows.append(b.ravel())
+    return np.array(rows).reshape(-1, bends.size)
 
 
 class _Clearance:
@@ -230,6 +251,7 @@ class _Planner:
         self.clearance = _Clearance(world.obstacles)
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
+        self._screened = None  # (tracks, pending, horizon, Traffic) of first_clear_delay
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)
 
@@ -271,7 +293,12 @@ class _Planner:
             unconstrained = grid.length(seed_route)
         margin_sep = self.sep * SEPARATION_MARGIN
         if traffic is None:
-            traffic = self.traffic(tracks, pending, self.horizon(idx, tracks, delay))
+            horizon = self.horizon(idx, tracks, delay)
+            kept = self._screened  # the screening's, over a horizon at least as long
+            if kept is not None and kept[0] is tracks and kept[1] is pending and kept[2] >= horizon:
+                traffic = kept[3]
+            else:
+                traffic = self.traffic(tracks, pending, horizon)
         problem = RouteProblem(
             world, v.start, v.goal, k=k, weights=settings.weights, obstacles=self.obstacles,
             traffic=traffic, separation=margin_sep, speed=settings.cruise_speed, delay=delay,
@@ -281,12 +308,16 @@ class _Planner:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
         return problem, np.array(x0), unconstrained, straight
 
-    def candidates(self, idx: int, problem: RouteProblem, x0: np.ndarray) -> np.ndarray:
+    def candidates(self, idx: int, problem: RouteProblem, x0: np.ndarray,
+                   dents: bool = False) -> np.ndarray:
         """What a large team's vehicle tries before the optimizer: the seed's lanes (x0 less
-        the straight line) and its bumps (_bumps)."""
+        the straight line) and its bumps (_bumps), and with `dents` its local detours
+        (_dents)."""
         v = self.world.vehicles[idx]
         bends = x0[0].reshape(problem.k, problem.dim)
-        return np.vstack([x0[:-1], _bumps(v.start, v.goal, bends, self.sep * SEPARATION_MARGIN)])
+        offset = self.sep * SEPARATION_MARGIN
+        more = [_dents(v.start, v.goal, bends, offset)] if dents else []
+        return np.vstack([x0[:-1], _bumps(v.start, v.goal, bends, offset), *more])
 
     def horizon(self, idx: int, tracks, delay: float) -> float:
         """Separation is checked until everyone planned so far has arrived and this vehicle
@@ -318,8 +349,8 @@ class _Planner:
         problem, x0, unconstrained, straight = self._setup(idx, tracks, pending, delay)
         k = problem.k
         lane = None
-        if self.seeds[idx] is not None and tracks and self.shortcuts():
-            cands = self.candidates(idx, problem, x0)
+        if self.seeds[idx] is not None and self.shortcuts():
+            cands = self.candidates(idx, problem, x0, dents=True) if tracks else x0[:1]
             if not self.round and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight:
                 # a lane or bump of the seed near the straight line, clear of obstacles and
                 # keeping the margin separation from all traffic: the optimizer could gain little
@@ -328,10 +359,6 @@ class _Planner:
                 first = self.clear_lane(problem, cands, unconstrained * (1 + DETOUR_TOLERANCE))
                 if first is not None and first >= len(x0) - 1:
                     x0 = np.vstack([cands[first], x0[:settings.pop - 1]])
-        elif (self.seeds[idx] is not None and self.shortcuts() and not self.round
-              and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight):
-            cands = x0[:1]
-            lane = self.clear_lane(problem, cands, (1 + SEED_SHORTCUT_GAP) * straight)
         if lane is not None:
             best, history = cands[lane], np.array([float(problem(cands[lane][None])[0])])
         else:
@@ -365,13 +392,16 @@ class _Planner:
         delay's horizon); None if none is (or the vehicle has no seed)."""
         if self.seeds[idx] is None:
             return None
-        traffic = self.traffic(tracks, pending, self.horizon(idx, tracks, SCREEN_DELAYS[-1]))
+        horizon = self.horizon(idx, tracks, SCREEN_DELAYS[-1])
+        traffic = self.traffic(tracks, pending, horizon)
+        self._screened = (tracks, pending, horizon, traffic)  # plan_one's at any of its delays
         problem, x0, unconstrained, _ = self._setup(idx, tracks, pending, 0.0, traffic)
-        cands = self.candidates(idx, problem, x0)
         within = unconstrained * (1 + DETOUR_TOLERANCE)
-        for delay in SCREEN_DELAYS:
-            if self.clear_lane(problem.at_delay(delay, clear_only=True), cands, within) is not None:
-                return delay
+        for dents in (False, True):  # the local detours only where no lane or bump will do
+            cands = self.candidates(idx, problem, x0, dents)
+            for delay in SCREEN_DELAYS:
+                if self.clear_lane(problem.at_delay(delay, clear_only=True), cands, within) is not None:
+                    return delay
         return None
 
     def _polished(self, problem: RouteProblem, best: np.ndarray, k: int) -> np.ndarray:
@@ -488,6 +518,8 @@ def plan_routes(
         if progress and took > 2.0:
             progress(f"compiled the planner in {took:.0f} s (first run here; cached for later runs)")
     t0 = time.perf_counter()
+    if progress and algorithm == "hssa":
+        progress(f"seed paths of {len(world.vehicles)} vehicles")
     planner = _Planner(world, settings, sep)
     root = np.random.SeedSequence(seed)
     orders = [_priority(world)]

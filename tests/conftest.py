@@ -9,14 +9,21 @@ first, instead of each worker compiling the same kernels at once. In the same wa
 picture test's ~45 s of headless Chromium (tests/peers/recording_picture.py) renders in the
 background, started once the workers have collected, and that test runs last.
 
+Bytecode: our modules are compiled once, here, before the workers start, and the workers keep
+pytest's rewritten test modules, although PYTHONDONTWRITEBYTECODE may be set: otherwise every
+worker compiles every module it imports and every `sim`/`gcs` process its own (about 2 s of CPU
+a worker, 0.1 s a process; __pycache__ is git-ignored).
+
 Order: tests start longest first, by their durations in tests/durations.json (rewritten by
 `python -m pytest --store-durations`), so that the workers finish together rather than one
 running a long test alone at the end. Tests not in that file count as longest: a new slow test
 must not be the last to start. The tests of a module that share a module-scoped fixture are one
 unit (an xdist_group, `--dist loadgroup`), so the fixture is built once, not once per worker."""
 
+import compileall
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -38,6 +45,8 @@ COLD = "SALPGCS_TEST_KERNELS_COLD"  # "1": no kernels cached when the run starte
 PLANNING = ("gcs", "geometry", "planner", "study")  # test directories that may compile kernels
 ORDER = ("sim", "missions")  # first while the kernels compile: they never plan
 PICTURE_TEST = "test_the_recording_renders_to_a_picture_that_is_not_blank"  # last
+SOURCES = ("geometry", "missions", "planner", "study", "gcs", "sim", "tests")  # compiled once
+REWRITTEN = re.compile(r"(^|/)(test_[^/]*|conftest)\.py$")  # pytest compiles these its own way
 # kernels.load() and tiny plans of 3D, 2D and convex-obstacle maps: the kernels in every type
 # the planner calls them with (kernels.load() alone leaves some to the first real plan)
 WARM_UP = """import sys
@@ -51,6 +60,7 @@ finally:
     open(sys.argv[1], "w").close()
 """
 _durations: dict[str, float] = {}  # --store-durations: what this run measured
+sys.dont_write_bytecode = False  # pytest's rewritten test modules are kept (see the docstring)
 
 
 def pytest_addoption(parser):
@@ -68,6 +78,9 @@ def _kernels_cached() -> bool:
 
 
 def pytest_configure(config):
+    if not hasattr(config, "workerinput"):  # once, in the main process
+        for d in SOURCES:
+            compileall.compile_dir(ROOT / d, quiet=2, rx=REWRITTEN)
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
         config._kernels_dir = tempfile.mkdtemp(prefix="salpgcs-kernels-")
         done = Path(config._kernels_dir) / "warm"

@@ -1,5 +1,8 @@
 """One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium
-(../shared/tools/rrd-screenshot): about 40 s of real time, mostly waiting for the viewer to load.
+(../shared/tools/rrd-screenshot). The viewer gets 20 s of real time to load and draw, and 40 s
+more only if the route is not drawn in its picture then: Chromium and `rerun --serve-web` cost
+about 1 s of CPU a second between them, 42 s with the former single 40 s wait, and the route
+was drawn after 12 s even at load 12.
 
 Under pytest-xdist the main process starts it in the background (`start`) when the picture
 test is collected, so the suite goes on while Chromium renders; the test then reads the result
@@ -17,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 TOOL = ROOT.parent / "shared" / "tools" / "rrd-screenshot"
 ENV = "SALPGCS_TEST_PICTURE"  # the directory the background job writes into
-WAIT_S = "40"  # real seconds the viewer gets to load and render
+WAITS_S = ("20", "40")  # real seconds the viewer gets to load and render: first, then again
 
 
 def available() -> bool:
@@ -40,10 +43,26 @@ def plan_map2d(d: Path):
     return out.getvalue(), json.loads((d / "p.json").read_text())
 
 
+def drawn(png: Path) -> bool:
+    """The picture shows vehicle 1's planned route (the test's own criteria, asserted there)."""
+    import numpy as np
+    from PIL import Image
+
+    from gcs.recording import pale, vehicle_color
+
+    px = np.asarray(Image.open(png).convert("RGB"), int).reshape(-1, 3)
+    route = (np.abs(px - np.array(pale(vehicle_color(1)))).sum(axis=1) < 40).sum()
+    return len(np.unique(px, axis=0)) > 500 and route > 1000
+
+
 def render(rrd: Path, png: Path):
-    """(exit status, stderr) of rrd-screenshot RRD PNG."""
-    run = subprocess.run([str(TOOL), str(rrd), str(png), WAIT_S], capture_output=True,
-                         text=True, timeout=300)
+    """(exit status, stderr) of rrd-screenshot RRD PNG; the longer wait only when the route
+    is not drawn after the first (the test asserts on the last picture)."""
+    for wait_s in WAITS_S:
+        run = subprocess.run([str(TOOL), str(rrd), str(png), wait_s], capture_output=True,
+                             text=True, timeout=300)
+        if run.returncode != 0 or drawn(png):
+            break
     return run.returncode, run.stderr
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -50,11 +51,17 @@ class Zone:
             return float(np.hypot(*(p[:2] - self.center))) < self.radius
         x, y = float(p[0]), float(p[1])
         inside = False
-        ring = self.ring
-        for (x0, y0), (x1, y1) in zip(ring, np.roll(ring, -1, axis=0)):
+        for x0, y0, x1, y1 in self._edges:
             if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
                 inside = not inside
         return inside
+
+    @cached_property
+    def _edges(self) -> list[tuple[float, float, float, float]]:
+        """The polygon's edges (x0, y0, x1, y1) as floats, listed once: contains() runs after
+        every physics step, and looping over the array itself took half the simulator's CPU."""
+        ring = self.ring.tolist()
+        return [(*a, *b) for a, b in zip(ring, ring[1:] + ring[:1])]
 
 
 Point = Callable[[float, float, float, int], np.ndarray]  # (lat, lon, alt, frame) -> map xyz

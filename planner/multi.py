@@ -168,15 +168,14 @@ def _dents(start, goal, bends: np.ndarray, offset: float) -> np.ndarray:
     two separations: around a vehicle holding on the way (at its goal, or waiting to
     leave). (n, K * dim)."""
     k = len(bends)
+    pushes = np.array([m * offset * u for m in (1, 2) for u in _across(start, goal)])  # (P, dim)
     rows = []
     for width in (1, 2):
         for i in range(k - width + 1):
-            for m in (1, 2):
-                for u in _across(start, goal):
-                    b = bends.copy()
-                    b[i:i + width] += m * offset * u
-                    rows.append(b.ravel())
-    return np.array(rows).reshape(-1, bends.size)
+            b = np.repeat(bends[None], len(pushes), axis=0)  # (P, K, dim)
+            b[:, i:i + width] += pushes[:, None]
+            rows.append(b.reshape(len(pushes), -1))
+    return np.vstack(rows)
 
 
 class _Clearance:
@@ -308,16 +307,17 @@ class _Planner:
             x0[:0] = _lanes(grid.resample(seed_route, k), margin_sep if tracks else 0.0)
         return problem, np.array(x0), unconstrained, straight
 
-    def candidates(self, idx: int, problem: RouteProblem, x0: np.ndarray,
-                   dents: bool = False) -> np.ndarray:
+    def candidates(self, idx: int, problem: RouteProblem, x0: np.ndarray, dents: bool = False
+                   ) -> np.ndarray:
         """What a large team's vehicle tries before the optimizer: the seed's lanes (x0 less
-        the straight line) and its bumps (_bumps), and with `dents` its local detours
+        the straight line) and its bumps (_bumps); with `dents`, its local detours instead
         (_dents)."""
         v = self.world.vehicles[idx]
         bends = x0[0].reshape(problem.k, problem.dim)
         offset = self.sep * SEPARATION_MARGIN
-        more = [_dents(v.start, v.goal, bends, offset)] if dents else []
-        return np.vstack([x0[:-1], _bumps(v.start, v.goal, bends, offset), *more])
+        if dents:
+            return _dents(v.start, v.goal, bends, offset)
+        return np.vstack([x0[:-1], _bumps(v.start, v.goal, bends, offset)])
 
     def horizon(self, idx: int, tracks, delay: float) -> float:
         """Separation is checked until everyone planned so far has arrived and this vehicle
@@ -334,9 +334,11 @@ class _Planner:
         return self.settings.algorithm == "hssa" and len(self.world.vehicles) > SEED_SHORTCUT_TEAM
 
     def clear_lane(self, problem: RouteProblem, x0: np.ndarray, within: float) -> int | None:
-        """The first of the candidates x0 that reaches its goal with no obstacle in the way, no
-        separation shortfall against the traffic (at the margin separation planned against)
-        and is at most `within` long; None if none is."""
+        """The first of the candidates x0 (in their order: the seed, its lanes, bumps, dents)
+        that reaches its goal with no obstacle in the way, no separation shortfall against the
+        traffic (at the margin separation planned against) and is at most `within` long;
+        None if none does. (The first rather than the shortest: in a dense swap the shortest
+        leaves less room to those planned later; 0.02 % more in all, more of them delayed.)"""
         t = problem.terms(x0)
         ok = (t["gap"] == 0) & ~t["collided"] & (t["separation"] <= 0) & (t["fuel"] <= within)
         return int(np.argmax(ok)) if ok.any() else None
@@ -350,15 +352,20 @@ class _Planner:
         k = problem.k
         lane = None
         if self.seeds[idx] is not None and self.shortcuts():
-            cands = self.candidates(idx, problem, x0, dents=True) if tracks else x0[:1]
-            if not self.round and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight:
-                # a lane or bump of the seed near the straight line, clear of obstacles and
-                # keeping the margin separation from all traffic: the optimizer could gain little
-                lane = self.clear_lane(problem, cands, (1 + SEED_SHORTCUT_GAP) * straight)
-            else:  # the optimizer starts from the first clear one
-                first = self.clear_lane(problem, cands, unconstrained * (1 + DETOUR_TOLERANCE))
-                if first is not None and first >= len(x0) - 1:
-                    x0 = np.vstack([cands[first], x0[:settings.pop - 1]])
+            near = not self.round and unconstrained <= (1 + SEED_SHORTCUT_GAP) * straight
+            within = (1 + SEED_SHORTCUT_GAP) * straight if near else unconstrained * (1 + DETOUR_TOLERANCE)
+            for dents in (False, True) if tracks else (False,):
+                cands = self.candidates(idx, problem, x0, dents)
+                found = self.clear_lane(problem, cands, within)
+                if found is not None:
+                    break
+            if found is not None and near:
+                # a lane, bump or dent of the seed near the straight line, clear of obstacles
+                # and keeping the margin separation from all traffic: the optimizer could
+                # gain little
+                lane = found
+            elif found is not None and (dents or found >= len(x0) - 1):
+                x0 = np.vstack([cands[found], x0[:settings.pop - 1]])  # the optimizer starts there
         if lane is not None:
             best, history = cands[lane], np.array([float(problem(cands[lane][None])[0])])
         else:
@@ -397,7 +404,7 @@ class _Planner:
         self._screened = (tracks, pending, horizon, traffic)  # plan_one's at any of its delays
         problem, x0, unconstrained, _ = self._setup(idx, tracks, pending, 0.0, traffic)
         within = unconstrained * (1 + DETOUR_TOLERANCE)
-        for dents in (False, True):  # the local detours only where no lane or bump will do
+        for dents in (False, True):  # the local detours where no lane or bump will do
             cands = self.candidates(idx, problem, x0, dents)
             for delay in SCREEN_DELAYS:
                 if self.clear_lane(problem.at_delay(delay, clear_only=True), cands, within) is not None:
@@ -466,8 +473,9 @@ class _Planner:
         best = None
         delays = (0.0, *DELAYS)
         if tracks and self.shortcuts():
-            # in large teams, the delays are screened first with the seed's lanes (cheap):
-            # the optimizer runs from the earliest at which one is clear
+            # in large teams the delays are screened first, with the seed's lanes, bumps and
+            # dents (first_clear_delay: a cost evaluation per delay); planning starts at the
+            # earliest at which one is clear, later ones as before if that does not hold
             first = self.first_clear_delay(idx, tracks, pending)
             if first is not None:
                 delays = (first, *(d for d in delays if d > first))

@@ -432,7 +432,11 @@ class _Planner:
         dt, speed = self.sampled.dt, self.settings.cruise_speed
         n = int(np.ceil(max(float(t[-1]) for t, _ in [*tracks, vp.track]) / dt)) + 2
         mine = positions_at(np.arange(0.0, n) * dt, *vp.track)
-        others = np.stack([self.sampled(tr, n) for tr in tracks])
+        kept = self._screened  # its first rows are these tracks, on the same clock
+        if kept is not None and kept[0] is tracks and kept[3].pos.shape[1] >= n and kept[3].dt == dt:
+            others = kept[3].pos[:len(tracks), :n]
+        else:
+            others = np.stack([self.sampled(tr, n) for tr in tracks])
         bound = np.linalg.norm(others - mine, axis=-1).min(axis=1) - speed * dt
         close = [tr for tr, b in zip(tracks, bound) if b < self.sep]  # the others are decided
         if not close:

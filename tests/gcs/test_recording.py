@@ -75,7 +75,7 @@ def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path)
     code, err, png = recording_picture.result(planned[0] / "p.rrd", tmp_path / "shot.png")
     assert code == 0, err
     px = np.asarray(image.open(png).convert("RGB"), int).reshape(-1, 3)
-    assert len(np.unique(px, axis=0)) > 500  # not one flat colour
+    assert recording_picture.colours(px) > 500  # not one flat colour
     dots = np.array(pale(vehicle_color(1)))
     assert (np.abs(px - dots).sum(axis=1) < 40).sum() > 1000  # the planned route is drawn
 

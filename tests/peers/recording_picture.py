@@ -52,7 +52,15 @@ def drawn(png: Path) -> bool:
 
     px = np.asarray(Image.open(png).convert("RGB"), int).reshape(-1, 3)
     route = (np.abs(px - np.array(pale(vehicle_color(1)))).sum(axis=1) < 40).sum()
-    return len(np.unique(px, axis=0)) > 500 and route > 1000
+    return colours(px) > 500 and route > 1000
+
+
+def colours(px) -> int:
+    """How many distinct colours among pixels px (n, 3): one integer per colour, as np.unique
+    over rows (axis=0) takes 40 times longer on a 1600 x 1000 picture."""
+    import numpy as np
+
+    return len(np.unique(px @ np.array([1 << 16, 1 << 8, 1])))
 
 
 def render(rrd: Path, png: Path):

@@ -7,8 +7,8 @@ A route problem is a RouteSpec, the other vehicles a TrafficGrid: their position
 grid, pos (n, T, dim), valid where mask (n, T), with a bounding box per block of grid steps
 (traffic_blocks) to skip the far ones.
 
-Compiled functions are cached next to this file (numba's cache=True): the first run on a
-machine compiles them (15-20 s), later runs load them (kernels.load()).
+Compiled ahead of time on the first run on a machine with a C compiler (planner/compiled.py), by
+numba's JIT otherwise (cached next to this file: cache=True); kernels.load() makes them ready.
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
-
 from geometry import Box, pack
+
+from .compiled import njit
 
 INF = math.inf
 
@@ -628,30 +628,40 @@ def loaded() -> bool:
     return _loaded
 
 
-def load() -> float:
-    """Load, from numba's cache, the kernels an adaptive-seeded plan calls (seed_kernels'
-    included), each in the types the planner calls it with, by calling it once on tiny inputs:
-    numba's start-up (about 0.4 s on the first compiled call of a process, then 5-30 ms per
-    kernel) is then not counted as planning. grid_astar (the uniform seed search only) loads
-    on first use. Returns the seconds spent (0 once loaded)."""
-    global _loaded
-    if _loaded:
-        return 0.0
-    from . import seed_kernels  # it imports this module's heap
-
-    t0 = time.perf_counter()
+def warm_calls() -> list[tuple[str, tuple]]:
+    """(kernel, arguments) on tiny inputs, in the types an adaptive-seeded plan calls each
+    kernel with: what load() calls (numba's JIT: loaded from its cache, not counted as
+    planning) and the types planner.compiled compiles ahead of time. grid_astar (the uniform
+    seed search only) is left to its first use."""
     d = 3
     obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d)
     a, b = np.zeros((2, d)), np.full((2, d), 3.0)
-    first_hits(a, b, obs)
     path = np.array([[0.0, 0.0, 0.0], [1.5, 2.5, 1.5], [3.0, 3.0, 3.0]])
-    tighten_path(path, 2, True, obs)
-    polish_path(path, 0.5, 0.25, 2, np.vstack([np.eye(d), -np.eye(d)]), True, obs)
     traffic = TrafficGrid.of(np.zeros((1, 4, d)), np.ones((1, 4), np.bool_), 2, 0.2)
-    route_costs(np.ones((2, d)), RouteSpec.of(a[0], b[0], 0.7, np.ones(5), 0.0, 0.5, 0.5), obs, traffic)
     X, lb, ub = np.zeros((4, d)), np.zeros(d), np.ones(d)
-    salp_chain(X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)
-    local_moves(lb, ub, np.zeros((2, d)), np.zeros(2, np.int64), 3, lb, ub, X[:2])
-    seed_kernels.load()
-    _loaded = True
-    return time.perf_counter() - t0
+    return [
+        ("first_hits", (a, b, obs)),
+        ("tighten_path", (path, 2, True, obs)),
+        ("polish_path", (path, 0.5, 0.25, 2, np.vstack([np.eye(d), -np.eye(d)]), True, obs)),
+        ("traffic_blocks", (traffic.pos, traffic.mask, 2)),
+        ("route_costs", (np.ones((2, d)), RouteSpec.of(a[0], b[0], 0.7, np.ones(5), 0.0, 0.5, 0.5), obs,
+                         traffic)),
+        ("salp_chain", (X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)),
+        ("local_moves", (lb, ub, np.zeros((2, d)), np.zeros(2, np.int64), 3, lb, ub, X[:2])),
+    ]
+
+
+def load(progress=None) -> float:
+    """Make every kernel ready (this module's and seed_kernels'), not counted as planning:
+    the ahead-of-time module (built on the first run with a C compiler: planner.compiled), or
+    numba's (about 0.4 s on the first compiled call of a process, then 5-30 ms per kernel
+    from its cache; compiled on the first run). Returns the seconds spent (0 once loaded)."""
+    global _loaded
+    if _loaded:
+        return 0.0
+    from . import compiled, seed_kernels
+
+    took = compiled.load(progress)
+    _loaded = seed_kernels._loaded = True
+    return took
+

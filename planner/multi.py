@@ -392,7 +392,7 @@ def plan_routes(
     if not (kernels.loaded() and seed_kernels.loaded()):
         if progress:
             progress("loading the compiled planner")
-        took = kernels.load() + seed_kernels.load()
+        took = kernels.load(progress)
         if progress and took > 2.0:
             progress(f"compiled the planner in {took:.0f} s (first run here; cached for later runs)")
     t0 = time.perf_counter()

@@ -17,8 +17,7 @@ import math
 import time
 
 import numpy as np
-from numba import njit
-
+from .compiled import njit
 from .kernels import _pop, _push, _room  # the binary heap grid_astar uses
 
 INF = math.inf
@@ -442,29 +441,35 @@ def loaded() -> bool:
     return _loaded
 
 
-def load() -> float:
-    """Call each kernel once on tiny inputs (loads them from numba's cache, not counted as
-    planning: kernels.load). Returns the seconds spent (0 once loaded)."""
-    global _loaded
-    if _loaded:
-        return 0.0
-    t0 = time.perf_counter()
+def warm_calls() -> list[tuple[str, tuple]]:
+    """(kernel, arguments) on tiny inputs, in the types the planner calls each kernel with
+    (kernels.warm_calls)."""
     from geometry import Box, pack
 
     d = 3
     obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d, 0.0, (np.full(d, -1.0), np.full(d, 3.0)))
-    classify(np.zeros((2, d)), np.zeros(2, np.int64), np.array([0, 7], np.int64),
-             np.arange(7, dtype=np.int64), 0.5, 0.5, np.zeros((7, 7)), 1.0, obs)
     one = np.zeros(1, np.int64)
-    graph_astar(np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),
-                np.zeros((2, d)), one, np.ones(1), one + 1, np.ones(1), np.zeros(d))
     offs = np.array([[1, 0, 0], [-1, 0, 0]], np.int64)
     coords, level, n0 = np.zeros((2, d), np.int64), np.array([0, 1], np.int64), np.ones(d, np.int64)
-    a, b = link_cells(coords, level, n0, offs, *level_index(coords, level, n0), 0, 2)
-    to_csr(a, b, np.zeros((2, d)))
-    touching(coords, coords, n0, offs)
-    least_signed(np.zeros((2, d)), obs)
-    nearest(np.zeros(d), 1, np.zeros((2, d)), np.zeros(d), 1.0, n0, np.array([0, 2], np.int64),
-            np.arange(2, dtype=np.int64))
-    _loaded = True
-    return time.perf_counter() - t0
+    index = level_index(coords, level, n0)  # link_cells takes its results, to_csr link_cells'
+    a, b = link_cells(coords, level, n0, offs, *index, 0, 2)
+    return [
+        ("classify", (np.zeros((2, d)), np.zeros(2, np.int64), np.array([0, 7], np.int64),
+                      np.arange(7, dtype=np.int64), 0.5, 0.5, np.zeros((7, 7)), 1.0, obs)),
+        ("graph_astar", (np.array([0, 1, 2], np.int64), np.array([1, 0], np.int64), np.ones(2),
+                         np.zeros((2, d)), one, np.ones(1), one + 1, np.ones(1), np.zeros(d))),
+        ("level_index", (coords, level, n0)),
+        ("link_cells", (coords, level, n0, offs, *index, 0, 2)),
+        ("to_csr", (a, b, np.zeros((2, d)))),
+        ("touching", (coords, coords, n0, offs)),
+        ("least_signed", (np.zeros((2, d)), obs)),
+        ("nearest", (np.zeros(d), 1, np.zeros((2, d)), np.zeros(d), 1.0, n0, np.array([0, 2], np.int64),
+                     np.arange(2, dtype=np.int64))),
+    ]
+
+
+def load() -> float:
+    """kernels.load() (which makes these kernels ready too). Returns the seconds spent."""
+    from . import kernels
+
+    return kernels.load()

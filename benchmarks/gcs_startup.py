@@ -9,18 +9,21 @@ Rows:
   process that imports rerun while the first plans, gcs.cmd_plan.RecordingWriter);
 - `... no recording` the same process with the recording not written (gcs.recording's
   write_plan_recording a no-op, no RecordingWriter: rerun is never imported);
-- `floor` python + numpy + numba + the planner's compiled kernels loaded from numba's cache,
-  what any planning process pays before it plans; `numpy + numba` its imports alone;
+- `... numba JIT kernels` the whole command with SALPGCS_KERNELS=jit: the kernels from numba's
+  cache instead of the ahead-of-time module (planner/compiled.py; trees before it: the same);
+- `floor` python + numpy + the planner's kernels made ready (kernels.load()), what any
+  planning process pays before it plans; `numpy + numba` numba's import alone;
 - `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
 - `python` the interpreter alone.
 
 Then the stages of one `gcs plan` run in one process (wall and CPU seconds of each, from
-perf_counter and process_time): the imports, kernels.load() (numba's set-up on the first
-compiled call, then each kernel from the cache), planning, the recording (importing rerun,
-writing), the plan file, and the exit (Python's finalization, with and without gc.freeze()).
+perf_counter and process_time): the imports, kernels.load() (nothing with the ahead-of-time
+module; numba's set-up on the first compiled call, then each kernel from its cache without),
+planning, the recording (importing rerun, writing), the plan file, and the exit (Python's
+finalization, with and without gc.freeze()).
 
 Run as a user would have it: bytecode caches on (PYTHONDONTWRITEBYTECODE removed; the .pyc
-go to a temporary PYTHONPYCACHEPREFIX, not into the tree), numba's kernel cache warm (one
+go to a temporary PYTHONPYCACHEPREFIX, not into the tree), the kernels compiled (one
 unmeasured run first; a fresh --rev tree compiles its kernels once, about a minute, and is
 kept in the temporary directory for the next run). Figures on a shared machine are noisy:
 compare the columns of one run.
@@ -47,14 +50,14 @@ NO_RECORDING = ("import sys, gcs.recording as r, gcs.cmd_plan as c;"
                 " w = getattr(c, 'RecordingWriter', None);"  # older trees have none
                 " w and setattr(w, 'worth_it', staticmethod(lambda: False));"
                 " from gcs.cli import main; sys.exit(main())")
-FLOOR = "import numpy, numba, planner.kernels as k; k.load()"
+FLOOR = "import numpy, planner.kernels as k; k.load()"
+JIT = {"SALPGCS_KERNELS": "jit"}
 STAGES = """import time, gc, sys
 marks = [("start", time.perf_counter(), time.process_time())]
 def mark(name):
     marks.append((name, time.perf_counter(), time.process_time()))
 import numpy; mark("import numpy")
-import numba; mark("import numba")
-import gcs.cmd_plan; mark("import gcs.cmd_plan (planner, scipy, FCL)")
+import gcs.cmd_plan; mark("import gcs.cmd_plan (planner, FCL; numba if JIT)")
 from planner import kernels, plan_routes, save_plan
 kernels.load(); mark("kernels.load()")
 from missions import load_map
@@ -69,7 +72,7 @@ for (_, w0, c0), (name, w1, c1) in zip(marks, marks[1:]):
     print(f"{name}\t{w1 - w0}\t{c1 - c0}")
 print(f"exit\t{time.time()}", flush=True)
 """
-PACKAGES = ["numpy", "numba", "scipy", "scipy.interpolate", "scipy.spatial", "fcl", "rerun",
+PACKAGES = ["numpy", "numba", "planner.compiled", "scipy", "scipy.interpolate", "scipy.spatial", "fcl", "rerun",
             "pymavlink", "matplotlib", "planner.multi", "gcs.recording"]
 
 
@@ -84,29 +87,32 @@ def tree_at(rev: str) -> Path:
     return where
 
 
-def env_for(tree: Path) -> dict:
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    env.update(PYTHONPATH=str(tree), PYTHONPYCACHEPREFIX=str(TMP / "pyc"))
+def env_for(tree: Path, extra: dict | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", *JIT)}
+    env.update(PYTHONPATH=str(tree), PYTHONPYCACHEPREFIX=str(TMP / "pyc"), **(extra or {}))
     return env
 
 
-def commands(out: Path) -> dict[str, list[str]]:
+def commands(out: Path) -> dict[str, tuple[list[str], dict]]:
+    """name -> (command, extra environment)"""
     files = ["--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
     return {
-        "gcs plan --map map2": [sys.executable, *PLAN, *files],
-        "... no recording": [sys.executable, "-c", NO_RECORDING, *PLAN[2:], *files],
-        "floor: numpy+numba+kernels": [sys.executable, "-c", FLOOR],
-        "numpy + numba": [sys.executable, "-c", "import numpy, numba"],
-        "import rerun": [sys.executable, "-c", "import numpy, rerun"],
-        "python": [sys.executable, "-c", "pass"],
+        "gcs plan --map map2": ([sys.executable, *PLAN, *files], {}),
+        "... no recording": ([sys.executable, "-c", NO_RECORDING, *PLAN[2:], *files], {}),
+        "... numba JIT kernels": ([sys.executable, *PLAN, *files], JIT),
+        "floor: numpy + kernels": ([sys.executable, "-c", FLOOR], {}),
+        "numpy + numba": ([sys.executable, "-c", "import numpy, numba"], {}),
+        "import rerun": ([sys.executable, "-c", "import numpy, rerun"], {}),
+        "python": ([sys.executable, "-c", "pass"], {}),
     }
 
 
-def timed(cmd: list[str], tree: Path, cwd: Path) -> tuple[float, float]:
-    """(wall, CPU) seconds of one run of `cmd` in `tree`."""
+def timed(cmd: tuple[list[str], dict], tree: Path, cwd: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one run of `cmd` (command, extra environment) in `tree`."""
+    cmd, extra = cmd
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, env=env_for(tree), cwd=cwd, capture_output=True, text=True)
+    p = subprocess.run(cmd, env=env_for(tree, extra), cwd=cwd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if p.returncode != 0:

@@ -126,6 +126,12 @@ def _paths(key: str) -> tuple[Path, Path, Path]:
     return AOT_DIR / f"{name}{suffix}", AOT_DIR / f"{name}.json", AOT_DIR / f"{key}.failed"
 
 
+def built() -> bool:
+    """The ahead-of-time module for the current sources exists."""
+    key = source_hash()
+    return bool(key) and _paths(key)[0].exists()
+
+
 def _jit_only() -> bool:
     return os.environ.get(ENV, "").lower() == "jit"
 

@@ -60,7 +60,12 @@ def pytest_addoption(parser):
 
 
 def _kernels_cached() -> bool:
-    """numba has cached the planner's kernels (next to them, or under NUMBA_CACHE_DIR)."""
+    """The planner's kernels are compiled ahead of time for these sources (planner.compiled),
+    or numba has cached them (next to them, or under NUMBA_CACHE_DIR)."""
+    from planner import compiled
+
+    if compiled.built():
+        return True
     where = os.environ.get("NUMBA_CACHE_DIR")
     found = (Path(where).rglob("kernels.*.nbi") if where else
              (ROOT / "planner" / "__pycache__").glob("kernels.*.nbi"))

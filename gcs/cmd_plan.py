@@ -4,10 +4,6 @@ Rerun recording."""
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
-import pickle
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -23,23 +19,10 @@ from planner.plan import MAX_SPEED
 
 from .cli import Env, ExitStatus
 from .options import number, output_file
+from .recording_writer import RecordingWriter
 
 MAX_EVALUATIONS = 1_000_000  # pop x iters per vehicle (the paper's largest: 150 x 500)
 MAX_TRAFFIC_SAMPLES = 1_000_000  # other vehicles x time steps of the separation grid (~40 s here)
-WRITER_OSERROR = 3  # the recording writer's exit status when the file cannot be written
-# the recording writer (RecordingWriter): imports rerun at once, then writes the job it reads
-WRITER = f"""import gc, pickle, sys
-gc.disable()
-from gcs.recording import write_plan_recording
-job = sys.stdin.buffer.read()
-if job:
-    try:
-        write_plan_recording(*pickle.loads(job))
-    except OSError as e:
-        sys.stderr.write(f"{{e.errno}} {{e.strerror or e}}")
-        sys.exit({WRITER_OSERROR})
-gc.freeze()
-"""
 
 
 def add_planning_arguments(p: argparse.ArgumentParser) -> None:
@@ -183,49 +166,6 @@ def format_table(plan: Plan) -> str:
     return "\n".join(rows)
 
 
-class RecordingWriter:
-    """A process that writes the Rerun recording: started before planning, it imports rerun
-    (about 0.4 s, most of the recording's cost) on the other core while this process plans,
-    then writes the recording of the world and plan it is sent. It is in a session of its
-    own (Ctrl-C reaches only this process, which decides) and writes nothing unless sent a
-    whole job: closing its stdin early, or this process dying, ends it with no file."""
-
-    def __init__(self):
-        root = str(Path(__file__).resolve().parents[1])  # it imports the same gcs
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-            [root, *filter(None, [os.environ.get("PYTHONPATH")])]))
-        self.proc = subprocess.Popen([sys.executable, "-c", WRITER], stdin=subprocess.PIPE,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                     env=env, start_new_session=True)
-        self.sent = False
-
-    @staticmethod
-    def worth_it() -> bool:
-        """Only with a second core to import rerun on."""
-        return len(os.sched_getaffinity(0)) > 1 if hasattr(os, "sched_getaffinity") else True
-
-    def write(self, rrd: str, world: World, plan: Plan) -> bool:
-        """Have the recording written and wait for it: True once written, False if the writer
-        failed for a reason of its own (the caller then writes it itself); OSError if the
-        file cannot be written."""
-        self.sent = True
-        _, err = self.proc.communicate(pickle.dumps((rrd, world, plan), protocol=5))
-        if self.proc.returncode == WRITER_OSERROR:
-            code, _, message = err.decode(errors="replace").partition(" ")
-            raise OSError(int(code) if code.isdigit() else None, message, rrd)
-        return self.proc.returncode == 0
-
-    def close(self) -> None:
-        """End the writer: waited for if it has its job (a recording is never cut short),
-        killed if not (it has written nothing)."""
-        if not self.sent and self.proc.poll() is None:
-            self.proc.kill()
-        with contextlib.suppress(OSError):  # EOF: a job cut short (Ctrl-C) is not written
-            self.proc.stdin.close()
-        self.proc.wait()
-        self.proc.stderr.close()
-
-
 def write_outputs(world: World, plan: Plan, out: str, rrd: str,
                   writer: RecordingWriter | None = None) -> None:
     """The recording (by `writer` if given), then the plan file: if either cannot be written,
@@ -246,7 +186,8 @@ def write_outputs(world: World, plan: Plan, out: str, rrd: str,
 
 
 def run(args, env: Env) -> ExitStatus:
-    writer = RecordingWriter() if env.program and RecordingWriter.worth_it() else None
+    writer = RecordingWriter.early() or (
+        RecordingWriter() if env.program and RecordingWriter.worth_it() else None)
     try:
         return _run(args, env, writer)
     finally:

@@ -23,6 +23,7 @@ again for those sources.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.machinery
 import importlib.util
@@ -105,7 +106,8 @@ def source_hash() -> str:
         spec = importlib.util.find_spec(dist)
         if spec is None or spec.origin is None:
             return ""  # not installed: no ahead-of-time module either
-        h.update(Path(spec.origin).with_name("_version.py").read_bytes())
+        with contextlib.suppress(OSError):
+            h.update(Path(spec.origin).with_name("_version.py").read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -314,7 +316,9 @@ def _build(key: str, progress=None):
         p = subprocess.run([sys.executable, "-m", "planner.compiled", key], env=env,
                            stdin=subprocess.DEVNULL, capture_output=True, text=True)
         if p.returncode != 0 or not so.exists():
-            failed.write_text(p.stderr[-4000:])
+            if p.returncode > 0:  # not killed by a signal: the same would fail again
+                with contextlib.suppress(OSError):
+                    failed.write_text(p.stderr[-4000:])
             log.warning("the planner's ahead-of-time build failed (%s): numba's JIT",
                         (p.stderr.strip().splitlines() or ["?"])[-1])
             return None
@@ -365,7 +369,7 @@ def _compile(key: str) -> None:
         built = Path(tmp) / so.name
         table.write_text(json.dumps({"exports": exports}))  # before the module: its presence says done
         os.replace(built, so)
-    for old in AOT_DIR.glob("_kernels_*"):
+    for old in [*AOT_DIR.glob("_kernels_*"), *AOT_DIR.glob("*.failed")]:  # older sources'
         if not old.name.startswith(name):
             old.unlink(missing_ok=True)
 

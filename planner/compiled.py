@@ -13,9 +13,9 @@ rebuilt when a kernel changes. Later processes import that module (1 ms) instead
 
 Each call of an ahead-of-time kernel checks the types of its arguments (dtype, dimensions,
 layout, writeable and aligned flags of each array, NamedTuple fields, scalars: what numba's
-typeof looks at) against the ones compiled; any other call, or a keyword argument, switches
-every kernel to numba's JIT for the rest of the process (numba's cache then, as without a
-compiler). The compiled code is numba's own (same flags: nogil, no fastmath), so plans are the
+typeof looks at) against the ones compiled; a call in other types (or with a keyword
+argument) goes to that kernel's numba dispatcher (`jit`; numba's cache, as without a
+compiler), the other calls stay ahead of time. The compiled code is numba's own (same flags: nogil, no fastmath), so plans are the
 same either way. SALPGCS_KERNELS=jit in the environment: numba's JIT only (nothing built or
 loaded ahead of time). A failed build is remembered (`<hash>.failed`, its error) and not tried
 again for those sources.
@@ -53,17 +53,18 @@ class _Kernel:
     """A kernel bound to the ahead-of-time module: dispatches on its arguments' types to the
     function compiled for them, or (types not compiled) to numba's JIT for every kernel."""
 
-    __slots__ = ("py_func", "options", "module", "name", "exports")
+    __slots__ = ("py_func", "options", "module", "name", "exports", "jit")
 
     def __init__(self, py_func, options: dict):
         self.py_func, self.options = py_func, options
         self.module, self.name = py_func.__module__, py_func.__name__
         self.exports: dict = {}
+        self.jit = None  # its numba dispatcher, made on the first call in other types
 
     def __call__(self, *args, **kwargs):
         fn = None if kwargs else self.exports.get(tuple(map(_key, args)))
         if fn is None:
-            return _to_jit()[self.module, self.name](*args, **kwargs)
+            return jit(self)(*args, **kwargs)
         return fn(*args)
 
     def __repr__(self) -> str:
@@ -188,39 +189,32 @@ def _bind(kernel: _Kernel, mod, exports) -> None:
             kernel.exports[_tuples(key)] = getattr(mod, symbol)
 
 
-def _to_jit() -> dict:
-    """Every kernel as a numba dispatcher, in its module and in the modules that imported it:
-    {(module, name): dispatcher}."""
+def jit(kernel):
+    """The numba dispatcher of a kernel bound ahead of time (for the calls in types not compiled
+    ahead of time): numba.njit of a copy of its function whose globals hold the dispatchers of
+    the other kernels, which numba compiles it with; the modules keep the ahead-of-time ones."""
+    if not isinstance(kernel, _Kernel):
+        return kernel  # numba's already
     with _lock:
-        found = {}
-        swap = {}
-        import numba
+        if kernel.jit is None:
+            import types
 
-        for module, kernels in _kernels.items():
-            for k in kernels:
-                if isinstance(k, _Kernel):
-                    d = numba.njit(**k.options)(k.py_func)
-                    d._salpgcs_options = k.options
-                    swap[id(k)] = d
-                    found[module, k.name] = d
-                else:
-                    found[module, k.__name__] = k
-        if swap:
-            log.info("a kernel was called with types not compiled ahead of time: numba's JIT")
-            _swap_globals(swap)
-            for module in _kernels:
-                _kernels[module] = [swap.get(id(k), k) for k in _kernels[module]]
-        _state["mode"] = "jit"
-        return found
+            import numba
 
-
-def _swap_globals(swap: dict) -> None:
-    for name in KERNEL_MODULES:
-        mod = sys.modules.get(name)
-        if mod is not None:
-            for attr, value in list(vars(mod).items()):
-                if id(value) in swap:
-                    setattr(mod, attr, swap[id(value)])
+            log.info("%s called in types not compiled ahead of time: numba's JIT", kernel.name)
+            every = {id(k): k for ks in _kernels.values() for k in ks if isinstance(k, _Kernel)}
+            scopes = {}
+            for k in every.values():
+                scope = scopes.setdefault(k.module, dict(vars(sys.modules[k.module])))
+                fn = types.FunctionType(k.py_func.__code__, scope, k.name, k.py_func.__defaults__,
+                                        k.py_func.__closure__)
+                fn.__qualname__, fn.__doc__ = k.py_func.__qualname__, k.py_func.__doc__
+                k.jit = numba.njit(**k.options)(fn)
+            for scope in scopes.values():  # the dispatchers in place of the kernels, imports too
+                for attr, value in scope.items():
+                    if id(value) in every:
+                        scope[attr] = every[id(value)].jit
+        return kernel.jit
 
 
 def mode() -> str:
@@ -257,7 +251,7 @@ def load(progress=None) -> float:
 
 def _to_aot(mod, exports) -> None:
     """A process that started with numba's kernels (before the module was built) moves to the
-    ahead-of-time ones; any other call still reaches numba's."""
+    ahead-of-time ones (calls in other types: `jit`)."""
     with _lock:
         swap = {}
         for module, kernels in _kernels.items():
@@ -267,7 +261,11 @@ def _to_aot(mod, exports) -> None:
                     _bind(ahead, mod, exports)
                     swap[id(k)] = ahead
                     kernels[i] = ahead
-        _swap_globals(swap)
+        for name in KERNEL_MODULES:
+            module = sys.modules.get(name)
+            for attr, value in list(vars(module).items()) if module else ():
+                if id(value) in swap:
+                    setattr(module, attr, swap[id(value)])
         _state["mode"], _state["table"] = "aot", (mod, exports)
 
 

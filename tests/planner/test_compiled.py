@@ -60,20 +60,21 @@ def chain(X, food, lb, ub):
     kernels.salp_chain(X, food, 0.7, lb, ub, c2.astype(X.dtype), c3.astype(X.dtype), out)
     return out
 ahead = chain(X, food, lb, ub)
-# float32 was not compiled ahead of time: every kernel moves to numba's JIT
+# float32 was not compiled ahead of time: that call goes to numba's JIT, the others do not
 f32 = chain(*(v.astype(np.float32) for v in (X, food, lb, ub)))
-import numba
-assert compiled.mode() == "jit"
-assert isinstance(kernels.salp_chain, numba.core.registry.CPUDispatcher)
+assert "numba" in sys.modules and compiled.mode() == "aot"
 assert np.allclose(f32, ahead, atol=1e-5)
-jit = chain(X, food, lb, ub)
-assert np.array_equal(jit, ahead), (jit, ahead)  # the same numbers, bit for bit
+assert isinstance(kernels.salp_chain, compiled._Kernel)
+assert not kernels.route_costs.jit.signatures  # not compiled by numba
+out = np.empty_like(X)
+compiled.jit(kernels.salp_chain)(X, food, 0.7, lb, ub, c2, c3, out)
+assert np.array_equal(out, ahead), (out, ahead)  # the same numbers, bit for bit
 print("ok")
 """
 
 
 @pytest.mark.skipif(compiled.can_build() is not None, reason=f"{compiled.can_build()}: no ahead-of-time kernels here")
-def test_ahead_of_time_kernels_without_numba_then_jit_for_other_types():
+def test_ahead_of_time_kernels_without_numba_and_numbas_jit_for_other_types():
     p = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, capture_output=True, text=True,
                        env={**__import__("os").environ, compiled.ENV: ""})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-3000:]

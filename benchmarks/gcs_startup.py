@@ -72,8 +72,8 @@ for (_, w0, c0), (name, w1, c1) in zip(marks, marks[1:]):
     print(f"{name}\t{w1 - w0}\t{c1 - c0}")
 print(f"exit\t{time.time()}", flush=True)
 """
-PACKAGES = ["numpy", "numba", "planner.compiled", "scipy", "scipy.interpolate", "scipy.spatial", "fcl", "rerun",
-            "pymavlink", "matplotlib", "planner.multi", "gcs.recording"]
+PACKAGES = ["numpy", "numba", "planner.compiled", "scipy", "scipy.interpolate", "scipy.spatial", "fcl",
+            "rerun", "pymavlink", "matplotlib", "planner.multi", "gcs.recording"]
 
 
 def tree_at(rev: str) -> Path:

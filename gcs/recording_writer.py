@@ -11,6 +11,11 @@ import pickle
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from missions import World
+    from planner import Plan
 
 WRITER_OSERROR = 3  # the recording writer's exit status when the file cannot be written
 # the recording writer (RecordingWriter): imports rerun at once, then writes the job it reads

@@ -15,8 +15,8 @@ Each call of an ahead-of-time kernel checks the types of its arguments (dtype, d
 layout, writeable and aligned flags of each array, NamedTuple fields, scalars: what numba's
 typeof looks at) against the ones compiled; a call in other types (or with a keyword
 argument) goes to that kernel's numba dispatcher (`jit`; numba's cache, as without a
-compiler), the other calls stay ahead of time. The compiled code is numba's own (same flags: nogil, no fastmath), so plans are the
-same either way. SALPGCS_KERNELS=jit in the environment: numba's JIT only (nothing built or
+compiler), the other calls stay ahead of time. The compiled code is numba's own (same flags:
+nogil, no fastmath), so plans are the same either way. SALPGCS_KERNELS=jit in the environment: numba's JIT only (nothing built or
 loaded ahead of time). A failed build is remembered (`<hash>.failed`, its error) and not tried
 again for those sources.
 """
@@ -254,7 +254,7 @@ def _to_aot(mod, exports) -> None:
     ahead-of-time ones (calls in other types: `jit`)."""
     with _lock:
         swap = {}
-        for module, kernels in _kernels.items():
+        for kernels in _kernels.values():
             for i, k in enumerate(kernels):
                 if not isinstance(k, _Kernel):
                     ahead = _Kernel(k.py_func, k._salpgcs_options)

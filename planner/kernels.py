@@ -14,10 +14,10 @@ numba's JIT otherwise (cached next to this file: cache=True); kernels.load() mak
 from __future__ import annotations
 
 import math
-import time
 from typing import NamedTuple
 
 import numpy as np
+
 from geometry import Box, pack
 
 from .compiled import njit
@@ -664,7 +664,8 @@ def load(progress=None) -> float:
     """Make every kernel ready (this module's and seed_kernels'), not counted as planning:
     the ahead-of-time module (built on the first run with a C compiler: planner.compiled), or
     numba's (about 0.4 s on the first compiled call of a process, then 5-30 ms per kernel
-    from its cache; compiled on the first run). Returns the seconds spent (0 once loaded)."""
+    from its cache; compiled on the first run). `progress(message)` hears of a build.
+    Returns the seconds spent (0 once loaded)."""
     global _loaded
     if _loaded:
         return 0.0

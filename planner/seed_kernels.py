@@ -14,9 +14,9 @@ a lower bound outside it and the exact depth inside).
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
+
 from .compiled import njit
 from .kernels import _pop, _push, _room  # the binary heap grid_astar uses
 

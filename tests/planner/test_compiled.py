@@ -73,7 +73,8 @@ print("ok")
 """
 
 
-@pytest.mark.skipif(compiled.can_build() is not None, reason=f"{compiled.can_build()}: no ahead-of-time kernels here")
+@pytest.mark.skipif(compiled.can_build() is not None,
+                    reason=f"{compiled.can_build()}: no ahead-of-time kernels here")
 def test_ahead_of_time_kernels_without_numba_and_numbas_jit_for_other_types():
     p = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, capture_output=True, text=True,
                        env={**__import__("os").environ, compiled.ENV: ""})

@@ -16,9 +16,9 @@ layout, writeable and aligned flags of each array, NamedTuple fields, scalars: w
 typeof looks at) against the ones compiled; a call in other types (or with a keyword
 argument) goes to that kernel's numba dispatcher (`jit`; numba's cache, as without a
 compiler), the other calls stay ahead of time. The compiled code is numba's own (same flags:
-nogil, no fastmath), so plans are the same either way. SALPGCS_KERNELS=jit in the environment: numba's JIT only (nothing built or
-loaded ahead of time). A failed build is remembered (`<hash>.failed`, its error) and not tried
-again for those sources.
+nogil, no fastmath), so plans are the same either way. SALPGCS_KERNELS=jit in the environment:
+numba's JIT only (nothing built or loaded ahead of time). A failed build is remembered
+(`<hash>.failed`, its error) and not tried again for those sources.
 """
 
 from __future__ import annotations

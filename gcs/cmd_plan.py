@@ -168,21 +168,21 @@ def format_table(plan: Plan) -> str:
 
 def write_outputs(world: World, plan: Plan, out: str, rrd: str,
                   writer: RecordingWriter | None = None) -> None:
-    """The recording (by `writer` if given), then the plan file: if either cannot be written,
-    neither is left behind (each is written to a temporary name and renamed). OSError names
-    `out`/`rrd`."""
+    """The plan file, then the recording (by `writer` if given: the plan file is written while
+    it may still be importing rerun): if either cannot be written, neither is left behind (each
+    is written to a temporary name and renamed). OSError names `out`/`rrd`."""
+    try:
+        save_plan(plan, out)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror or str(e), out) from None
     try:
         if writer is None or not writer.write(rrd, world, plan):
             from .recording import write_plan_recording
 
             write_plan_recording(rrd, world, plan)
     except OSError as e:
+        Path(out).unlink(missing_ok=True)
         raise OSError(e.errno, e.strerror or str(e), rrd) from None
-    try:
-        save_plan(plan, out)
-    except OSError as e:
-        Path(rrd).unlink(missing_ok=True)
-        raise OSError(e.errno, e.strerror or str(e), out) from None
 
 
 def run(args, env: Env) -> ExitStatus:

@@ -136,11 +136,12 @@ def _name(shape, k: int) -> str:
 
 def _from(track, lo: float, hi: float = math.inf) -> tuple[np.ndarray, np.ndarray] | None:
     """The part of a timed track between times lo and hi (positions interpolated at both
-    ends; held before and after, as every track), or None if hi <= lo."""
+    ends; held before and after, as every track: a finite hi past the track's end is the
+    vehicle waiting at its goal until then), or None if hi <= lo."""
     t, xyz = track
     if not hi > lo:
         return None
-    hi_t = min(hi, max(float(t[-1]), lo))
+    hi_t = hi if math.isfinite(hi) else max(float(t[-1]), lo)
     inner = (t > lo) & (t < hi_t)
     ts = np.r_[lo, t[inner], hi_t] if hi_t > lo else np.array([lo, lo + 1e-9])
     return ts, positions_at(ts, t, xyz)
@@ -433,6 +434,12 @@ def _tracks_end(vehicles) -> float:
     return max((float(v.t[-1]) for v in vehicles), default=0.0)
 
 
+def planning_world(world: World, plan: Plan) -> World:
+    """The world re-planned in: the map with the radius the plan was made with (a point-vehicle
+    map, radius 0, is planned and flown with a clearance: gcs.cmd_plan.make_plan)."""
+    return world if plan.radius <= world.radius else replace(world, radius=plan.radius)
+
+
 def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=frozenset(),
            positions: dict | None = None) -> list[Conflict]:
     """Which still-flying vehicles' remaining planned tracks (t >= now) are no longer safe:
@@ -440,6 +447,7 @@ def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=froze
     they would be there, not separated from a lost vehicle's column (`positions[id]` of the
     lost, else its planned position at now). One Conflict per vehicle (the earliest cause),
     in the plan's order."""
+    world = planning_world(world, plan)
     scene = _Scene(world, plan, now, hazards, gone, positions, plan.cruise_speed)
     flying = [v for v in plan.vehicles if v.id not in gone]
     until = max(_tracks_end(flying), now)
@@ -457,6 +465,7 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
     more. Lost vehicles (`gone`) are dropped. The plan's min_separation is from now on. See
     the module docstring."""
     t_start = time.perf_counter()
+    world = planning_world(world, plan)
     if resume_at < now:
         raise ValueError(f"resume_at {resume_at:g} s is before now {now:g} s")
     gone, speeds = frozenset(gone), dict(speeds or {})

@@ -257,3 +257,41 @@ def test_the_shipped_map2_scenarios_replan_safe_at_their_events(map2, name, now,
         for m in hazards.moving:
             assert closest_to_ball(v, m, now, until) >= m.shape.radius + world.radius - 1e-9
     assert_safe(world, r, now, list(hazards.static))
+
+
+def test_a_moving_sphere_reaching_a_vehicle_waiting_at_its_goal_is_a_conflict(map2):
+    """A vehicle that has arrived stays in the world (held at its goal) until everyone has:
+    a sphere drifting onto its goal after it arrived is seen (review finding 5)."""
+    world, plan = map2
+    first = min(plan.vehicles, key=lambda v: v.t[-1])
+    arrive = float(first.t[-1])
+    assert arrive + 1.5 < max(float(v.t[-1]) for v in plan.vehicles)
+    goal = np.asarray(first.goal, float)
+    now = arrive - 3.0  # it reaches the goal 1 s after the vehicle does
+    drift = MovingObstacle(Ball(center=goal + [0.0, 2.0, 0.0], radius=0.3, name="drift"),
+                           np.array([0.0, -0.5, 0.0]), now)
+    conflicts = {c.vehicle: c for c in assess(world, plan, now=now,
+                                              hazards=Hazards(moving=(drift,)))}
+    assert first.id in conflicts
+    assert conflicts[first.id].t > arrive
+    assert "drift" in conflicts[first.id].cause
+
+
+def test_a_point_vehicle_map_is_replanned_with_the_plans_radius():
+    """map2d (radius 0) is planned for flight with a clearance (gcs: POINT_RADIUS +
+    FLY_MARGIN): the re-plan keeps that clearance, and a circle far from the vehicle is an
+    easy detour (review finding 6)."""
+    from dataclasses import replace
+
+    world = load_map("map2d")
+    plan = plan_routes(replace(world, radius=0.015), seed=0)
+    assert world.radius == 0 and plan.radius == 0.015
+    circle = Ball(center=[3.6, 5.4], radius=0.3, name="c")
+    now = 2.0
+    conflicts = assess(world, plan, now=now, hazards=Hazards(static=(circle,)))
+    assert conflicts
+    r = replan(world, plan, now=now, resume_at=now + 1.0, positions=where(plan, now),
+               replan_ids=[c.vehicle for c in conflicts], hazards=Hazards(static=(circle,)))
+    assert r.ok, r.failures
+    for vp in r.plan.vehicles:
+        assert clearance(tuple(world.obstacles) + (circle,), vp, now) >= plan.radius - 1e-9

@@ -118,7 +118,8 @@ def follow(links: list[VehicleLink], flight: Flight, observer: Observer, *, dura
     """Read telemetry until every vehicle is done (goal, crash, lost), the flight runs far
     past its planned `duration` [s], or a vehicle falls silent (`flight.timed_out`).
     `replanner` (gcs.replanning.Replanner) watches and re-plans; it reads the links of the
-    vehicles it is uploading to itself, and it, not the stall timeout, judges silence."""
+    vehicles it is uploading to itself, and it, not the stall timeout, judges one vehicle's
+    silence; the stall timeout still ends a flight in which nobody is heard."""
     last_news = {lk.sysid: time.monotonic() for lk in links}
     names = {lk.sysid: lk.name for lk in links}
     while True:
@@ -138,8 +139,12 @@ def follow(links: list[VehicleLink], flight: Flight, observer: Observer, *, dura
             flight.timed_out = True
             log.warning("vehicles still flying %.0f s after the planned end", now - duration)
             break
-        silent = [] if replanner is not None else [
-            names[s] for s, t in last_news.items() if time.monotonic() - t > stall_timeout]
+        if replanner is None:
+            silent = [names[s] for s, t in last_news.items()
+                      if time.monotonic() - t > stall_timeout]
+        else:  # it judges one vehicle's silence; everybody's (a dead simulator or radio) ends it
+            heard = max(max(last_news.values()), replanner.last_heard)
+            silent = list(names.values()) if time.monotonic() - heard > stall_timeout else []
         if silent:
             flight.timed_out = True
             log.warning("no position from %s for %g s", ", ".join(silent), stall_timeout)

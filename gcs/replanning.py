@@ -186,6 +186,7 @@ class Replanner:
         self.synced = False  # `start` final
         self.first_report: tuple[float, float] | None = None  # (wall, vehicle clock)
         self.last_report = (time.monotonic(), 0.0)  # (wall, vehicle clock), the latest
+        self.last_heard = time.monotonic()  # [s wall] any message of any link
         self.reported: dict[int, float] = {}  # [s vehicle clock] last HEARTBEAT or position
         self.silent_lost: set[int] = set()
         self.lost_at: dict[int, float] = {}  # [s vehicle clock] its last report then
@@ -206,9 +207,9 @@ class Replanner:
         telemetry read as it comes, and with many vehicles at a high speedup parsing them
         all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
-            from planner.replan import seed_graph
+            from planner.replan import planning_world, seed_graph
 
-            seed_graph(self.world)  # built or found now: the fork inherits it
+            seed_graph(planning_world(self.world, self.plan))  # now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
@@ -246,6 +247,7 @@ class Replanner:
     def observe(self, lk: VehicleLink, m) -> None:
         """Every message of every link (gcs.fly's observer calls it, from the helper thread
         too while that uploads)."""
+        self.last_heard = time.monotonic()
         t = m.get_type()
         if t == "GLOBAL_POSITION_INT":
             vt = m.time_boot_ms / 1000.0

@@ -20,9 +20,11 @@ from sim.server import ServeConfig, Server
 def memory_sim(map_name: str, vehicles: int | None = None, *, speedup: float = 10.0,
                faults: FaultConfig | None = None, seed: int = 0,
                log_path: str | None = None,
-               scenario: str | None = None) -> Iterator[list[VehicleLink]]:
+               scenario: str | None = None,
+               stop: threading.Event | None = None) -> Iterator[list[VehicleLink]]:
     """`with memory_sim("map2") as links:` one link per vehicle (system ids 1..n);
-    `scenario`: a scenario name or path the simulator plays (missions.scenario)."""
+    `scenario`: a scenario name or path the simulator plays (missions.scenario); `stop`: set
+    it to stop the simulator early (it dies: every link falls silent)."""
     world = load_map(map_name)
     n = vehicles or len(world.vehicles)
     pairs = [memory_pair() for _ in range(n)]
@@ -31,7 +33,7 @@ def memory_sim(map_name: str, vehicles: int | None = None, *, speedup: float = 1
                                 log_path=log_path,
                                 scenario=load_scenario(scenario, world) if scenario else None,
                                 sockets=tuple(vehicle for _, vehicle in pairs)))
-    stop = threading.Event()
+    stop = stop or threading.Event()
     thread = threading.Thread(target=server.run, args=(stop.is_set,), name="memory-sim",
                               daemon=True)
     links = [VehicleLink(MEMORY, sysid=i + 1, sock=gcs) for i, (gcs, _) in enumerate(pairs)]

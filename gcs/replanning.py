@@ -175,6 +175,8 @@ class Replanner:
         self.slow_reports: dict[int, int] = {}
         self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
+        self.guarded = 0  # pending causes assessed while a re-plan was under way (`_guard`)
+        self.early: set[int] = set()  # held by `_guard`, to be re-planned
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
@@ -324,11 +326,13 @@ class Replanner:
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
+        if self.job is None and self.pending:  # (a resume may still be waiting: first)
+            causes, self.pending, self.guarded = self.pending, [], 0
+            self._react(causes)
+        elif self.job is not None and len(self.pending) > self.guarded:
+            self._guard()
         if self.resume is not None:
             self._resume(self.resume)
-        if self.job is None and self.pending:  # (a resume may still be waiting)
-            causes, self.pending = self.pending, []
-            self._react(causes)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
         stream = self.err if warning else self.out
@@ -497,7 +501,9 @@ class Replanner:
         from planner.replan import assess
 
         positions, clock = self._positions(), self.clock
-        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids} - self.gone
+        late = ({vid for kind, _, ids in causes if kind == "late" for vid in ids}
+                | self.early) - self.gone  # (held by `_guard`: re-planned now)
+        self.early = set()
         conflicts = assess(self.world, self.plan, now=clock, hazards=self.hazards(),
                            gone=frozenset(self.gone), positions=positions)
         affected = sorted({c.vehicle for c in conflicts} - self.gone)
@@ -515,6 +521,27 @@ class Replanner:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
         self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
                     event_wall=event_wall, event_t=event_t)
+
+    def _guard(self) -> None:
+        """Events that come while a re-plan is planned and uploaded wait for it, but the
+        vehicles they endanger do not fly on meanwhile: they are held at once (and re-planned
+        with the event's re-plan)."""
+        from planner.replan import assess
+
+        causes, self.guarded = self.pending[self.guarded:], len(self.pending)
+        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids}
+        conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
+                           gone=frozenset(self.gone), positions=self._positions())
+        waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
+        hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
+                - set(self.job.held) - waiting - self.early)
+        if not hold:
+            return
+        self.early |= hold
+        self._hold(tuple(sorted(hold)))
+        self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
+                  f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
+                  " re-planned")
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""

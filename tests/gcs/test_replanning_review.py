@@ -68,3 +68,47 @@ def test_a_simulator_that_dies_mid_flight_times_the_flight_out(map2, caplog):
     assert flight.timed_out
     assert any("no position from" in r.getMessage() for r in caplog.records)
     assert not any(v.lost for v in flight.vehicles)  # everyone silent at once: nobody lost
+
+
+TWO_POPUPS = """
+[[events]]
+at = 3.0
+kind = "obstacle"
+name = "west"
+type = "box"
+min = [5.6, 0.0, 0.0]
+max = [6.0, 3.0, 6.0]
+[[events]]
+at = 4.0
+kind = "obstacle"
+name = "east"
+type = "box"
+min = [12.0, 3.6, 0.0]
+max = [12.4, 5.0, 6.0]
+"""
+
+
+def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2):
+    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1. `east` (t=4 s, while re-plan 1 is
+    planned: at speedup 40 its planning is many seconds of flight) crosses vehicle 4, which is
+    held at once, not when re-plan 1 is done (review finding 1). The flight is cut short once
+    that is seen (an operator's Ctrl-C)."""
+    world, plan, ms = map2
+    scenario = parse_scenario(tomllib.loads(TWO_POPUPS), "two-popups.toml", world)
+    out, err = io.StringIO(), io.StringIO()
+
+    def on_position(vid, t, xyz):
+        if t > 9.0:
+            on_position.seen = on_position.seen or _thread.interrupt_main() or True
+
+    on_position.seen = False
+    with memory_sim("map2", speedup=40) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
+        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
+                                      on_position=on_position, replanner=replanner))
+    assert flight.aborted  # by the test, at t=9 s
+    v4 = next(v for v in flight.vehicles if v.id == 4)
+    held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
+    assert held and held[0] < 6.0, (held, out.getvalue(), err.getvalue())
+    assert "obstacle east: vehicles 4" in out.getvalue() and "hold until re-plan 1" in out.getvalue()

@@ -438,9 +438,10 @@ class Replanner:
         now = self.clock
         mine = _after(track, now)
         for o, m in self.missions.items():
-            if o == vid or o in self.gone:
+            if o == vid:
                 continue
-            sep = min_separation([mine, _after(m.track, now)], ids=[vid, o])
+            other = _after(m.track, now) if o not in self.gone else _standing(self.vehicles[o], now)
+            sep = min_separation([mine, other], ids=[vid, o])
             if sep.distance < self.mission_set.required_separation:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
         t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
@@ -678,8 +679,7 @@ class Replanner:
         tracks, ids = [], []
         for vid, v in self.vehicles.items():
             if vid in self.gone:
-                p = np.asarray(v.xyz[-1], float)
-                tracks.append((np.array([job.now, job.now + 1.0]), np.array([p, p])))
+                tracks.append(_standing(v, job.now))
             elif vid in new:
                 tracks.append(_after(new[vid].track, job.now))
             else:
@@ -702,6 +702,8 @@ class Replanner:
                         need=tuple(sorted(set(job.held) | set(extra))),
                         event_wall=job.event_wall, event_t=job.event_t)
             return
+        if job.problem is None and (lost := set(job.held) & self.gone):
+            job.problem = f"vehicles {_ids(lost)} were lost meanwhile"  # planned as flying
         if job.problem is None:
             failed = {vid: e for vid, e in job.uploads.items() if e is not None}
             if failed:
@@ -761,7 +763,11 @@ class Replanner:
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
         report the re-plan."""
-        if not job.held:  # all taken over by a later re-plan (said then)
+        # lost or crashed since: never resumed (the loss was assessed against the others'
+        # new tracks as it came, and re-plans those it makes unsafe)
+        job.held = tuple(vid for vid in job.held if vid not in self.gone)
+        self.held -= self.gone
+        if not job.held:  # all taken over by a later re-plan (said then) or lost
             self.resume = None
             return
         # sent early by the lag between the clock we see (a report's travel behind) and the
@@ -850,6 +856,12 @@ def _replan(world: World, plan: Plan, args: dict):
 
 def _ids(ids) -> str:
     return ", ".join(map(str, sorted(ids)))
+
+
+def _standing(v: VehicleFlight, now: float) -> tuple[np.ndarray, np.ndarray]:
+    """A lost or crashed vehicle where it was last seen, from `now` on."""
+    p = np.asarray(v.xyz[-1], float)
+    return np.array([now, now + 1.0]), np.array([p, p])
 
 
 def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ import tomllib
 import pytest
 from memory_sim import memory_sim
 
+from gcs.flight_report import analyse
 from gcs.fly import fly
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient, upload_all
@@ -112,3 +113,29 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2):
     held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
     assert held and held[0] < 6.0, (held, out.getvalue(), err.getvalue())
     assert "obstacle east: vehicles 4" in out.getvalue() and "hold until re-plan 1" in out.getvalue()
+
+
+def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tmp_path):
+    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1 holds them (and who else it needs)
+    for seconds of flight; vehicle 2 is lost (silent) at t=40 s, while re-plan 1 waits to
+    resume: it is not sent the resume, the others fly on to their goals (review finding 2)."""
+    world, plan, ms = map2
+    path = tmp_path / "west-lost.toml"
+    path.write_text(TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
+                    + '[[events]]\nat = 40.0\nkind = "lost"\nvehicle = 2\nhow = "silent"\n')
+    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
+    out, err = io.StringIO(), io.StringIO()
+    with memory_sim("map2", speedup=40, scenario=str(path),
+                    log_path=str(tmp_path / "flight.jsonl")) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
+        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
+                                      replanner=replanner))
+    text = out.getvalue() + err.getvalue()
+    first = replanner.records[0] if replanner.records else None
+    assert first is not None and 2 not in first.replanned, text
+    v2 = next(v for v in flight.vehicles if v.id == 2)
+    assert v2.lost and not any("resumed" in what for _, what in v2.events), (v2.events, text)
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles if v.id != 2), text
+    assert report.separated, text

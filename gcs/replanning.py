@@ -76,6 +76,8 @@ TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
 TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
 SLOW_REPORTS = 3  # reports in a row
+MOVING_SHARE = 0.01  # of the mission's speed: slower is standing, not a speed to plan at
+MAX_LATE = 2  # re-plans of one vehicle for lateness; late again: it holds for good
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
 STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
@@ -174,6 +176,7 @@ class Replanner:
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
         self.slow_reports: dict[int, int] = {}
         self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
+        self.late_count: dict[int, int] = {}  # re-plans for lateness, per vehicle
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
         self.guarded = 0  # pending causes assessed while a re-plan was under way (`_guard`)
         self.early: set[int] = set()  # held by `_guard`, to be re-planned
@@ -473,18 +476,34 @@ class Replanner:
         pos = np.asarray(v.xyz[-1])
         off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
         speed = float(np.linalg.norm(self.velocity.get(v.id, np.zeros(3))))
-        slow = speed < SLOW_SHARE * m.cruise_speed and t < m.t[-1] - SETTLE_AFTER
+        slow = MOVING_SHARE * m.cruise_speed < speed < SLOW_SHARE * m.cruise_speed \
+            and t < m.t[-1] - SETTLE_AFTER
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
-        if self.slow_reports[v.id] >= SLOW_REPORTS:
-            self.slow_reports[v.id] = 0
-            self.speeds[v.id] = speed  # re-planned at what it shows, from now on
-            self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
-                                f" {m.cruise_speed:.3g})", (v.id,))
-            self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
+        off_text = (f"is {off:.3f} off its planned position (tolerance"
+                    f" {self.track_tolerance:.3g})")
+        if self.slow_reports[v.id] >= SLOW_REPORTS or slow and off > self.track_tolerance:
+            # late because slow, whichever shows first: re-planned at what it shows from now
+            self.speeds[v.id] = speed
+            self._late(v.id, f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
+                             f" {m.cruise_speed:.3g})"
+                             + (f", {off_text}" if off > self.track_tolerance else ""))
         elif off > self.track_tolerance:
-            self._cause("late", f"vehicle {v.id} is {off:.3f} off its planned position"
-                                f" (tolerance {self.track_tolerance:.3g})", (v.id,))
-            self.held.add(v.id)
+            self._late(v.id, f"vehicle {v.id} {off_text}")
+
+    def _late(self, vid: int, text: str) -> None:
+        """A late vehicle: re-planned (held at once in _react; not judged again meanwhile),
+        at most MAX_LATE times; late again after that, it is held for good (said once)."""
+        self.slow_reports[vid] = 0
+        self.late_count[vid] = self.late_count.get(vid, 0) + 1
+        self.held.add(vid)
+        if self.late_count[vid] <= MAX_LATE:
+            self._cause("late", text, (vid,))
+            return
+        self._hold((vid,))
+        self.abandoned.add(vid)
+        self._say(f"t={self.clock:.1f} s: {text}, late again after {MAX_LATE} re-plans for"
+                  f" lateness: it holds where it is (at"
+                  f" {_fmt(self.vehicles[vid].xyz[-1])})", warning=True)
 
     # --- reacting -----------------------------------------------------------------------
     def _positions(self) -> dict[int, np.ndarray]:
@@ -852,6 +871,10 @@ def _replan(world: World, plan: Plan, args: dict):
     from planner.replan import replan
 
     return replan(world, plan, **args)
+
+
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
 
 
 def _ids(ids) -> str:

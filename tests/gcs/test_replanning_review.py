@@ -139,3 +139,24 @@ def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tm
     report = analyse(flight, ms, replanner.flown_plan(), world)
     assert all(v.reached_goal for v in report.vehicles if v.id != 2), text
     assert report.separated, text
+
+
+def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
+    """Vehicle 1 flies at 0.04 x its speed from t=45 s: it falls 0.05 behind its plan before
+    three slow reports come, and is re-planned at the speed it shows, once; it reaches its
+    goal (review finding 3: it was re-planned at the mission's speed again and again)."""
+    world, plan, ms = map2
+    path = tmp_path / "slow.toml"
+    path.write_text('[[events]]\nat = 45.0\nkind = "slow"\nvehicle = 1\nfactor = 0.04\n')
+    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
+    out, err = io.StringIO(), io.StringIO()
+    with memory_sim("map2", speedup=40, scenario=str(path)) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
+        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
+                                      replanner=replanner))
+    text = out.getvalue() + err.getvalue()
+    mine = [r for r in replanner.records if 1 in r.held]
+    assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, text
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles), text

@@ -584,6 +584,10 @@ def _flight_verdict(flown: Flown, env: Env, *, quiet: bool) -> ExitStatus:
                   + (f" (vehicles {', '.join(map(str, bad))})" if bad else "")
                   + ("" if report.separated else "; separation violated"))
         return ExitStatus.ERROR
+    if lost := [v.id for v in report.vehicles if v.lost]:  # the operator must act: not OK
+        env.error(f"vehicles {', '.join(map(str, lost))} lost in flight (every other vehicle"
+                  " reached its goal, clear and separated)")
+        return ExitStatus.ERROR
     return ExitStatus.OK
 
 

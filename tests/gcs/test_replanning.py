@@ -50,7 +50,7 @@ def map2_flight(request, tmp_path_factory):
 
 def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(map2_flight):
     name, code, out, err, _ = map2_flight
-    assert code == 0, out + err
+    assert code == (1 if name == "map2-lost" else 0), out + err  # a lost vehicle: exit 1
     replans = REPLAN.findall(out)
     assert replans, out
     for *_, ids, latency in replans:
@@ -59,6 +59,7 @@ def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(map2_f
     if name == "map2-lost":
         assert rows.pop(3) == "LOST"
         assert "vehicle 3 lost (no HEARTBEAT or position" in out
+        assert "gcs: error: vehicles 3 lost in flight (every other vehicle reached" in err
     else:
         assert "obstacle" in replans[0][2]
     assert set(rows.values()) == {"yes"}, out

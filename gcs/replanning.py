@@ -447,7 +447,8 @@ class Replanner:
             sep = min_separation([mine, other], ids=[vid, o])
             if sep.distance < self.mission_set.required_separation:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
-        t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
+        end = max(float(m.t[-1]) for m in self.missions.values())  # waiting at its goal
+        t = np.arange(now, max(end, float(mine[0][-1])) + 0.05, 0.05)  # until then too
         pos = positions_at(t, *mine)[:, : self.world.dim]
         for mo in self.hazards().moving:
             live = (t >= mo.t0) & (t < mo.until)

@@ -295,3 +295,17 @@ def test_a_point_vehicle_map_is_replanned_with_the_plans_radius():
     assert r.ok, r.failures
     for vp in r.plan.vehicles:
         assert clearance(tuple(world.obstacles) + (circle,), vp, now) >= plan.radius - 1e-9
+
+
+def test_a_static_obstacle_that_goes_later_is_static_while_it_stands(map2, tmp_path):
+    """The shipped pop-up with `until = 200`: its exact box for planning (not the bounding
+    ball of a moving obstacle, which fills the corridor), gone after 200 s (review finding 7;
+    gcs.replanning takes its hazards from hazards_of)."""
+    world, plan = map2
+    path = tmp_path / "popup-until.toml"
+    path.write_text('[[events]]\nat = 8.0\nkind = "obstacle"\nname = "popup"\ntype = "box"\n'
+                    'min = [7.6, 0.0, 2.2]\nmax = [8.4, 5.0, 3.8]\nuntil = 200.0\n')
+    events = load_scenario(path, world).obstacles
+    h = hazards_of(events, 8.0)
+    assert len(h.static) == 1 and not h.moving and isinstance(h.static[0], Box)
+    assert hazards_of(events, 200.0) == Hazards()

@@ -35,6 +35,11 @@ A re-plan that is not ok, missions that are not safe, an upload that fails or is
 resume_at: the vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS,
 with the latency measured), then holds them for good and says so. A vehicle that was left with
 a mission other than the one it flies is named in that line.
+
+Meanwhile (`_guard`): while a re-plan is planned and uploaded, a new event is assessed at once
+and the vehicles it endangers are held (re-planned when that re-plan is done); a held vehicle
+lost or crashed before it is resumed is never resumed. A late vehicle reporting a slow speed
+is re-planned at that speed; one late again after MAX_LATE such re-plans holds for good.
 """
 
 from __future__ import annotations
@@ -503,8 +508,7 @@ class Replanner:
         self._hold((vid,))
         self.abandoned.add(vid)
         self._say(f"t={self.clock:.1f} s: {text}, late again after {MAX_LATE} re-plans for"
-                  f" lateness: it holds where it is (at"
-                  f" {_fmt(self.vehicles[vid].xyz[-1])})", warning=True)
+                  " lateness: it holds where it is", warning=True)
 
     # --- reacting -----------------------------------------------------------------------
     def _positions(self) -> dict[int, np.ndarray]:
@@ -872,10 +876,6 @@ def _replan(world: World, plan: Plan, args: dict):
     from planner.replan import replan
 
     return replan(world, plan, **args)
-
-
-def _fmt(p) -> str:
-    return "(" + ", ".join(f"{c:.2f}" for c in p) + ")"
 
 
 def _ids(ids) -> str:

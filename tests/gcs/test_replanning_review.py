@@ -108,7 +108,7 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2):
         replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
         flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
                                       on_position=on_position, replanner=replanner))
-    assert flight.aborted  # by the test, at t=9 s
+    assert flight.aborted, out.getvalue() + err.getvalue()  # by the test, at t=9 s
     v4 = next(v for v in flight.vehicles if v.id == 4)
     held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
     assert held and held[0] < 6.0, (held, out.getvalue(), err.getvalue())
@@ -117,12 +117,13 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2):
 
 def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tmp_path):
     """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1 holds them (and who else it needs)
-    for seconds of flight; vehicle 2 is lost (silent) at t=40 s, while re-plan 1 waits to
-    resume: it is not sent the resume, the others fly on to their goals (review finding 2)."""
+    for seconds of flight; vehicle 2 is lost at t=40 s (it lands by itself, still talking),
+    while re-plan 1 is uploaded or waits to resume: it is not sent the resume, the others fly
+    on to their goals (review finding 2)."""
     world, plan, ms = map2
     path = tmp_path / "west-lost.toml"
     path.write_text(TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
-                    + '[[events]]\nat = 40.0\nkind = "lost"\nvehicle = 2\nhow = "silent"\n')
+                    + '[[events]]\nat = 40.0\nkind = "lost"\nvehicle = 2\nhow = "land"\n')
     scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
     out, err = io.StringIO(), io.StringIO()
     with memory_sim("map2", speedup=40, scenario=str(path),

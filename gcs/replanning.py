@@ -370,6 +370,7 @@ class Replanner:
                 continue
             if v.crashed:  # it stays where it came down
                 self.gone.add(vid)
+                self._say(f"vehicle {vid} crashed at t={self.clock:.1f} s", warning=True)
                 self._cause("lost", f"vehicle {vid} crashed", (vid,))
             elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
                 self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
@@ -718,7 +719,7 @@ class Replanner:
         return None
 
     def _finish(self, job: _Job) -> None:
-        held = _ids(job.held)
+        held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)
         head = f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)}"
         if job.problem == "grow":
             extra = tuple(sorted(set(job.result.replanned) - set(job.held)))

@@ -161,3 +161,21 @@ def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fire
     assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, text
     report = analyse(flight, ms, replanner.flown_plan(), world)
     assert all(v.reached_goal for v in report.vehicles), text
+
+
+def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
+    """A sphere appears 0.11 in front of vehicle 1 at t=20 s: it cannot stop and crashes (as
+    it must); the gcs says so in a warning line of its own (review finding 12)."""
+    world, plan, ms = map2
+    path = tmp_path / "infront.toml"
+    path.write_text('[[events]]\nat = 20.0\nkind = "obstacle"\nname = "wall"\ntype = "sphere"\n'
+                    'center = [7.9, 0.85, 3.47]\nradius = 0.3\n')
+    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
+    out, err = io.StringIO(), io.StringIO()
+    with memory_sim("map2", speedup=40, scenario=str(path)) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
+        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
+                                      replanner=replanner))
+    assert next(v for v in flight.vehicles if v.id == 1).crashed
+    assert "gcs: WARNING: vehicle 1 crashed at t=" in err.getvalue(), out.getvalue() + err.getvalue()

@@ -9,6 +9,7 @@ import logging
 import threading
 import tomllib
 
+import numpy as np
 import pytest
 from memory_sim import memory_sim
 
@@ -20,6 +21,7 @@ from gcs.replanning import Replanner
 from missions import load_map
 from missions.scenario import parse_scenario
 from planner import plan_routes
+from planner.checks import positions_at
 
 GUARD = 60.0  # [s wall] a flight that hangs is interrupted (the test fails) after this
 
@@ -164,12 +166,13 @@ def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fire
 
 
 def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
-    """A sphere appears 0.11 in front of vehicle 1 at t=20 s: it cannot stop and crashes (as
-    it must); the gcs says so in a warning line of its own (review finding 12)."""
+    """A sphere appears on vehicle 1 at t=20 s: it crashes (as it must); the gcs says so in a
+    warning line of its own (review finding 12)."""
     world, plan, ms = map2
-    path = tmp_path / "infront.toml"
+    [at] = positions_at(np.array([20.0]), *plan.vehicles[0].track)
+    path = tmp_path / "on-it.toml"
     path.write_text('[[events]]\nat = 20.0\nkind = "obstacle"\nname = "wall"\ntype = "sphere"\n'
-                    'center = [7.9, 0.85, 3.47]\nradius = 0.3\n')
+                    f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\nradius = 0.4\n')
     scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
     out, err = io.StringIO(), io.StringIO()
     with memory_sim("map2", speedup=40, scenario=str(path)) as links:

@@ -1,13 +1,14 @@
-"""Re-planning in flight: the cases of the issue-16 review (/work/brief/REVIEW16.md findings
-1, 2, 4), in memory (gcs.link.memory_pair, the real simulator in a thread, the real planner):
+"""Re-planning in flight: cases of the issue-16 review (findings 1, 2, 3, 4, 12), in memory
+(gcs.link.memory_pair, the real simulator in a thread playing the scenario, the real planner):
 a simulator that dies mid-flight ends the flight (timed out), not a hang; an event that comes
-while a re-plan is under way is assessed, and the vehicles it endangers held, at once."""
+while a re-plan is under way holds the vehicles it endangers at once; a held vehicle lost
+before its re-plan resumes is not resumed; a slowed vehicle is re-planned at its speed once;
+a crash is a warning line.""""
 
 import _thread
 import io
 import logging
 import threading
-import tomllib
 
 import numpy as np
 import pytest
@@ -18,8 +19,7 @@ from gcs.fly import fly
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient, upload_all
 from gcs.replanning import Replanner
-from missions import load_map
-from missions.scenario import parse_scenario
+from missions import load_map, load_scenario
 from planner import plan_routes
 from planner.checks import positions_at
 
@@ -41,32 +41,42 @@ def _upload(links, ms):
                                          for lk, m in zip(links, ms.missions)]))
 
 
-def _guarded(run):
-    """run() with a guard that interrupts it (as Ctrl-C would) if it hangs."""
-    timer = threading.Timer(GUARD, _thread.interrupt_main)
-    timer.start()
-    try:
-        return run()
-    finally:
-        timer.cancel()
-
-
-def test_a_simulator_that_dies_mid_flight_times_the_flight_out(map2, caplog):
+def _fly(map2, tmp_path, scenario: str | None = None, *, speedup: float = 40, stop=None,
+         **fly_options):
+    """map2's plan flown in memory with a Replanner: (flight, replanner, stdout, stderr).
+    `scenario` (TOML) is played by the simulator and known to the gcs. A flight that hangs
+    is interrupted (as Ctrl-C would) after GUARD seconds."""
     world, plan, ms = map2
-    stop = threading.Event()
+    path = None
+    if scenario is not None:
+        path = tmp_path / "scenario.toml"
+        path.write_text(scenario)
     out, err = io.StringIO(), io.StringIO()
+    with memory_sim("map2", speedup=speedup, stop=stop,
+                    scenario=str(path) if path else None) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, out=out, err=err,
+                              scenario=load_scenario(path, world) if path else None)
+        timer = threading.Timer(GUARD, _thread.interrupt_main)
+        timer.start()
+        try:
+            flight = fly(links, ms.missions, world.embedded(), replanner=replanner,
+                         **fly_options)
+        finally:
+            timer.cancel()
+    return flight, replanner, out.getvalue(), err.getvalue()
+
+
+def test_a_simulator_that_dies_mid_flight_times_the_flight_out(map2, tmp_path, caplog):
+    stop = threading.Event()
 
     def on_position(vid, t, xyz):
         if t > 3.0:
             stop.set()  # the simulator stops: every link falls silent
 
-    with memory_sim("map2", speedup=20, stop=stop) as links:
-        _upload(links, ms)
-        replanner = Replanner(world, plan, ms, links, out=out, err=err)
-        with caplog.at_level(logging.WARNING, logger="gcs.fly"):
-            flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
-                                          stall_timeout=1.0, on_position=on_position,
-                                          replanner=replanner))
+    with caplog.at_level(logging.WARNING, logger="gcs.fly"):
+        flight, *_ = _fly(map2, tmp_path, speedup=20, stop=stop, stall_timeout=1.0,
+                          on_position=on_position)
     assert not flight.aborted, "the flight hung until interrupted"
     assert flight.timed_out
     assert any("no position from" in r.getMessage() for r in caplog.records)
@@ -91,30 +101,24 @@ max = [12.4, 5.0, 6.0]
 """
 
 
-def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2):
+def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, tmp_path):
     """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1. `east` (t=4 s, while re-plan 1 is
     planned: at speedup 40 its planning is many seconds of flight) crosses vehicle 4, which is
     held at once, not when re-plan 1 is done (review finding 1). The flight is cut short once
     that is seen (an operator's Ctrl-C)."""
-    world, plan, ms = map2
-    scenario = parse_scenario(tomllib.loads(TWO_POPUPS), "two-popups.toml", world)
-    out, err = io.StringIO(), io.StringIO()
 
     def on_position(vid, t, xyz):
-        if t > 9.0:
-            on_position.seen = on_position.seen or _thread.interrupt_main() or True
+        if t > 9.0 and not on_position.seen:
+            on_position.seen = True
+            _thread.interrupt_main()
 
     on_position.seen = False
-    with memory_sim("map2", speedup=40) as links:
-        _upload(links, ms)
-        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
-        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
-                                      on_position=on_position, replanner=replanner))
-    assert flight.aborted, out.getvalue() + err.getvalue()  # by the test, at t=9 s
+    flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, on_position=on_position)
+    assert flight.aborted, out + err  # by the test, at t=9 s
     v4 = next(v for v in flight.vehicles if v.id == 4)
     held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
-    assert held and held[0] < 6.0, (held, out.getvalue(), err.getvalue())
-    assert "obstacle east: vehicles 4" in out.getvalue() and "hold until re-plan 1" in out.getvalue()
+    assert held and held[0] < 6.0, (held, out, err)
+    assert "obstacle east: vehicles 4 hold until re-plan 1 is done" in out
 
 
 def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tmp_path):
@@ -122,63 +126,37 @@ def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tm
     for seconds of flight; vehicle 2 is lost at t=40 s (it lands by itself, still talking),
     while re-plan 1 is uploaded or waits to resume: it is not sent the resume, the others fly
     on to their goals (review finding 2)."""
-    world, plan, ms = map2
-    path = tmp_path / "west-lost.toml"
-    path.write_text(TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
-                    + '[[events]]\nat = 40.0\nkind = "lost"\nvehicle = 2\nhow = "land"\n')
-    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
-    out, err = io.StringIO(), io.StringIO()
-    with memory_sim("map2", speedup=40, scenario=str(path),
-                    log_path=str(tmp_path / "flight.jsonl")) as links:
-        _upload(links, ms)
-        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
-        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
-                                      replanner=replanner))
-    text = out.getvalue() + err.getvalue()
-    first = replanner.records[0] if replanner.records else None
-    assert first is not None and 2 not in first.replanned, text
+    world, _, ms = map2
+    west = TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
+    flight, replanner, out, err = _fly(map2, tmp_path, west + '[[events]]\nat = 40.0\n'
+                                       'kind = "lost"\nvehicle = 2\nhow = "land"\n')
+    assert replanner.records and 2 not in replanner.records[0].replanned, out + err
     v2 = next(v for v in flight.vehicles if v.id == 2)
-    assert v2.lost and not any("resumed" in what for _, what in v2.events), (v2.events, text)
+    assert v2.lost and not any("resumed" in what for _, what in v2.events), (v2.events, out, err)
     report = analyse(flight, ms, replanner.flown_plan(), world)
-    assert all(v.reached_goal for v in report.vehicles if v.id != 2), text
-    assert report.separated, text
+    assert all(v.reached_goal for v in report.vehicles if v.id != 2), out + err
+    assert report.separated, out + err
 
 
 def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
     """Vehicle 1 flies at 0.04 x its speed from t=45 s: it falls 0.05 behind its plan before
     three slow reports come, and is re-planned at the speed it shows, once; it reaches its
     goal (review finding 3: it was re-planned at the mission's speed again and again)."""
-    world, plan, ms = map2
-    path = tmp_path / "slow.toml"
-    path.write_text('[[events]]\nat = 45.0\nkind = "slow"\nvehicle = 1\nfactor = 0.04\n')
-    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
-    out, err = io.StringIO(), io.StringIO()
-    with memory_sim("map2", speedup=40, scenario=str(path)) as links:
-        _upload(links, ms)
-        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
-        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
-                                      replanner=replanner))
-    text = out.getvalue() + err.getvalue()
+    world, _, ms = map2
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 45.0\nkind = "slow"\n'
+                                       'vehicle = 1\nfactor = 0.04\n')
     mine = [r for r in replanner.records if 1 in r.held]
-    assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, text
+    assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, out + err
     report = analyse(flight, ms, replanner.flown_plan(), world)
-    assert all(v.reached_goal for v in report.vehicles), text
+    assert all(v.reached_goal for v in report.vehicles), out + err
 
 
 def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
     """A sphere appears on vehicle 1 at t=20 s: it crashes (as it must); the gcs says so in a
     warning line of its own (review finding 12)."""
-    world, plan, ms = map2
-    [at] = positions_at(np.array([20.0]), *plan.vehicles[0].track)
-    path = tmp_path / "on-it.toml"
-    path.write_text('[[events]]\nat = 20.0\nkind = "obstacle"\nname = "wall"\ntype = "sphere"\n'
-                    f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\nradius = 0.4\n')
-    scenario = parse_scenario(tomllib.loads(path.read_text()), str(path), world)
-    out, err = io.StringIO(), io.StringIO()
-    with memory_sim("map2", speedup=40, scenario=str(path)) as links:
-        _upload(links, ms)
-        replanner = Replanner(world, plan, ms, links, scenario=scenario, out=out, err=err)
-        flight = _guarded(lambda: fly(links, ms.missions, world.embedded(),
-                                      replanner=replanner))
+    [at] = positions_at(np.array([20.0]), *map2[1].vehicles[0].track)
+    flight, _, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "obstacle"\n'
+                               'name = "wall"\ntype = "sphere"\nradius = 0.4\n'
+                               f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\n')
     assert next(v for v in flight.vehicles if v.id == 1).crashed
-    assert "gcs: WARNING: vehicle 1 crashed at t=" in err.getvalue(), out.getvalue() + err.getvalue()
+    assert "gcs: WARNING: vehicle 1 crashed at t=" in err, out + err

@@ -3,7 +3,7 @@
 a simulator that dies mid-flight ends the flight (timed out), not a hang; an event that comes
 while a re-plan is under way holds the vehicles it endangers at once; a held vehicle lost
 before its re-plan resumes is not resumed; a slowed vehicle is re-planned at its speed once;
-a crash is a warning line.""""
+a crash is a warning line."""
 
 import _thread
 import io

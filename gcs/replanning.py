@@ -36,6 +36,11 @@ A re-plan that is not ok, missions that are not safe, an upload that fails or is
 resume_at: the vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS,
 with the latency measured), then holds them for good and says so. A vehicle that was left with
 a mission other than the one it flies is named in that line.
+
+Meanwhile (`_guard`): while a re-plan is planned and uploaded, a new event is assessed at once
+and the vehicles it endangers are held (re-planned when that re-plan is done); a held vehicle
+lost or crashed before it is resumed is never resumed. A late vehicle reporting a slow speed
+is re-planned at that speed; one late again after MAX_LATE such re-plans holds for good.
 """
 
 from __future__ import annotations
@@ -77,6 +82,8 @@ TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
 TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
 SLOW_REPORTS = 3  # reports in a row
+MOVING_SHARE = 0.01  # of the mission's speed: slower is standing, not a speed to plan at
+MAX_LATE = 2  # re-plans of one vehicle for lateness; late again: it holds for good
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
 STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
@@ -175,7 +182,10 @@ class Replanner:
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
         self.slow_reports: dict[int, int] = {}
         self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
+        self.late_count: dict[int, int] = {}  # re-plans for lateness, per vehicle
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
+        self.guarded = 0  # pending causes assessed while a re-plan was under way (`_guard`)
+        self.early: set[int] = set()  # held by `_guard`, to be re-planned
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
@@ -187,6 +197,7 @@ class Replanner:
         self.synced = False  # `start` final
         self.first_report: tuple[float, float] | None = None  # (wall, vehicle clock)
         self.last_report = (time.monotonic(), 0.0)  # (wall, vehicle clock), the latest
+        self.last_heard = time.monotonic()  # [s wall] any message of any link
         self.reported: dict[int, float] = {}  # [s vehicle clock] last HEARTBEAT or position
         self.silent_lost: set[int] = set()
         self.lost_at: dict[int, float] = {}  # [s vehicle clock] its last report then
@@ -207,9 +218,9 @@ class Replanner:
         telemetry read as it comes, and with many vehicles at a high speedup parsing them
         all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
-            from planner.replan import seed_graph
+            from planner.replan import planning_world, seed_graph
 
-            seed_graph(self.world)  # built or found now: the fork inherits it
+            seed_graph(planning_world(self.world, self.plan))  # now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
@@ -247,6 +258,7 @@ class Replanner:
     def observe(self, lk: VehicleLink, m) -> None:
         """Every message of every link (gcs.fly's observer calls it, from the helper thread
         too while that uploads)."""
+        self.last_heard = time.monotonic()
         t = m.get_type()
         if t == "GLOBAL_POSITION_INT":
             vt = m.time_boot_ms / 1000.0
@@ -323,11 +335,13 @@ class Replanner:
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
+        if self.job is None and self.pending:  # (a resume may still be waiting: first)
+            causes, self.pending, self.guarded = self.pending, [], 0
+            self._react(causes)
+        elif self.job is not None and len(self.pending) > self.guarded:
+            self._guard()
         if self.resume is not None:
             self._resume(self.resume)
-        if self.job is None and self.pending:  # (a resume may still be waiting)
-            causes, self.pending = self.pending, []
-            self._react(causes)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
         stream = self.err if warning else self.out
@@ -356,6 +370,7 @@ class Replanner:
                 continue
             if v.crashed:  # it stays where it came down
                 self.gone.add(vid)
+                self._say(f"vehicle {vid} crashed at t={self.clock:.1f} s", warning=True)
                 self._cause("lost", f"vehicle {vid} crashed", (vid,))
             elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
                 self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
@@ -433,12 +448,14 @@ class Replanner:
         now = self.clock
         mine = _after(track, now)
         for o, m in self.missions.items():
-            if o == vid or o in self.gone:
+            if o == vid:
                 continue
-            sep = min_separation([mine, _after(m.track, now)], ids=[vid, o])
+            other = _after(m.track, now) if o not in self.gone else _standing(self.vehicles[o], now)
+            sep = min_separation([mine, other], ids=[vid, o])
             if sep.distance < self.mission_set.required_separation:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
-        t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
+        end = max(float(m.t[-1]) for m in self.missions.values())  # waiting at its goal
+        t = np.arange(now, max(end, float(mine[0][-1])) + 0.05, 0.05)  # until then too
         pos = positions_at(t, *mine)[:, : self.world.dim]
         for mo in self.hazards().moving:
             live = (t >= mo.t0) & (t < mo.until)
@@ -467,18 +484,33 @@ class Replanner:
         pos = np.asarray(v.xyz[-1])
         off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
         speed = float(np.linalg.norm(self.velocity.get(v.id, np.zeros(3))))
-        slow = speed < SLOW_SHARE * m.cruise_speed and t < m.t[-1] - SETTLE_AFTER
+        slow = MOVING_SHARE * m.cruise_speed < speed < SLOW_SHARE * m.cruise_speed \
+            and t < m.t[-1] - SETTLE_AFTER
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
-        if self.slow_reports[v.id] >= SLOW_REPORTS:
-            self.slow_reports[v.id] = 0
-            self.speeds[v.id] = speed  # re-planned at what it shows, from now on
-            self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
-                                f" {m.cruise_speed:.3g})", (v.id,))
-            self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
+        off_text = (f"is {off:.3f} off its planned position (tolerance"
+                    f" {self.track_tolerance:.3g})")
+        if self.slow_reports[v.id] >= SLOW_REPORTS or slow and off > self.track_tolerance:
+            # late because slow, whichever shows first: re-planned at what it shows from now
+            self.speeds[v.id] = speed
+            self._late(v.id, f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
+                             f" {m.cruise_speed:.3g})"
+                             + (f", {off_text}" if off > self.track_tolerance else ""))
         elif off > self.track_tolerance:
-            self._cause("late", f"vehicle {v.id} is {off:.3f} off its planned position"
-                                f" (tolerance {self.track_tolerance:.3g})", (v.id,))
-            self.held.add(v.id)
+            self._late(v.id, f"vehicle {v.id} {off_text}")
+
+    def _late(self, vid: int, text: str) -> None:
+        """A late vehicle: re-planned (held at once in _react; not judged again meanwhile),
+        at most MAX_LATE times; late again after that, it is held for good (said once)."""
+        self.slow_reports[vid] = 0
+        self.late_count[vid] = self.late_count.get(vid, 0) + 1
+        self.held.add(vid)
+        if self.late_count[vid] <= MAX_LATE:
+            self._cause("late", text, (vid,))
+            return
+        self._hold((vid,))
+        self.abandoned.add(vid)
+        self._say(f"t={self.clock:.1f} s: {text}, late again after {MAX_LATE} re-plans for"
+                  " lateness: it holds where it is", warning=True)
 
     # --- reacting -----------------------------------------------------------------------
     def _positions(self) -> dict[int, np.ndarray]:
@@ -496,7 +528,9 @@ class Replanner:
         from planner.replan import assess
 
         positions, clock = self._positions(), self.clock
-        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids} - self.gone
+        late = ({vid for kind, _, ids in causes if kind == "late" for vid in ids}
+                | self.early) - self.gone  # (held by `_guard`: re-planned now)
+        self.early = set()
         conflicts = assess(self.world, self.plan, now=clock, hazards=self.hazards(),
                            gone=frozenset(self.gone), positions=positions)
         affected = sorted({c.vehicle for c in conflicts} - self.gone)
@@ -514,6 +548,27 @@ class Replanner:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
         self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
                     event_wall=event_wall, event_t=event_t)
+
+    def _guard(self) -> None:
+        """Events that come while a re-plan is planned and uploaded wait for it, but the
+        vehicles they endanger do not fly on meanwhile: they are held at once (and re-planned
+        with the event's re-plan)."""
+        from planner.replan import assess
+
+        causes, self.guarded = self.pending[self.guarded:], len(self.pending)
+        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids}
+        conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
+                           gone=frozenset(self.gone), positions=self._positions())
+        waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
+        hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
+                - set(self.job.held) - waiting - self.early)
+        if not hold:
+            return
+        self.early |= hold
+        self._hold(tuple(sorted(hold)))
+        self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
+                  f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
+                  " re-planned")
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
@@ -650,8 +705,7 @@ class Replanner:
         tracks, ids = [], []
         for vid, v in self.vehicles.items():
             if vid in self.gone:
-                p = np.asarray(v.xyz[-1], float)
-                tracks.append((np.array([job.now, job.now + 1.0]), np.array([p, p])))
+                tracks.append(_standing(v, job.now))
             elif vid in new:
                 tracks.append(_after(new[vid].track, job.now))
             else:
@@ -665,7 +719,7 @@ class Replanner:
         return None
 
     def _finish(self, job: _Job) -> None:
-        held = _ids(job.held)
+        held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)
         head = f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)}"
         if job.problem == "grow":
             extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
@@ -674,6 +728,8 @@ class Replanner:
                         need=tuple(sorted(set(job.held) | set(extra))),
                         event_wall=job.event_wall, event_t=job.event_t)
             return
+        if job.problem is None and (lost := set(job.held) & self.gone):
+            job.problem = f"vehicles {_ids(lost)} were lost meanwhile"  # planned as flying
         if job.problem is None:
             failed = {vid: e for vid, e in job.uploads.items() if e is not None}
             if failed:
@@ -733,7 +789,11 @@ class Replanner:
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
         report the re-plan."""
-        if not job.held:  # all taken over by a later re-plan (said then)
+        # lost or crashed since: never resumed (the loss was assessed against the others'
+        # new tracks as it came, and re-plans those it makes unsafe)
+        job.held = tuple(vid for vid in job.held if vid not in self.gone)
+        self.held -= self.gone
+        if not job.held:  # all taken over by a later re-plan (said then) or lost
             self.resume = None
             return
         # sent early by the lag between the clock we see (a report's travel behind) and the
@@ -822,6 +882,12 @@ def _replan(world: World, plan: Plan, args: dict):
 
 def _ids(ids) -> str:
     return ", ".join(map(str, sorted(ids)))
+
+
+def _standing(v: VehicleFlight, now: float) -> tuple[np.ndarray, np.ndarray]:
+    """A lost or crashed vehicle where it was last seen, from `now` on."""
+    p = np.asarray(v.xyz[-1], float)
+    return np.array([now, now + 1.0]), np.array([p, p])
 
 
 def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray, np.ndarray]:

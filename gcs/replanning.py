@@ -81,16 +81,18 @@ LOST_TIMEOUT = 1.0  # [s of the team's clock] see the module docstring
 TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
 TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
-SLOW_REPORTS = 3  # reports in a row
+SLOW_REPORTS = 3  # new reports in a row: slow, or off its timeline
+SPEED_WINDOW = 0.5  # [s flight] slow: the path its reports trace over this long, too short
+SPEED_NOW = 0.3  # [s flight] the speed it is re-timed or re-planned at: over the last this long
 MOVING_SHARE = 0.01  # of the mission's speed: slower is standing, not a speed to plan at
-MAX_LATE = 2  # re-plans of one vehicle for lateness; late again: it holds for good
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
 STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
 BASE_LATENCY = 0.2  # [s wall] of a re-plan's latency whatever the number of vehicles
-PER_VEHICLE = 0.5  # [s wall] per re-planned vehicle, first guess (then as measured)
+PER_VEHICLE = 0.5  # [s wall] per re-planned vehicle, first guess (then as measured: a trial
+# re-plan of one vehicle in the planning process at the start, then each re-plan's)
 UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurrently)
-LATENCY_FACTOR = 2.0  # the hold asked for: this x the expected latency
+LATENCY_FACTOR = 1.5  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
 UNREAD = (30, 32, 24, 74)  # ATTITUDE, LOCAL_POSITION_NED, GPS_RAW_INT, VFR_HUD: switched off
@@ -136,7 +138,8 @@ class _Job:
     result: object = None  # planner.replan.Replanned
     missions: dict[int, VehicleMission] = field(default_factory=dict)
     uploads: dict[int, str | None] = field(default_factory=dict)  # id -> error or None
-    problem: str | None = None  # why the attempt failed
+    problem: str | None = None  # why the attempt failed ("grow": more vehicles needed)
+    extra: tuple[int, ...] = ()  # vehicles to add, besides the planner's
     verified_wall: float | None = None
     planning_time: float = 0.0
     resumed: set[int] = field(default_factory=set)  # switched back to AUTO
@@ -171,6 +174,9 @@ class Replanner:
         margin = missions.separation.distance - missions.required_separation
         self.track_tolerance = float(np.clip(margin / 2, TRACK_FLOOR, TRACK_TOLERANCE)) \
             if np.isfinite(margin) else TRACK_TOLERANCE
+        # moving obstacles are kept this much farther off than the radius: a vehicle may fly
+        # the track tolerance off its timeline unremarked, its mission the rounding off its plan
+        self.moving_margin = self.track_tolerance + tolerance
         self.flight: Flight | None = None
         self.vehicles: dict[int, VehicleFlight] = {}
         self.observer = None
@@ -180,9 +186,12 @@ class Replanner:
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
-        self.slow_reports: dict[int, int] = {}
+        self.slow_reports: dict[int, int] = {}  # new reports in a row: slow
+        self.late_reports: dict[int, int] = {}  # new reports in a row: off its timeline
+        self.judged: dict[int, int] = {}  # reports judged so far, per vehicle
+        self.flying_from: dict[int, int] = {}  # the report its departure was seen at
         self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
-        self.late_count: dict[int, int] = {}  # re-plans for lateness, per vehicle
+        self.retimed: dict[int, int] = {}  # missions re-timed to the vehicle's flying, count
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
         self.guarded = 0  # pending causes assessed while a re-plan was under way (`_guard`)
         self.early: set[int] = set()  # held by `_guard`, to be re-planned
@@ -223,10 +232,22 @@ class Replanner:
             seed_graph(planning_world(self.world, self.plan))  # now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
+            # a trial re-plan of one vehicle, in the background: what a re-plan costs here
+            sent = time.monotonic()
+            trial = self.pool.submit(_replan, self.world, self.plan, dict(
+                now=0.0, resume_at=0.0, positions=None, hazards=_no_hazards(),
+                replan_ids=(self.plan.vehicles[0].id,), seed=self.seed))
+            trial.add_done_callback(lambda f: self._measured(f, time.monotonic() - sent))
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
             for lk in self.links.values():
                 for msg_id in UNREAD:
                     lk.command_long(Cmd.SET_MESSAGE_INTERVAL, msg_id, -1)
+
+    def _measured(self, trial, took: float) -> None:
+        """The trial re-plan's time (it planned one vehicle), unless a re-plan measured one."""
+        if trial.exception() is None and self.per_vehicle == PER_VEHICLE:
+            self.per_vehicle = took
+            log.info("trial re-plan of one vehicle: %.2f s", took)
 
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
@@ -423,6 +444,7 @@ class Replanner:
                 continue
             del self.departing[vid]
             k = first + int(away[0])
+            self.flying_from[vid] = k
             d = float(np.linalg.norm(xyz[away[0]] - m.points[0]))
             if len(m.points) < 2 or d > float(np.linalg.norm(m.points[1] - m.points[0])):
                 continue  # already past its first leg: cannot be dated
@@ -442,30 +464,48 @@ class Replanner:
         if errors:
             self.lead = max(0.0, float(np.median(errors)))
 
-    def _unsafe(self, vid: int, track) -> str | None:
+    def _unsafe(self, vid: int, track, tracks: dict | None = None) -> str | None:
         """Why vehicle `vid` flying `track` from now on would not be safe against the other
-        vehicles' missions and the moving obstacles (None: it is)."""
+        vehicles' missions (or `tracks[id]`, where given) and the moving obstacles (None: it
+        is)."""
         now = self.clock
         mine = _after(track, now)
-        for o, m in self.missions.items():
+        tracks = tracks or {}
+        for o in self.missions:
             if o == vid:
                 continue
-            other = _after(m.track, now) if o not in self.gone else _standing(self.vehicles[o], now)
+            other = _after(tracks[o], now) if o in tracks else self._track_of(o, now)
             sep = min_separation([mine, other], ids=[vid, o])
             if sep.distance < self.mission_set.required_separation:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
         end = max(float(m.t[-1]) for m in self.missions.values())  # waiting at its goal
-        t = np.arange(now, max(end, float(mine[0][-1])) + 0.05, 0.05)  # until then too
-        pos = positions_at(t, *mine)[:, : self.world.dim]
+        end = max(end, float(mine[0][-1]))  # until then too
+        d3 = self.world.dim
         for mo in self.hazards().moving:
-            live = (t >= mo.t0) & (t < mo.until)
-            if not live.any():
+            lo, hi = max(now, mo.t0), min(mo.until, end)
+            if hi <= lo:
                 continue
-            _, r = mo.ball
-            d = np.linalg.norm(pos[live] - mo.centre(t[live]), axis=1)
-            if d.min() < r + clearance_radius(self.w3):
-                return f"within {d.min():.3f} of a moving obstacle's centre"
+            near = _between(mine, lo, hi)
+            ends = np.array([lo, hi])
+            sep = min_separation([(near[0], near[1][:, :d3]), (ends, mo.centre(ends))])
+            if sep.distance < mo.ball[1] + clearance_radius(self.w3) + self.moving_margin:
+                return (f"{sep.distance - mo.ball[1]:.3f} from a moving obstacle at"
+                        f" t={sep.t:.1f} s")
         return None
+
+    def _track_of(self, vid: int, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicle `vid`'s track from `now` on as things stand: where it stands if it is lost,
+        crashed, held for good or held with its old mission (a re-plan under way); else its
+        mission's (a held vehicle whose re-plan is verified: the new one, waiting first)."""
+        if self._stands(vid):
+            return _standing(self.vehicles[vid], now)
+        return _after(self.missions[vid].track, now)
+
+    def _stands(self, vid: int) -> bool:
+        """Lost, crashed, held for good, or held with no new mission to leave on yet."""
+        waiting = self.resume is not None and vid in self.resume.held \
+            and vid not in self.resume.resumed
+        return vid in self.gone or vid in self.abandoned or vid in self.held and not waiting
 
     def _lose(self, v: VehicleFlight, text: str) -> None:
         log.info("t=%.1f s: %s", self.clock, text)
@@ -476,41 +516,80 @@ class Replanner:
         self._cause("lost", text, (v.id,))
 
     def _judge_track(self, v: VehicleFlight) -> None:
+        """Each new report of a vehicle flying its mission: is it slow (its speed over the last
+        SPEED_WINDOW under SLOW_SHARE of its mission's) or off its timeline (more than the
+        track tolerance from where its mission puts it), on SLOW_REPORTS new reports in a
+        row? One report proves nothing: a speed measured over one physics step is short at
+        every corner, a position off by a rounding at one report is back at the next."""
+        n = len(v.t)
+        if self.judged.get(v.id) == n:
+            return  # no new report
+        self.judged[v.id] = n
         m = self.missions[v.id]
         t = v.t[-1] - self.start
         if t < m.departure_delay + SETTLE_AFTER or t > m.t[-1] + 1.0:
-            self.slow_reports[v.id] = 0
+            self.slow_reports[v.id] = self.late_reports[v.id] = 0
             return
         pos = np.asarray(v.xyz[-1])
         off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
-        speed = float(np.linalg.norm(self.velocity.get(v.id, np.zeros(3))))
-        slow = MOVING_SHARE * m.cruise_speed < speed < SLOW_SHARE * m.cruise_speed \
+        speed = self._speed(v, SPEED_WINDOW)
+        slow = speed is not None and speed < SLOW_SHARE * m.cruise_speed \
             and t < m.t[-1] - SETTLE_AFTER
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
-        off_text = (f"is {off:.3f} off its planned position (tolerance"
-                    f" {self.track_tolerance:.3g})")
-        if self.slow_reports[v.id] >= SLOW_REPORTS or slow and off > self.track_tolerance:
-            # late because slow, whichever shows first: re-planned at what it shows from now
-            self.speeds[v.id] = speed
-            self._late(v.id, f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
-                             f" {m.cruise_speed:.3g})"
-                             + (f", {off_text}" if off > self.track_tolerance else ""))
-        elif off > self.track_tolerance:
-            self._late(v.id, f"vehicle {v.id} {off_text}")
+        late = off > self.track_tolerance
+        self.late_reports[v.id] = self.late_reports.get(v.id, 0) + 1 if late else 0
+        if slow or late:
+            log.debug("vehicle %d at t=%.2f: %.3f off, speed %s", v.id, t, off, speed)
+        if self.slow_reports[v.id] >= SLOW_REPORTS or self.late_reports[v.id] >= SLOW_REPORTS:
+            self.slow_reports[v.id] = self.late_reports[v.id] = 0
+            self._deviates(v, t, pos, off, self._speed(v, SPEED_NOW, partly=True))
 
-    def _late(self, vid: int, text: str) -> None:
-        """A late vehicle: re-planned (held at once in _react; not judged again meanwhile),
-        at most MAX_LATE times; late again after that, it is held for good (said once)."""
-        self.slow_reports[vid] = 0
-        self.late_count[vid] = self.late_count.get(vid, 0) + 1
-        self.held.add(vid)
-        if self.late_count[vid] <= MAX_LATE:
-            self._cause("late", text, (vid,))
-            return
-        self._hold((vid,))
-        self.abandoned.add(vid)
-        self._say(f"t={self.clock:.1f} s: {text}, late again after {MAX_LATE} re-plans for"
-                  " lateness: it holds where it is", warning=True)
+    def _speed(self, v: VehicleFlight, span: float, partly: bool = False) -> float | None:
+        """[map units/s] the path its reports trace over the last `span` of flight since it
+        departed (None: not flown that long yet; `partly`: over what there is, if at least
+        two reports)."""
+        first = self.flying_from.get(v.id)
+        if first is None or len(v.t) - first < 2:
+            return None
+        tail = max(first, len(v.t) - 64)
+        t = np.asarray(v.t[tail:], float)
+        if t[-1] - t[0] < span and not partly or t[-1] <= t[0]:
+            return None
+        k = max(0, int(np.searchsorted(t, t[-1] - span, side="right")) - 1)
+        xyz = np.asarray(v.xyz[tail + k:], float).reshape(-1, 3)
+        return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum() / (t[-1] - t[k]))
+
+    def _deviates(self, v: VehicleFlight, t: float, pos: np.ndarray, off: float,
+                  speed: float | None) -> None:
+        """A vehicle slow or off its timeline: its mission re-timed to how it flies (from
+        where it is, at the speed it shows) if that still keeps the separation from everyone
+        and the distance from the moving obstacles; else re-planned at that speed."""
+        m = self.missions[v.id]
+        moving = speed is not None and speed > MOVING_SHARE * m.cruise_speed
+        slowed = moving and speed < SLOW_SHARE * m.cruise_speed
+        flown = speed if slowed else m.cruise_speed
+        what = (f"vehicle {v.id} slowed to {speed:.3g} (mission speed {m.cruise_speed:.3g})"
+                if slowed else f"vehicle {v.id} is {off:.3f} off its planned position"
+                f" (tolerance {self.track_tolerance:.3g})")
+        if moving:
+            track = _retimed(m, pos, t, flown)
+            gap = float(np.linalg.norm(pos - positions_at(np.array([t]), *track)[0]))
+            if gap <= self.track_tolerance / 2 and (problem := self._unsafe(v.id, track)) is None:
+                self.missions[v.id] = replace(m, t=track[0], cruise_speed=flown)
+                self.retimed[v.id] = self.retimed.get(v.id, 0) + 1
+                v.events.append((v.now, "mission re-timed to its flying"))
+                self._say(f"t={self.clock:.1f} s: {what}: its mission re-timed from where it is"
+                          f" (at {flown:.3g}), still safe")
+                return
+            if gap > self.track_tolerance / 2:
+                problem = f"{gap:.3f} off its route"
+            log.info("vehicle %d not re-timed: %s", v.id, problem)
+        if slowed:
+            self.speeds[v.id] = speed
+        else:
+            self.speeds.pop(v.id, None)
+        self.held.add(v.id)
+        self._cause("late", what, (v.id,))
 
     # --- reacting -----------------------------------------------------------------------
     def _positions(self) -> dict[int, np.ndarray]:
@@ -532,14 +611,16 @@ class Replanner:
                 | self.early) - self.gone  # (held by `_guard`: re-planned now)
         self.early = set()
         conflicts = assess(self.world, self.plan, now=clock, hazards=self.hazards(),
-                           gone=frozenset(self.gone), positions=positions)
+                           gone=self._gone(), positions=positions,
+                           moving_margin=self.moving_margin)
         affected = sorted({c.vehicle for c in conflicts} - self.gone)
         need = tuple(sorted((set(affected) | late) - self.gone - self.abandoned))
         texts = "; ".join(text for _, text, _ in causes)
         event_wall, event_t = self.event_wall, self.event_t
         self.event_wall = None
         if not need:
-            self._say(f"t={event_t:.1f} s: {texts}: no planned track is affected")
+            others = "" if all(k == "obstacle" for k, _, _ in causes) else " other"
+            self._say(f"t={event_t:.1f} s: {texts}: no{others} planned track is affected")
             return
         cause = texts + (f" crosses vehicles {_ids(affected)}" if affected and all(
             k == "obstacle" for k, _, _ in causes) else
@@ -558,17 +639,56 @@ class Replanner:
         causes, self.guarded = self.pending[self.guarded:], len(self.pending)
         late = {vid for kind, _, ids in causes if kind == "late" for vid in ids}
         conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
-                           gone=frozenset(self.gone), positions=self._positions())
+                           gone=self._gone(), positions=self._positions(),
+                           moving_margin=self.moving_margin)
         waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
         hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
                 - set(self.job.held) - waiting - self.early)
         if not hold:
             return
+        hold |= self._blocked(hold) - self.busy - set(self.job.held) - waiting - self.early
         self.early |= hold
         self._hold(tuple(sorted(hold)))
         self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
                   f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
                   " re-planned")
+
+    def _abandon(self, ids) -> None:
+        """Held for good: from now on the others are judged (and re-planned) against where
+        these stand."""
+        ids = set(ids) - self.gone
+        if ids:
+            self.abandoned |= ids
+            self._cause("stuck", f"vehicles {_ids(ids)} hold for good")
+
+    def _gone(self) -> frozenset[int]:
+        """For the planner: the vehicles that stand where they are for good (lost, crashed,
+        held for good): the others keep the separation from their column."""
+        return frozenset(self.gone | self.abandoned)
+
+    def _blocked(self, ids) -> set[int]:
+        """The vehicles not in `ids` that would come within the separation (and the track
+        tolerance) of a vehicle of `ids` standing where it is now, before it can leave again
+        (the expected latency of re-planning them all, and the time to get out of the way):
+        each must be held with them, at once, or it flies into them while they are re-planned
+        (the planner would name it, but seconds of flight later). Transitively: a vehicle held
+        for this stands too."""
+        now, held = self.clock, set(ids)
+        reach = self.mission_set.required_separation + self.track_tolerance
+        while True:
+            until = now + self._latency_sim(len(held)) \
+                + 2 * self.mission_set.required_separation / self.plan.cruise_speed
+            standing = [_standing(self.vehicles[h], now) for h in held if self.vehicles[h].xyz]
+            more = set()
+            for o, v in self.vehicles.items():
+                if o in held or self._stands(o) or v.done or not v.xyz:
+                    continue
+                mine = _between(self._track_of(o, now), now, until)
+                if any(min_separation([mine, st]).distance < reach for st in standing):
+                    more.add(o)
+            if not more:
+                return held - set(ids)
+            held |= more
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
@@ -582,6 +702,7 @@ class Replanner:
             self._say(f"{e}", warning=True)
         for vid in ids:
             self.vehicles[vid].events.append((self.vehicles[vid].now, "held for a re-plan"))
+            self.flying_from.pop(vid, None)  # its speed is measured again once it leaves
         marks = {vid: len(self.vehicles[vid].t) for vid in ids}
         deadline = time.monotonic() + STOP_WAIT
         others = [lk for sid, lk in self.links.items() if sid not in self.busy]
@@ -611,6 +732,11 @@ class Replanner:
             if taken:
                 self._say(f"re-plan {waiting.number}: vehicles {_ids(taken)} are re-planned"
                           f" again before they left (re-plan {number})")
+        if blocked := self._blocked(need):
+            log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
+                     number, blocked, need)
+            need = tuple(sorted(set(need) | blocked))
+        self.early -= set(need)
         self._hold(need)
         positions, now = self._positions(), self.clock
         speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
@@ -638,8 +764,8 @@ class Replanner:
     def _plan_and_upload(self, job: _Job) -> None:
         t0 = time.monotonic()
         args = dict(now=job.now, resume_at=job.resume_at, positions=job.positions,
-                    replan_ids=job.held, hazards=self.hazards(), gone=frozenset(self.gone),
-                    speeds=job.speeds or None, seed=self.seed)
+                    replan_ids=job.held, hazards=self.hazards(), gone=self._gone(),
+                    speeds=job.speeds or None, seed=self.seed, moving_margin=self.moving_margin)
         r = self.pool.submit(_replan, self.world, self.plan, args).result() if self.pool \
             else _replan(self.world, self.plan, args)
         job.planning_time = time.monotonic() - t0
@@ -657,16 +783,12 @@ class Replanner:
         if set(r.replanned) - set(job.held):
             job.problem = "grow"
             return
-        leave = min(float(vp.departure_delay) for vp in r.plan.vehicles if vp.id in job.held)
-        if self.predicted_clock() + UPLOAD_GUESS * self.clock_rate() >= leave:
-            job.problem = (f"planned at t={self.predicted_clock():.1f} s, too late to leave at"
-                           f" t={leave:.1f} s")
-            return
         new = self._build(job, r.plan)
         log.info("re-plan %d: now %.2f resume_at %.2f positions %s", job.number, job.now,
                  job.resume_at, {k: list(np.round(v, 5)) for k, v in job.positions.items()})
         if (problem := self._check(job, new)) is not None:
-            job.problem = f"the new missions are not safe as flown: {problem}"
+            job.problem = "grow" if job.extra else \
+                f"the new missions are not safe as flown: {problem}"
             return
         job.missions = new
         ids = sorted(new)
@@ -702,18 +824,14 @@ class Replanner:
         for vid, m in sorted(new.items()):
             if m.clearance < radius:
                 return f"vehicle {vid} passes {m.clearance:.3f} from an obstacle"
-        tracks, ids = [], []
-        for vid, v in self.vehicles.items():
-            if vid in self.gone:
-                tracks.append(_standing(v, job.now))
-            elif vid in new:
-                tracks.append(_after(new[vid].track, job.now))
-            else:
-                tracks.append(_after(self.missions[vid].track, job.now))
-            ids.append(vid)
+        ids = list(self.vehicles)
+        tracks = [_after(new[vid].track, job.now) if vid in new else self._track_of(vid, job.now)
+                  for vid in ids]
         for vid in sorted(new):
             sep = min_separation(tracks, ids=ids, only=ids.index(vid))
             if sep.distance < self.mission_set.required_separation - 1e-9:
+                if (other := sep.i if sep.j == vid else sep.j) in self.early:
+                    job.extra = (other,)  # held meanwhile where the new missions pass: with them
                 return (f"vehicles {sep.i} and {sep.j} come {sep.distance:.3f} apart at"
                         f" t={sep.t:.1f} s")
         return None
@@ -722,7 +840,7 @@ class Replanner:
         held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)
         head = f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)}"
         if job.problem == "grow":
-            extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
+            extra = tuple(sorted((set(job.result.replanned) | set(job.extra)) - set(job.held)))
             log.info("re-plan %d also needs vehicles %s: holding them too", job.number, extra)
             self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
                         need=tuple(sorted(set(job.held) | set(extra))),
@@ -739,10 +857,13 @@ class Replanner:
                     f" (vehicles {_ids(verified)} have their new missions, vehicles"
                     f" {_ids(failed)} not: none flies them)" if verified else "")
             else:
-                if self.predicted_clock() + COMMAND_TIME * self.clock_rate() >= job.resume_at:
+                leave = min(m.departure_delay for m in job.missions.values())
+                late = self.predicted_clock() + COMMAND_TIME * self.clock_rate() - leave
+                if late >= 0 and (problem := self._later(job, late)) is not None:
                     job.problem = (f"missions verified at t={self.predicted_clock():.1f} s,"
-                                   f" after resume_at={job.resume_at:.1f} s (vehicles"
-                                   f" {held} have the new missions but do not fly them)")
+                                   f" after they were to leave at t={leave:.1f} s, and leaving"
+                                   f" later is not safe ({problem}; vehicles {held} have the"
+                                   " new missions but do not fly them)")
         if job.problem is not None:
             if job.attempt < MAX_ATTEMPTS:
                 self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
@@ -751,15 +872,47 @@ class Replanner:
                             need=job.held, event_wall=job.event_wall,
                             event_t=job.event_t)
                 return
-            self.abandoned |= set(job.held)
-            line = (f"{head}: {job.problem}; vehicles {held} hold where they are"
-                    f" (no safe re-plan after {job.attempt} attempts)")
+            # those the planner found no safe re-plan for hold for good; the others (held
+            # with them: they would have met them) are re-planned around them
+            r = job.result
+            failed = (set(r.failures) & set(job.held) if r is not None and r.failures
+                      else set(job.held)) - self.gone
+            others = set(job.held) - failed - self.gone
+            line = (f"{head}: {job.problem}; vehicles {_ids(failed)} hold where they are"
+                    f" (no safe re-plan after {job.attempt} attempts)"
+                    + (f"; vehicles {_ids(others)} are re-planned around them" if others else ""))
             self._say(line, warning=True)
+            self._abandon(failed)
+            if others:
+                self._cause("late", f"vehicles {_ids(others)} held for re-plan {job.number}",
+                            tuple(sorted(others)))
             self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(
                 job.causes), held=job.held, replanned=(), ok=False,
                 planning_time=job.planning_time, attempts=job.attempt, line=line))
             return
         self._set_current(job)
+
+    def _later(self, job: _Job, late: float) -> str | None:
+        """Missions verified `late` [s flight] after they were to leave: all of them leave
+        later together (as long again as the commands take, and by the lateness), if that
+        keeps the separation from everyone else and the distance from the moving obstacles;
+        their vehicles hold meanwhile, so nothing changes among them. None: done; else why
+        not."""
+        shift = late + LATENCY_FACTOR * (BASE_LATENCY + UPLOAD_GUESS) * self.clock_rate()
+        later = {vid: replace(m, t=m.t + shift, departure_delay=m.departure_delay + shift)
+                 for vid, m in job.missions.items()}
+        tracks = {vid: m.track for vid, m in later.items()}
+        for vid in sorted(later):
+            if (problem := self._unsafe(vid, tracks[vid], tracks)) is not None:
+                return f"vehicle {vid}: {problem}"
+        log.info("re-plan %d: verified %.2f s late: leaving %.2f s later", job.number, late, shift)
+        job.missions, job.resume_at = later, job.resume_at + shift
+        plan = job.result.plan
+        job.result.plan = replace(plan, vehicles=[
+            replace(vp, t=np.where(vp.t > job.now + 1e-9, vp.t + shift, vp.t),
+                    departure_delay=vp.departure_delay + shift) if vp.id in later else vp
+            for vp in plan.vehicles])
+        return None
 
     def _set_current(self, job: _Job) -> None:
         """Verified in time: make the new missions current and adopt the plan."""
@@ -774,9 +927,9 @@ class Replanner:
         try:
             ack_all(links, first, self.command_timeout, self.observer)
         except FlightError as e:
-            self.abandoned |= set(job.held)
             self._say(f"re-plan {job.number}: {e}; vehicles {_ids(job.held)} hold with"
                       " their new missions, not flying them", warning=True)
+            self._abandon(job.held)
             return
         for vid, m in job.missions.items():
             v = self.vehicles[vid]
@@ -880,6 +1033,12 @@ def _replan(world: World, plan: Plan, args: dict):
     return replan(world, plan, **args)
 
 
+def _no_hazards():
+    from planner.replan import Hazards
+
+    return Hazards()
+
+
 def _ids(ids) -> str:
     return ", ".join(map(str, sorted(ids)))
 
@@ -890,8 +1049,38 @@ def _standing(v: VehicleFlight, now: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([now, now + 1.0]), np.array([p, p])
 
 
+def _between(track, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """A timed track between times lo < hi (held before its start and after its end)."""
+    t, x = track
+    inner = (t > lo) & (t < hi)
+    ts = np.r_[lo, t[inner], hi]
+    return ts, positions_at(ts, t, x)
+
+
 def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray, np.ndarray]:
     """A timed track from `now` on."""
     t, x = track
     later = t > now
     return np.r_[now, t[later]], np.r_[positions_at(np.array([now]), t, x), x[later]]
+
+
+def _retimed(m: VehicleMission, pos: np.ndarray, t: float,
+             speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mission `m`'s track re-timed to a vehicle at `pos` at time t flying on at `speed`:
+    where it is along the route (the nearest point of the legs around where the mission
+    puts it) is reached at t, the rest at `speed`; the points behind it are shifted alike."""
+    pts = m.points
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    expected = float(np.interp(t, m.t, s))
+    best, at = np.inf, expected
+    for i in range(len(pts) - 1):  # the legs within a second's flight or so of it
+        if s[i + 1] < expected - 2.0 or s[i] > expected + 2.0 or s[i + 1] <= s[i]:
+            continue
+        d = pts[i + 1] - pts[i]
+        u = float(np.clip(np.dot(pos - pts[i], d) / np.dot(d, d), 0.0, 1.0))
+        gap = float(np.linalg.norm(pts[i] + u * d - pos))
+        if gap < best:
+            best, at = gap, s[i] + u * (s[i + 1] - s[i])
+    shift = t - float(np.interp(at, s, m.t))
+    new = np.where(s <= at, m.t + shift, t + (s - at) / speed)
+    return np.maximum.accumulate(new), pts

@@ -173,8 +173,9 @@ class _Scene:
     other vehicles (exact closest approach, checks.min_separation)."""
 
     def __init__(self, world: World, plan: Plan, now: float, hazards: Hazards, gone, positions,
-                 speed: float):
+                 speed: float, moving_margin: float = 0.0):
         self.world, self.now, self.radius = world, float(now), world.radius
+        self.moving_margin = moving_margin  # kept beyond the radius from moving obstacles
         self.sep, self.speed = plan.separation, speed  # speed: of the fastest vehicle
         self.static = tuple(hazards.static)
         self.static_set = ObstacleSet(self.static) if self.static else None
@@ -237,7 +238,7 @@ class _Scene:
                                       float(dense[0][bad[0]])))
         for k, m in enumerate(self.moving):
             c = self.moving_approach(m, (t, xyz), until)
-            if c is not None and c[0] < m.ball[1] + self.radius - 1e-9:
+            if c is not None and c[0] < m.ball[1] + self.radius + self.moving_margin - 1e-9:
                 name, gap = _name(m.shape, k), c[0] - m.ball[1]
                 found.append(Conflict(vp.id, (f"passes through moving obstacle {name}" if gap < 0
                                               else f"comes {gap:.2f} from moving obstacle {name}")
@@ -367,7 +368,7 @@ class _Replanner(_Planner):
             row(p, live)
         for m in self.scene.moving:
             row(m.centre(grid_t), live & (grid_t >= m.t0) & (grid_t < m.until),
-                m.ball[1] + self.world.radius - self.sep)
+                m.ball[1] + self.world.radius + self.scene.moving_margin - self.sep)
         if not pos:
             return None
         return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask), extra=np.array(extra))
@@ -441,14 +442,15 @@ def planning_world(world: World, plan: Plan) -> World:
 
 
 def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=frozenset(),
-           positions: dict | None = None) -> list[Conflict]:
+           positions: dict | None = None, moving_margin: float = 0.0) -> list[Conflict]:
     """Which still-flying vehicles' remaining planned tracks (t >= now) are no longer safe:
     through a static hazard, within its radius (plus the vehicle's) of a moving obstacle when
     they would be there, not separated from a lost vehicle's column (`positions[id]` of the
-    lost, else its planned position at now). One Conflict per vehicle (the earliest cause),
-    in the plan's order."""
+    lost, else its planned position at now). `moving_margin` [map units]: kept from moving
+    obstacles beyond the radius (the vehicles' timing deviation). One Conflict per vehicle
+    (the earliest cause), in the plan's order."""
     world = planning_world(world, plan)
-    scene = _Scene(world, plan, now, hazards, gone, positions, plan.cruise_speed)
+    scene = _Scene(world, plan, now, hazards, gone, positions, plan.cruise_speed, moving_margin)
     flying = [v for v in plan.vehicles if v.id not in gone]
     until = max(_tracks_end(flying), now)
     return [c for v in flying if (c := scene.conflict(v, until)) is not None]
@@ -456,13 +458,15 @@ def assess(world: World, plan: Plan, *, now: float, hazards: Hazards, gone=froze
 
 def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions: dict,
            replan_ids, hazards: Hazards, gone=frozenset(), speeds: dict | None = None,
-           seed: int = 0, progress: Progress | None = None) -> Replanned:
+           seed: int = 0, progress: Progress | None = None,
+           moving_margin: float = 0.0) -> Replanned:
     """New tracks for the vehicles `replan_ids` and those assess finds unsafe: each from
     positions[id] (its planned position at now if not given), holding there from now until
     resume_at, then at speeds[id] (default: the plan's cruise speed) to its goal. A vehicle
     with no safe re-plan holds where it is; an untouched vehicle whose track conflicts with a
     held one is re-planned too (held at its position from now), and the held one tried once
-    more. Lost vehicles (`gone`) are dropped. The plan's min_separation is from now on. See
+    more. Lost vehicles (`gone`) are dropped. Moving obstacles are kept `moving_margin`
+    farther off than the radius (as assess). The plan's min_separation is from now on. See
     the module docstring."""
     t_start = time.perf_counter()
     world = planning_world(world, plan)
@@ -478,7 +482,7 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
             progress("loading the compiled planner")
         kernels.load()
     top_speed = max([plan.cruise_speed] + list(speeds.values()))
-    scene = _Scene(world, plan, now, hazards, gone, positions, top_speed)
+    scene = _Scene(world, plan, now, hazards, gone, positions, top_speed, moving_margin)
     current = {v.id: v for v in plan.vehicles if v.id not in gone}  # every track as it stands
     until = max(_tracks_end(current.values()), now)
 
@@ -541,9 +545,10 @@ def _replanner(world: World, scene: _Scene, ids, where, by_id, plan: Plan,
 def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others, pending,
                   resume_at: float, until: float) -> tuple[VehiclePlan | None, str]:
     """Plan one vehicle leaving at resume_at, or later (multi.DELAYS after it) when that is
-    not safe or costs a detour of more than multi.DETOUR_TOLERANCE (as multi's
-    deconfliction): the shortest candidate clear of every hazard and separated from the
-    others wins. Returns (plan, "") or (None, why not)."""
+    not safe or costs a detour: of the candidates clear of every hazard and separated from
+    the others, the one that arrives first wins (a vehicle re-planned in flight hovers while
+    it waits: a later departure must pay for itself in a shorter route, not only be shorter
+    as in multi's deconfliction before take-off). Returns (plan, "") or (None, why not)."""
     v = planner.world.vehicles[idx]
     scene = planner.scene
     if np.linalg.norm(np.subtract(v.start, v.goal)) < 1e-6:  # arrived: it can only stay
@@ -570,15 +575,22 @@ def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others
             break
         vp = _on_clock(vp, scene.now)
         c = _check(scene, vp, others, max(until, float(vp.t[-1])))
-        if c is None and (best is None or vp.length < best.length):
+        if c is None and (best is None or vp.t[-1] < best.t[-1]):
             best = vp
-        if best is not None and best.length <= unconstrained * (1 + DETOUR_TOLERANCE):
-            break
+        if best is not None and (best.length <= unconstrained * (1 + DETOUR_TOLERANCE) or
+                                 _next_delay(extra) + unconstrained / speed
+                                 >= best.t[-1] - resume_at):
+            break  # no later departure can arrive earlier
         if c is not None:
             why = c.cause
             if c.t <= resume_at:  # while it holds: leaving later cannot help
                 break
     return best, why
+
+
+def _next_delay(extra: float) -> float:
+    later = [d for d in DELAYS if d > extra]
+    return later[0] if later else math.inf
 
 
 def _on_clock(vp: VehiclePlan, now: float) -> VehiclePlan:

@@ -1,8 +1,9 @@
 """When no safe re-plan exists (in-memory transport, the real simulator in a thread, the real
-planner): a pop-up box over vehicle 1's goal. The gcs holds vehicle 1 where it is, tries
-again, then says in one line that it holds it for good; the others fly on to their goals and
-the flight ends with vehicle 1 held (reported as not at its goal), its `Replan` record not
-ok."""
+planner): a pop-up box over vehicle 1's goal. The gcs holds vehicle 1 where it is (and any
+vehicle that would meet it there), tries again, then says in one line that it holds it for
+good; the others (re-planned around it where they would meet it) fly on to their goals,
+separated from it, and the flight ends with vehicle 1 held (reported as not at its goal), its
+`Replan` record not ok."""
 
 import io
 import tomllib
@@ -48,12 +49,14 @@ def test_no_safe_replan_holds_the_vehicle_and_says_so_while_the_others_fly_on():
     assert any("no safe re-plan" in ln and f"after {MAX_ATTEMPTS} attempts" in ln
                and "vehicles 1 hold where they are" in ln for ln in lines), err.getvalue()
     assert sum("re-planning again" in ln for ln in lines) == MAX_ATTEMPTS - 1
-    [record] = replanner.records
-    assert not record.ok and record.held == (1,) and record.attempts == MAX_ATTEMPTS
+    record = replanner.records[0]
+    assert not record.ok and 1 in record.held and record.attempts == MAX_ATTEMPTS
+    assert all(r.ok and 1 not in r.replanned for r in replanner.records[1:]), out.getvalue()
     report = analyse(flight, ms, replanner.flown_plan(), world)
     by_id = {v.id: v for v in report.vehicles}
     assert not by_id[1].reached_goal and not by_id[1].lost and not by_id[1].crashed
     assert all(by_id[v].reached_goal for v in (2, 3, 4, 5))
+    assert report.separated, out.getvalue() + err.getvalue()
     t, xyz = flight.vehicles[0].track
     # held: from some moment on it stays where it is (how soon after the shed appeared
     # depends on the machine's load at speedup 40, so that moment is found, not assumed),

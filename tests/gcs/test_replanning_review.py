@@ -8,7 +8,9 @@ a crash is a warning line."""
 import _thread
 import io
 import logging
+import re
 import threading
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,10 +18,12 @@ from memory_sim import memory_sim
 
 from gcs.flight_report import analyse
 from gcs.fly import fly
+from gcs.dialect import CUSTOM
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient, upload_all
 from gcs.replanning import Replanner
 from missions import load_map, load_scenario
+from missions.mavlink import Cmd, CopterMode
 from planner import plan_routes
 from planner.checks import positions_at
 
@@ -42,10 +46,11 @@ def _upload(links, ms):
 
 
 def _fly(map2, tmp_path, scenario: str | None = None, *, speedup: float = 40, stop=None,
-         **fly_options):
+         watch=None, **fly_options):
     """map2's plan flown in memory with a Replanner: (flight, replanner, stdout, stderr).
-    `scenario` (TOML) is played by the simulator and known to the gcs. A flight that hangs
-    is interrupted (as Ctrl-C would) after GUARD seconds."""
+    `scenario` (TOML) is played by the simulator and known to the gcs; `watch(replanner,
+    links)` gives the flight's on_position callback. A flight that hangs is interrupted (as
+    Ctrl-C would) after GUARD seconds."""
     world, plan, ms = map2
     path = None
     if scenario is not None:
@@ -57,6 +62,8 @@ def _fly(map2, tmp_path, scenario: str | None = None, *, speedup: float = 40, st
         _upload(links, ms)
         replanner = Replanner(world, plan, ms, links, out=out, err=err,
                               scenario=load_scenario(path, world) if path else None)
+        if watch is not None:
+            fly_options["on_position"] = watch(replanner, links)
         timer = threading.Timer(GUARD, _thread.interrupt_main)
         timer.start()
         try:
@@ -118,18 +125,30 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
     v4 = next(v for v in flight.vehicles if v.id == 4)
     held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
     assert held and held[0] < 6.0, (held, out, err)
-    assert "obstacle east: vehicles 4 hold until re-plan 1 is done" in out
+    # (with any vehicle that would meet vehicle 4 where it holds)
+    assert re.search(r"obstacle east: vehicles ([\d, ]+, )?4(, [\d, ]+)? hold until re-plan 1 is"
+                     " done", out), out
 
 
 def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tmp_path):
-    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1 holds them (and who else it needs)
-    for seconds of flight; vehicle 2 is lost at t=40 s (it lands by itself, still talking),
-    while re-plan 1 is uploaded or waits to resume: it is not sent the resume, the others fly
-    on to their goals (review finding 2)."""
+    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1 holds them (and who else it needs);
+    once its missions are verified and it waits to resume them, vehicle 2 lands by itself
+    (still talking: the test commands LAND then, as a vehicle's own failsafe would): it is
+    not sent the resume, the others fly on to their goals (review finding 2)."""
     world, _, ms = map2
     west = TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
-    flight, replanner, out, err = _fly(map2, tmp_path, west + '[[events]]\nat = 40.0\n'
-                                       'kind = "lost"\nvehicle = 2\nhow = "land"\n')
+    landed = []
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            job = replanner.resume
+            if not landed and job is not None and 2 in job.held and 2 not in job.resumed:
+                landed.append(t)
+                links[1].command_long(Cmd.DO_SET_MODE, CUSTOM, CopterMode.LAND)
+        return on_position
+
+    flight, replanner, out, err = _fly(map2, tmp_path, west, watch=watch)
+    assert landed, out + err  # it waited to resume vehicle 2
     assert replanner.records and 2 not in replanner.records[0].replanned, out + err
     v2 = next(v for v in flight.vehicles if v.id == 2)
     assert v2.lost and not any("resumed" in what for _, what in v2.events), (v2.events, out, err)
@@ -160,3 +179,46 @@ def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
                                f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\n')
     assert next(v for v in flight.vehicles if v.id == 1).crashed
     assert "gcs: WARNING: vehicle 1 crashed at t=" in err, out + err
+
+
+def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, tmp_path):
+    """Vehicle 5 follows vehicle 4 two seconds behind on the same route. Vehicle 4 slows to a
+    fifth of its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
+    second or two of flight, long before any re-plan is done, so it is held with it at once
+    (the map2-popup regression of the first fix: a held vehicle was run into by the one
+    behind it, 0.204 apart, while the planner found that it had to re-plan that one too)."""
+    world, _, ms = map2
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "slow"\n'
+                                       'vehicle = 4\nfactor = 0.2\n', speedup=20)
+    first = next(r for r in replanner.records if 4 in r.held)
+    assert 5 in first.held, out + err
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert report.separated, out + err
+    assert all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_a_vehicle_flying_at_its_speed_off_its_timeline_is_re_timed_not_re_planned(map2, tmp_path):
+    """At t=10 s the gcs's timeline of vehicle 3 is put 0.3 s late (as a hold, a resume or a
+    departure dated a little wrong would): vehicle 3, flying its mission at its speed, is
+    0.15 ahead of where the gcs expects it. Its mission is re-timed from where it is (still
+    safe), not re-planned: no re-plan, no hold, everyone at the goal (the false alarms of
+    review 16: one run re-planned vehicle 1 47 times, another held vehicle 2 for good)."""
+    world, _, ms = map2
+    shifted = []
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            if not shifted and replanner.synced and replanner.clock > 10.0:
+                shifted.append(t)
+                m = replanner.missions[3]
+                replanner.missions[3] = replace(m, t=m.t + 0.3)
+        return on_position
+
+    flight, replanner, out, err = _fly(map2, tmp_path, watch=watch)
+    assert shifted
+    assert not replanner.records, out + err
+    assert "vehicle 3 is 0.1" in out and "its mission re-timed from where it is" in out, out
+    v3 = next(v for v in flight.vehicles if v.id == 3)
+    assert not any(what == "held for a re-plan" for _, what in v3.events)
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles), out + err

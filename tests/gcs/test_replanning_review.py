@@ -10,12 +10,15 @@ import io
 import logging
 import re
 import threading
+import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from memory_sim import memory_sim
 
+from gcs import replanning
 from gcs.flight_report import analyse
 from gcs.fly import fly
 from gcs.dialect import CUSTOM
@@ -222,3 +225,35 @@ def test_a_vehicle_flying_at_its_speed_off_its_timeline_is_re_timed_not_re_plann
     assert not any(what == "held for a re-plan" for _, what in v3.events)
     report = analyse(flight, ms, replanner.flown_plan(), world)
     assert all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_path,
+                                                                      monkeypatch):
+    """The first re-plan's upload is held back (real uploads, started late) until the new
+    missions should have left: all five vehicles hold, so they leave later together (nothing
+    changes among them), in the first attempt: not re-planned again and again (each attempt
+    the same lateness) until held for good."""
+    world, _, ms = map2
+    popup = (Path(__file__).parents[2] / "missions/scenarios/map2-popup.toml").read_text()
+    real, late = replanning.upload_all, []
+
+    def watch(replanner, links):
+        def upload_late(clients, missions):
+            job = replanner.job
+            if job is not None and job.number == 1 and not late:
+                leave = min(m.departure_delay for m in job.missions.values())
+                late.append(leave)
+                while replanner.predicted_clock() < leave + 1.0:
+                    time.sleep(0.01)
+            return real(clients, missions)
+
+        monkeypatch.setattr(replanning, "upload_all", upload_late)
+        return lambda vid, t, xyz: None
+
+    flight, replanner, out, err = _fly(map2, tmp_path, popup, speedup=20, watch=watch)
+    assert late, out + err
+    [first, *_] = replanner.records
+    assert first.ok and first.attempts == 1 and first.replanned == (1, 2, 3, 4, 5), out + err
+    assert first.resume_at > late[0]
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert report.separated and all(v.reached_goal for v in report.vehicles), out + err

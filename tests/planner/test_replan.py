@@ -309,3 +309,30 @@ def test_a_static_obstacle_that_goes_later_is_static_while_it_stands(map2, tmp_p
     h = hazards_of(events, 8.0)
     assert len(h.static) == 1 and not h.moving and isinstance(h.static[0], Box)
     assert hazards_of(events, 200.0) == Hazards()
+
+
+def test_a_moving_obstacle_is_kept_the_timing_margin_off_not_only_the_radius(map2):
+    """A sphere whose surface vehicle 1 passes 0.02 outside its radius (review 16 finding 8:
+    a head-on sphere passed 0.0016 outside the radius, "no planned track affected", while
+    the gcs lets a vehicle fly 0.05 off its timeline unremarked): without a margin no
+    conflict; with the gcs's timing margin a conflict, and the re-plan keeps the margin."""
+    world, plan = map2
+    now, margin = 10.0, 0.07
+    v1 = plan.vehicles[0]
+    t1 = 16.0
+    p, q = positions_at(np.array([t1, t1 + 0.2]), *v1.track)
+    up = np.cross(q - p, [0.0, 1.0, 0.0])
+    up /= np.linalg.norm(up)  # across its way, in the vertical plane of its motion
+    ball = Ball(center=p + up * (0.3 + world.radius + 0.02), radius=0.3, name="near")
+    m = MovingObstacle(ball, np.array([0.0, 1e-6, 0.0]), now)
+    assert closest_to_ball(v1, m, now, v1.t[-1]) >= ball.radius + world.radius
+    hazards = Hazards(moving=(m,))
+    assert 1 not in [c.vehicle for c in assess(world, plan, now=now, hazards=hazards)]
+    conflicts = assess(world, plan, now=now, hazards=hazards, moving_margin=margin)
+    assert 1 in [c.vehicle for c in conflicts]
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=where(plan, now),
+               replan_ids=[c.vehicle for c in conflicts], hazards=hazards, moving_margin=margin)
+    assert r.ok
+    until = max(v.t[-1] for v in r.plan.vehicles)
+    for v in r.plan.vehicles:
+        assert closest_to_ball(v, m, now, until) >= ball.radius + world.radius + margin - 1e-9

@@ -200,6 +200,7 @@ class Replanner:
         self.job: _Job | None = None
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
+        self.numbered = 0  # re-plans started
         self.on_record = None  # called with each Replan as it is made (a live view)
         self.per_vehicle = PER_VEHICLE  # [s wall] planning time per re-planned vehicle
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
@@ -627,7 +628,8 @@ class Replanner:
             (f"; conflicts for vehicles {_ids(affected)}" if affected else ""))
         for c in conflicts:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
-        self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
+        self.numbered += 1  # (a re-plan is recorded when it is done: others may start first)
+        self._start(number=self.numbered, attempt=1, causes=[cause], need=need,
                     event_wall=event_wall, event_t=event_t)
 
     def _guard(self) -> None:
@@ -765,7 +767,8 @@ class Replanner:
         t0 = time.monotonic()
         args = dict(now=job.now, resume_at=job.resume_at, positions=job.positions,
                     replan_ids=job.held, hazards=self.hazards(), gone=self._gone(),
-                    speeds=job.speeds or None, seed=self.seed, moving_margin=self.moving_margin)
+                    speeds=job.speeds or None, moving_margin=self.moving_margin,
+                    seed=self.seed + job.attempt - 1)  # (the same seed would fail the same way)
         r = self.pool.submit(_replan, self.world, self.plan, args).result() if self.pool \
             else _replan(self.world, self.plan, args)
         job.planning_time = time.monotonic() - t0

@@ -61,6 +61,7 @@ from .problem import ObstacleArrays, Traffic
 
 CHECK_STEP = 0.02  # [map units] spacing of the track points checked against shapes and columns
 COLUMN_STEP = 0.4  # [separations] spacing of the traffic rows that stand for a lost vehicle's column
+ESCAPE_SLACK = 0.02  # [map units] see _Scene.conflict (a lost vehicle's column)
 MAX_PLANS = 2  # times one vehicle is re-planned in one call (again if it conflicts after the first)
 
 
@@ -230,7 +231,10 @@ class _Scene:
                 continue
             dense = dense or _dense((t, xyz))
             d = self.column_axis(dense[1], bottom, top)
-            bad = np.flatnonzero(d < self.sep - 1e-9)
+            # a vehicle already nearer than the separation when the loss is known (it was
+            # passing) can only get away: it must come no nearer than it is now (but for
+            # ESCAPE_SLACK: a smooth track turning away may first close in by a little)
+            bad = np.flatnonzero((d < self.sep - 1e-9) & (d < d[0] - ESCAPE_SLACK))
             if len(bad):
                 k = int(np.argmin(d))
                 found.append(Conflict(vp.id, f"comes {d[k]:.2f} from lost vehicle {lost}'s column"

@@ -336,3 +336,25 @@ def test_a_moving_obstacle_is_kept_the_timing_margin_off_not_only_the_radius(map
     until = max(v.t[-1] for v in r.plan.vehicles)
     for v in r.plan.vehicles:
         assert closest_to_ball(v, m, now, until) >= ball.radius + world.radius + margin - 1e-9
+
+
+def test_a_vehicle_passing_a_lost_one_nearer_than_the_separation_is_replanned_away(map2):
+    """Vehicle 3 is lost 0.45 beside vehicle 2 (it was passing it when the loss became known;
+    map2-lost under load, review of fix16: vehicle 2 held there, "no safe re-plan" three
+    times, held for good, and vehicle 3 came down past it 0.495 away). Vehicle 2 is
+    re-planned from there, never nearer the lost vehicle's column than it is."""
+    world, plan = map2
+    now = 12.0
+    pos = where(plan, now)
+    p2, q2 = positions_at(np.array([now, now + 0.2]), *plan.vehicles[1].track)
+    side = np.cross(q2 - p2, [0.0, 0.0, 1.0])
+    pos[3] = p2 + 0.45 * side / np.linalg.norm(side)
+    r = replan(world, plan, now=now, resume_at=now + 0.5, positions=pos, replan_ids=[2],
+               hazards=Hazards(), gone={3})
+    assert r.ok and 2 in r.replanned, r.failures
+    v2 = next(v for v in r.plan.vehicles if v.id == 2)
+    pts = densify(rest(v2.track, now)[1], 0.02)
+    lost = pos[3]
+    on_axis = np.c_[np.full((len(pts), 2), lost[:2]), np.clip(pts[:, 2], 0.0, lost[2])]
+    d = np.linalg.norm(pts - on_axis, axis=1)
+    assert d.min() >= d[0] - 0.02 and d[-1] >= world.separation  # (ESCAPE_SLACK)

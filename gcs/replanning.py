@@ -16,31 +16,37 @@ Detection (flight clock: seconds from the synchronised start, the vehicles' own 
   counts a system as gone after four or five missed 1 Hz HEARTBEATs, ArduCopter's
   FS_GCS_TIMEOUT is 5 s; separation cannot wait that long.) A silent vehicle that is heard
   again is told to hold where it is.
-- a late or slowed vehicle: its position more than `track_tolerance` from where its mission
-  puts it at that moment (0.05 map units, or half the separation margin of the missions as
-  flown if that is less, at least 0.02: two vehicles each that far off still keep the
-  separation), or its speed (GLOBAL_POSITION_INT vx, vy, vz) under SLOW_SHARE of its mission's
-  speed on three reports in a row while it should be flying.
+- a late or slowed vehicle: its position more than `track_tolerance` from where the mission it
+  flies puts it at that moment (0.05 map units, or half the separation margin of the missions
+  as flown if that is less, at least 0.02: two vehicles each that far off still keep the
+  separation), or its speed (the path its positions trace over SPEED_WINDOW) under SLOW_SHARE
+  of its mission's, on SLOW_REPORTS new reports in a row. Its mission is then re-timed to how
+  it flies (from where it is, at its speed over SPEED_NOW) if that is still safe, else it is
+  re-planned at that speed (`_deviates`).
 
 Reaction, one re-plan at a time (events that come while one is planned and uploaded wait for
 it; once it is verified a new one may take over its vehicles not yet gone): assess
 (planner.replan.assess) which still-flying vehicles' remaining tracks are no longer safe; hold
-those (and a late one) at once (the dialect's hold, gcs.dialect) and wait until they report
-standing still; re-plan them from there (planner.replan) to leave at resume_at = now + the
-expected latency in flight time (the planning time measured so far, x2, times the vehicles'
-clock rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
+those (and a late one) at once (the dialect's hold, gcs.dialect), with every vehicle that
+would close in on one of them standing there before it can leave (`_blocked`), and wait until
+they report standing still; re-plan them from there (planner.replan) to leave at resume_at =
+now + the expected latency in flight time (the planning time per vehicle measured so far,
+first by a trial re-plan as the flight starts, x LATENCY_FACTOR, times the vehicles' clock
+rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
 will be flown against everyone's missions and the known static hazards, upload and verify them
 (upload_all) in a helper thread while the main loop keeps following everyone else; then
 DO_SET_MISSION_CURRENT to the first waypoint and, at resume_at, the dialect's resume (AUTO).
-A re-plan that is not ok, missions that are not safe, an upload that fails or is verified after
-resume_at: the vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS,
-with the latency measured), then holds them for good and says so. A vehicle that was left with
-a mission other than the one it flies is named in that line.
+Missions verified after they were to leave all leave later together if that is still safe
+(`_later`). A re-plan that is not ok, missions that are not safe, an upload that fails: the
+vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS, with the
+latency measured, another seed), then holds for good those the planner found no safe re-plan
+for and says so; the others are re-planned around them, and everyone is judged against where
+they stand from then on. A vehicle that was left with a mission other than the one it flies is
+named in that line.
 
 Meanwhile (`_guard`): while a re-plan is planned and uploaded, a new event is assessed at once
 and the vehicles it endangers are held (re-planned when that re-plan is done); a held vehicle
-lost or crashed before it is resumed is never resumed. A late vehicle reporting a slow speed
-is re-planned at that speed; one late again after MAX_LATE such re-plans holds for good.
+lost or crashed before it is resumed is never resumed.
 """
 
 from __future__ import annotations

@@ -19,9 +19,9 @@ import pytest
 from memory_sim import memory_sim
 
 from gcs import replanning
+from gcs.dialect import CUSTOM
 from gcs.flight_report import analyse
 from gcs.fly import fly
-from gcs.dialect import CUSTOM
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient, upload_all
 from gcs.replanning import Replanner

@@ -36,11 +36,15 @@ class RouteSpec(NamedTuple):
     delay: float  # [s] waits at start before leaving
     speed: float  # [map units / s]
     separation: float  # [map units] required distance to the traffic
+    # a candidate's separation scan stops once its shortfall exceeds this (its column then
+    # holds a lower bound): 0 asks only "clear or not" (inf: the exact worst shortfall)
+    enough: float = INF
 
     @classmethod
-    def of(cls, start, goal, cos_turn, weights, delay, speed, separation) -> RouteSpec:
+    def of(cls, start, goal, cos_turn, weights, delay, speed, separation, enough=INF) -> RouteSpec:
         return cls(np.ascontiguousarray(start, float), np.ascontiguousarray(goal, float), float(cos_turn),
-                   np.ascontiguousarray(weights, float), float(delay), float(speed), float(separation))
+                   np.ascontiguousarray(weights, float), float(delay), float(speed), float(separation),
+                   float(enough))
 
 
 class TrafficGrid(NamedTuple):
@@ -329,9 +333,10 @@ def route_costs(x, route, obs, traffic):
     at its first obstacle; turning points count up to there; the separation shortfall is the
     worst (separation + extra[row] - distance) over the traffic's time grid, flying at
     route.speed after route.delay. A traffic block whose box is not nearer to the route's box
-    over the same steps than it would have to be to make the shortfall worse is skipped."""
+    over the same steps than it would have to be to make the shortfall worse is skipped; the
+    scan stops once the shortfall exceeds route.enough."""
     start, goal, cos_turn, weights = route.start, route.goal, route.cos_turn, route.weights
-    delay, speed, separation = route.delay, route.speed, route.separation
+    delay, speed, separation, enough = route.delay, route.speed, route.separation, route.enough
     pos, mask, blk_lo, blk_hi = traffic.pos, traffic.mask, traffic.blk_lo, traffic.blk_hi
     block, dt, extra = traffic.block, traffic.dt, traffic.extra
     pop = x.shape[0]
@@ -351,6 +356,16 @@ def route_costs(x, route, obs, traffic):
     box_lo = np.empty(dim)
     box_hi = np.empty(dim)
     WHERE = np.empty((max(block, 1), dim))
+    # each row's box over all its blocks, and per candidate the rows whose box comes within
+    # their required distance of the candidate's route's box (no other row can ever count)
+    row_lo = np.full((n_traffic, dim), INF)
+    row_hi = np.full((n_traffic, dim), -INF)
+    for v in range(n_traffic):
+        for b in range(n_blocks):
+            for k in range(dim):
+                row_lo[v, k] = min(row_lo[v, k], blk_lo[v, b, k])
+                row_hi[v, k] = max(row_hi[v, k], blk_hi[v, b, k])
+    near = np.empty(n_traffic, np.int64)
     for p in range(pop):  # the routes, their legs and lengths
         for k in range(dim):
             R[p, 0, k] = start[k]
@@ -391,10 +406,28 @@ def route_costs(x, route, obs, traffic):
                     c += L[p, i, k] * L[p, i + 1, k]
                 if c / (SEG[p, i] * SEG[p, i + 1]) < cos_turn:
                     turns += 1
-        # separation, block by block of the time grid
+        # separation, block by block of the time grid, against the rows near the route
+        for k in range(dim):
+            box_lo[k] = R[p, 0, k]
+            box_hi[k] = R[p, 0, k]
+            for i in range(1, S + 1):
+                box_lo[k] = min(box_lo[k], R[p, i, k])
+                box_hi[k] = max(box_hi[k], R[p, i, k])
+        n_near = 0
+        for v in range(n_traffic):
+            need = separation + extra[v]
+            gap2 = 0.0
+            for k in range(dim):
+                e = max(row_lo[v, k] - box_hi[k], box_lo[k] - row_hi[v, k], 0.0)
+                gap2 += e * e
+            if need > 0.0 and gap2 < need * need:
+                near[n_near] = v
+                n_near += 1
         worst = 0.0
         j = 0
         for blk in range(n_blocks):
+            if worst > enough:
+                break
             t0 = blk * block
             t1 = min(t0 + block, T) - 1
             # the route's box over the block: where it is at both ends, and the vertices between
@@ -409,7 +442,10 @@ def route_costs(x, route, obs, traffic):
                     box_lo[k] = min(box_lo[k], R[p, i, k])
                     box_hi[k] = max(box_hi[k], R[p, i, k])
             placed = False  # the route's positions over the block's steps, once needed
-            for v in range(n_traffic):
+            for vi in range(n_near):
+                v = near[vi]
+                if worst > enough:
+                    break
                 need = separation + extra[v]  # row v's required distance
                 reach = need - worst  # only a distance below this makes the shortfall worse
                 if reach <= 0.0:

@@ -734,16 +734,16 @@ class Replanner:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
+        if blocked := self._blocked(need):  # (first: one waiting to resume may be one)
+            log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
+                     number, blocked, need)
+            need = tuple(sorted(set(need) | blocked))
         if (waiting := self.resume) is not None and set(need) & set(waiting.held):
             taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
             waiting.held = tuple(v for v in waiting.held if v not in taken)
             if taken:
                 self._say(f"re-plan {waiting.number}: vehicles {_ids(taken)} are re-planned"
                           f" again before they left (re-plan {number})")
-        if blocked := self._blocked(need):
-            log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
-                     number, blocked, need)
-            need = tuple(sorted(set(need) | blocked))
         self.early -= set(need)
         self._hold(need)
         positions, now = self._positions(), self.clock

@@ -21,7 +21,7 @@ Detection (flight clock: seconds from the synchronised start, the vehicles' own 
   as flown if that is less, at least 0.02: two vehicles each that far off still keep the
   separation), or its speed (the path its positions trace over SPEED_WINDOW) under SLOW_SHARE
   of its mission's, on SLOW_REPORTS new reports in a row. Its mission is then re-timed to how
-  it flies (from where it is, at its speed over SPEED_NOW) if that is still safe, else it is
+  it flies (from where it is, at the median of its last reported speeds) if that is still safe, else it is
   re-planned at that speed (`_deviates`).
 
 Reaction, one re-plan at a time (events that come while one is planned and uploaded wait for
@@ -55,6 +55,7 @@ import logging
 import multiprocessing
 import threading
 import time
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import TextIO
@@ -89,7 +90,9 @@ TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
 SLOW_REPORTS = 3  # new reports in a row: slow, or off its timeline
 SPEED_WINDOW = 0.5  # [s flight] slow: the path its reports trace over this long, too short
-SPEED_NOW = 0.3  # [s flight] the speed it is re-timed or re-planned at: over the last this long
+# the speed it is re-timed or re-planned at: the median of its last SLOW_REPORTS reported speeds
+# (GLOBAL_POSITION_INT vx, vy, vz, 1 cm/s steps: positions, 1 cm steps, measure a crawl
+# over a few reports no better than by half; the median drops one physics step's corner)
 MOVING_SHARE = 0.01  # of the mission's speed: slower is standing, not a speed to plan at
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
@@ -192,6 +195,7 @@ class Replanner:
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
+        self.recent: dict[int, deque] = {}  # [map units/s] speeds last reported
         self.slow_reports: dict[int, int] = {}  # new reports in a row: slow
         self.late_reports: dict[int, int] = {}  # new reports in a row: off its timeline
         self.judged: dict[int, int] = {}  # reports judged so far, per vehicle
@@ -291,6 +295,8 @@ class Replanner:
         if t == "GLOBAL_POSITION_INT":
             vt = m.time_boot_ms / 1000.0
             self.velocity[lk.sysid] = np.array([m.vy, m.vx, -m.vz]) / 100.0 / self.w3.geo.scale
+            self.recent.setdefault(lk.sysid, deque(maxlen=SLOW_REPORTS)).append(
+                float(np.linalg.norm(self.velocity[lk.sysid])))
             self.reported[lk.sysid] = max(self.reported.get(lk.sysid, vt), vt)
             if vt > self.last_report[1]:
                 self.last_report = (time.monotonic(), vt)
@@ -549,18 +555,18 @@ class Replanner:
             log.debug("vehicle %d at t=%.2f: %.3f off, speed %s", v.id, t, off, speed)
         if self.slow_reports[v.id] >= SLOW_REPORTS or self.late_reports[v.id] >= SLOW_REPORTS:
             self.slow_reports[v.id] = self.late_reports[v.id] = 0
-            self._deviates(v, t, pos, off, self._speed(v, SPEED_NOW, partly=True))
+            recent = self.recent.get(v.id, ())
+            self._deviates(v, t, pos, off, float(np.median(recent)) if recent else None)
 
-    def _speed(self, v: VehicleFlight, span: float, partly: bool = False) -> float | None:
+    def _speed(self, v: VehicleFlight, span: float) -> float | None:
         """[map units/s] the path its reports trace over the last `span` of flight since it
-        departed (None: not flown that long yet; `partly`: over what there is, if at least
-        two reports)."""
+        departed (None: not flown that long yet)."""
         first = self.flying_from.get(v.id)
         if first is None or len(v.t) - first < 2:
             return None
         tail = max(first, len(v.t) - 64)
         t = np.asarray(v.t[tail:], float)
-        if t[-1] - t[0] < span and not partly or t[-1] <= t[0]:
+        if t[-1] - t[0] < span:
             return None
         k = max(0, int(np.searchsorted(t, t[-1] - span, side="right")) - 1)
         xyz = np.asarray(v.xyz[tail + k:], float).reshape(-1, 3)

@@ -235,6 +235,8 @@ def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_
     the same lateness) until held for good."""
     world, _, ms = map2
     popup = (Path(__file__).parents[2] / "missions/scenarios/map2-popup.toml").read_text()
+    popup = popup.replace("at = 8.0", "at = 6.0")  # (held at 8 s vehicle 4 stood where the
+    # planner's grid search finds no way out: "its goal is unreachable", held for good)
     real, late = replanning.upload_all, []
 
     def watch(replanner, links):

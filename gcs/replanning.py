@@ -16,26 +16,37 @@ Detection (flight clock: seconds from the synchronised start, the vehicles' own 
   counts a system as gone after four or five missed 1 Hz HEARTBEATs, ArduCopter's
   FS_GCS_TIMEOUT is 5 s; separation cannot wait that long.) A silent vehicle that is heard
   again is told to hold where it is.
-- a late or slowed vehicle: its position more than `track_tolerance` from where its mission
-  puts it at that moment (0.05 map units, or half the separation margin of the missions as
-  flown if that is less, at least 0.02: two vehicles each that far off still keep the
-  separation), or its speed (GLOBAL_POSITION_INT vx, vy, vz) under SLOW_SHARE of its mission's
-  speed on three reports in a row while it should be flying.
+- a late or slowed vehicle: its position more than `track_tolerance` from where the mission it
+  flies puts it at that moment (0.05 map units, or half the separation margin of the missions
+  as flown if that is less, at least 0.02: two vehicles each that far off still keep the
+  separation), or its speed (the path its positions trace over SPEED_WINDOW) under SLOW_SHARE
+  of its mission's, on SLOW_REPORTS new reports in a row. Its mission is then re-timed to how
+  it flies (from where it is, at the median of its last reported speeds) if that is still safe, else it is
+  re-planned at that speed (`_deviates`).
 
 Reaction, one re-plan at a time (events that come while one is planned and uploaded wait for
 it; once it is verified a new one may take over its vehicles not yet gone): assess
 (planner.replan.assess) which still-flying vehicles' remaining tracks are no longer safe; hold
-those (and a late one) at once (the dialect's hold, gcs.dialect) and wait until they report
-standing still; re-plan them from there (planner.replan) to leave at resume_at = now + the
-expected latency in flight time (the planning time measured so far, x2, times the vehicles'
-clock rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
+those (and a late one) at once (the dialect's hold, gcs.dialect), with every vehicle that
+would close in on one of them standing there before it can leave (`_blocked`), and wait until
+they report standing still; re-plan them from there (planner.replan) to leave at resume_at =
+now + the expected latency in flight time (the planning time per vehicle measured so far,
+first by a trial re-plan as the flight starts, x LATENCY_FACTOR, times the vehicles' clock
+rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
 will be flown against everyone's missions and the known static hazards, upload and verify them
 (upload_all) in a helper thread while the main loop keeps following everyone else; then
 DO_SET_MISSION_CURRENT to the first waypoint and, at resume_at, the dialect's resume (AUTO).
-A re-plan that is not ok, missions that are not safe, an upload that fails or is verified after
-resume_at: the vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS,
-with the latency measured), then holds them for good and says so. A vehicle that was left with
-a mission other than the one it flies is named in that line.
+Missions verified after they were to leave all leave later together if that is still safe
+(`_later`). A re-plan that is not ok, missions that are not safe, an upload that fails: the
+vehicles stay held, the gcs says so in one line and tries again (MAX_ATTEMPTS, with the
+latency measured, another seed), then holds for good those the planner found no safe re-plan
+for and says so; the others are re-planned around them, and everyone is judged against where
+they stand from then on. A vehicle that was left with a mission other than the one it flies is
+named in that line.
+
+Meanwhile (`_guard`): while a re-plan is planned and uploaded, a new event is assessed at once
+and the vehicles it endangers are held (re-planned when that re-plan is done); a held vehicle
+lost or crashed before it is resumed is never resumed.
 """
 
 from __future__ import annotations
@@ -44,6 +55,7 @@ import logging
 import multiprocessing
 import threading
 import time
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import TextIO
@@ -76,14 +88,20 @@ LOST_TIMEOUT = 1.0  # [s of the team's clock] see the module docstring
 TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
 TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
-SLOW_REPORTS = 3  # reports in a row
+SLOW_REPORTS = 3  # new reports in a row: slow, or off its timeline
+SPEED_WINDOW = 0.5  # [s flight] slow: the path its reports trace over this long, too short
+# the speed it is re-timed or re-planned at: the median of its last SLOW_REPORTS reported speeds
+# (GLOBAL_POSITION_INT vx, vy, vz, 1 cm/s steps: positions, 1 cm steps, measure a crawl
+# over a few reports no better than by half; the median drops one physics step's corner)
+MOVING_SHARE = 0.01  # of the mission's speed: slower is standing, not a speed to plan at
 SETTLE_AFTER = 0.3  # [s flight] no lateness judged this soon after a departure or resume
 STOPPED_SPEED = 0.02  # [map units/s] a held vehicle standing still
 STOP_WAIT = 2.0  # [s wall] most we wait for held vehicles to stand still
 BASE_LATENCY = 0.2  # [s wall] of a re-plan's latency whatever the number of vehicles
-PER_VEHICLE = 0.5  # [s wall] per re-planned vehicle, first guess (then as measured)
+PER_VEHICLE = 0.5  # [s wall] per re-planned vehicle, first guess (then as measured: a trial
+# re-plan of one vehicle in the planning process at the start, then each re-plan's)
 UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurrently)
-LATENCY_FACTOR = 2.0  # the hold asked for: this x the expected latency
+LATENCY_FACTOR = 1.5  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
 UNREAD = (30, 32, 24, 74)  # ATTITUDE, LOCAL_POSITION_NED, GPS_RAW_INT, VFR_HUD: switched off
@@ -129,7 +147,8 @@ class _Job:
     result: object = None  # planner.replan.Replanned
     missions: dict[int, VehicleMission] = field(default_factory=dict)
     uploads: dict[int, str | None] = field(default_factory=dict)  # id -> error or None
-    problem: str | None = None  # why the attempt failed
+    problem: str | None = None  # why the attempt failed ("grow": more vehicles needed)
+    extra: tuple[int, ...] = ()  # vehicles to add, besides the planner's
     verified_wall: float | None = None
     planning_time: float = 0.0
     resumed: set[int] = field(default_factory=set)  # switched back to AUTO
@@ -164,6 +183,9 @@ class Replanner:
         margin = missions.separation.distance - missions.required_separation
         self.track_tolerance = float(np.clip(margin / 2, TRACK_FLOOR, TRACK_TOLERANCE)) \
             if np.isfinite(margin) else TRACK_TOLERANCE
+        # moving obstacles are kept this much farther off than the radius: a vehicle may fly
+        # the track tolerance off its timeline unremarked, its mission the rounding off its plan
+        self.moving_margin = self.track_tolerance + tolerance
         self.flight: Flight | None = None
         self.vehicles: dict[int, VehicleFlight] = {}
         self.observer = None
@@ -173,20 +195,29 @@ class Replanner:
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
-        self.slow_reports: dict[int, int] = {}
+        self.recent: dict[int, deque] = {}  # [map units/s] speeds last reported
+        self.slow_reports: dict[int, int] = {}  # new reports in a row: slow
+        self.late_reports: dict[int, int] = {}  # new reports in a row: off its timeline
+        self.judged: dict[int, int] = {}  # reports judged so far, per vehicle
+        self.flying_from: dict[int, int] = {}  # the report its departure was seen at
         self.speeds: dict[int, float] = {}  # [map units/s] slowed vehicles, as observed
+        self.retimed: dict[int, int] = {}  # missions re-timed to the vehicle's flying, count
         self.pending: list[tuple[str, str, tuple[int, ...]]] = []  # (kind, text, vehicles)
+        self.guarded = 0  # pending causes assessed while a re-plan was under way (`_guard`)
+        self.early: set[int] = set()  # held by `_guard`, to be re-planned
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
         self.resume: _Job | None = None  # verified, waiting for resume_at
         self.records: list[Replan] = []
+        self.numbered = 0  # re-plans started
         self.on_record = None  # called with each Replan as it is made (a live view)
         self.per_vehicle = PER_VEHICLE  # [s wall] planning time per re-planned vehicle
         self.start: float | None = None  # [s vehicle clock] t = 0 of the flight clock
         self.synced = False  # `start` final
         self.first_report: tuple[float, float] | None = None  # (wall, vehicle clock)
         self.last_report = (time.monotonic(), 0.0)  # (wall, vehicle clock), the latest
+        self.last_heard = time.monotonic()  # [s wall] any message of any link
         self.reported: dict[int, float] = {}  # [s vehicle clock] last HEARTBEAT or position
         self.silent_lost: set[int] = set()
         self.lost_at: dict[int, float] = {}  # [s vehicle clock] its last report then
@@ -207,15 +238,27 @@ class Replanner:
         telemetry read as it comes, and with many vehicles at a high speedup parsing them
         all could not keep up."""
         if self.pool is None and "fork" in multiprocessing.get_all_start_methods():
-            from planner.replan import seed_graph
+            from planner.replan import planning_world, seed_graph
 
-            seed_graph(self.world)  # built or found now: the fork inherits it
+            seed_graph(planning_world(self.world, self.plan))  # now: the fork inherits it
             self.pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
             self.pool.submit(int).result()  # forked now, before the flight
+            # a trial re-plan of one vehicle, in the background: what a re-plan costs here
+            sent = time.monotonic()
+            trial = self.pool.submit(_replan, self.world, self.plan, dict(
+                now=0.0, resume_at=0.0, positions=None, hazards=_no_hazards(),
+                replan_ids=(self.plan.vehicles[0].id,), seed=self.seed))
+            trial.add_done_callback(lambda f: self._measured(f, time.monotonic() - sent))
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
             for lk in self.links.values():
                 for msg_id in UNREAD:
                     lk.command_long(Cmd.SET_MESSAGE_INTERVAL, msg_id, -1)
+
+    def _measured(self, trial, took: float) -> None:
+        """The trial re-plan's time (it planned one vehicle), unless a re-plan measured one."""
+        if trial.exception() is None and self.per_vehicle == PER_VEHICLE:
+            self.per_vehicle = took
+            log.info("trial re-plan of one vehicle: %.2f s", took)
 
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
@@ -247,10 +290,13 @@ class Replanner:
     def observe(self, lk: VehicleLink, m) -> None:
         """Every message of every link (gcs.fly's observer calls it, from the helper thread
         too while that uploads)."""
+        self.last_heard = time.monotonic()
         t = m.get_type()
         if t == "GLOBAL_POSITION_INT":
             vt = m.time_boot_ms / 1000.0
             self.velocity[lk.sysid] = np.array([m.vy, m.vx, -m.vz]) / 100.0 / self.w3.geo.scale
+            self.recent.setdefault(lk.sysid, deque(maxlen=SLOW_REPORTS)).append(
+                float(np.linalg.norm(self.velocity[lk.sysid])))
             self.reported[lk.sysid] = max(self.reported.get(lk.sysid, vt), vt)
             if vt > self.last_report[1]:
                 self.last_report = (time.monotonic(), vt)
@@ -323,11 +369,13 @@ class Replanner:
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
             self._finish(job)
+        if self.job is None and self.pending:  # (a resume may still be waiting: first)
+            causes, self.pending, self.guarded = self.pending, [], 0
+            self._react(causes)
+        elif self.job is not None and len(self.pending) > self.guarded:
+            self._guard()
         if self.resume is not None:
             self._resume(self.resume)
-        if self.job is None and self.pending:  # (a resume may still be waiting)
-            causes, self.pending = self.pending, []
-            self._react(causes)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
         stream = self.err if warning else self.out
@@ -356,6 +404,7 @@ class Replanner:
                 continue
             if v.crashed:  # it stays where it came down
                 self.gone.add(vid)
+                self._say(f"vehicle {vid} crashed at t={self.clock:.1f} s", warning=True)
                 self._cause("lost", f"vehicle {vid} crashed", (vid,))
             elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
                 self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
@@ -408,6 +457,7 @@ class Replanner:
                 continue
             del self.departing[vid]
             k = first + int(away[0])
+            self.flying_from[vid] = k
             d = float(np.linalg.norm(xyz[away[0]] - m.points[0]))
             if len(m.points) < 2 or d > float(np.linalg.norm(m.points[1] - m.points[0])):
                 continue  # already past its first leg: cannot be dated
@@ -427,28 +477,48 @@ class Replanner:
         if errors:
             self.lead = max(0.0, float(np.median(errors)))
 
-    def _unsafe(self, vid: int, track) -> str | None:
+    def _unsafe(self, vid: int, track, tracks: dict | None = None) -> str | None:
         """Why vehicle `vid` flying `track` from now on would not be safe against the other
-        vehicles' missions and the moving obstacles (None: it is)."""
+        vehicles' missions (or `tracks[id]`, where given) and the moving obstacles (None: it
+        is)."""
         now = self.clock
         mine = _after(track, now)
-        for o, m in self.missions.items():
-            if o == vid or o in self.gone:
+        tracks = tracks or {}
+        for o in self.missions:
+            if o == vid:
                 continue
-            sep = min_separation([mine, _after(m.track, now)], ids=[vid, o])
+            other = _after(tracks[o], now) if o in tracks else self._track_of(o, now)
+            sep = min_separation([mine, other], ids=[vid, o])
             if sep.distance < self.mission_set.required_separation:
                 return f"{sep.distance:.3f} from vehicle {o} at t={sep.t:.1f} s"
-        t = np.arange(now, float(mine[0][-1]) + 0.05, 0.05)
-        pos = positions_at(t, *mine)[:, : self.world.dim]
+        end = max(float(m.t[-1]) for m in self.missions.values())  # waiting at its goal
+        end = max(end, float(mine[0][-1]))  # until then too
+        d3 = self.world.dim
         for mo in self.hazards().moving:
-            live = (t >= mo.t0) & (t < mo.until)
-            if not live.any():
+            lo, hi = max(now, mo.t0), min(mo.until, end)
+            if hi <= lo:
                 continue
-            _, r = mo.ball
-            d = np.linalg.norm(pos[live] - mo.centre(t[live]), axis=1)
-            if d.min() < r + clearance_radius(self.w3):
-                return f"within {d.min():.3f} of a moving obstacle's centre"
+            near = _between(mine, lo, hi)
+            ends = np.array([lo, hi])
+            sep = min_separation([(near[0], near[1][:, :d3]), (ends, mo.centre(ends))])
+            if sep.distance < mo.ball[1] + clearance_radius(self.w3) + self.moving_margin:
+                return (f"{sep.distance - mo.ball[1]:.3f} from a moving obstacle at"
+                        f" t={sep.t:.1f} s")
         return None
+
+    def _track_of(self, vid: int, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Vehicle `vid`'s track from `now` on as things stand: where it stands if it is lost,
+        crashed, held for good or held with its old mission (a re-plan under way); else its
+        mission's (a held vehicle whose re-plan is verified: the new one, waiting first)."""
+        if self._stands(vid):
+            return _standing(self.vehicles[vid], now)
+        return _after(self.missions[vid].track, now)
+
+    def _stands(self, vid: int) -> bool:
+        """Lost, crashed, held for good, or held with no new mission to leave on yet."""
+        waiting = self.resume is not None and vid in self.resume.held \
+            and vid not in self.resume.resumed
+        return vid in self.gone or vid in self.abandoned or vid in self.held and not waiting
 
     def _lose(self, v: VehicleFlight, text: str) -> None:
         log.info("t=%.1f s: %s", self.clock, text)
@@ -459,26 +529,80 @@ class Replanner:
         self._cause("lost", text, (v.id,))
 
     def _judge_track(self, v: VehicleFlight) -> None:
+        """Each new report of a vehicle flying its mission: is it slow (its speed over the last
+        SPEED_WINDOW under SLOW_SHARE of its mission's) or off its timeline (more than the
+        track tolerance from where its mission puts it), on SLOW_REPORTS new reports in a
+        row? One report proves nothing: a speed measured over one physics step is short at
+        every corner, a position off by a rounding at one report is back at the next."""
+        n = len(v.t)
+        if self.judged.get(v.id) == n:
+            return  # no new report
+        self.judged[v.id] = n
         m = self.missions[v.id]
         t = v.t[-1] - self.start
         if t < m.departure_delay + SETTLE_AFTER or t > m.t[-1] + 1.0:
-            self.slow_reports[v.id] = 0
+            self.slow_reports[v.id] = self.late_reports[v.id] = 0
             return
         pos = np.asarray(v.xyz[-1])
         off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
-        speed = float(np.linalg.norm(self.velocity.get(v.id, np.zeros(3))))
-        slow = speed < SLOW_SHARE * m.cruise_speed and t < m.t[-1] - SETTLE_AFTER
+        speed = self._speed(v, SPEED_WINDOW)
+        slow = speed is not None and speed < SLOW_SHARE * m.cruise_speed \
+            and t < m.t[-1] - SETTLE_AFTER
         self.slow_reports[v.id] = self.slow_reports.get(v.id, 0) + 1 if slow else 0
-        if self.slow_reports[v.id] >= SLOW_REPORTS:
-            self.slow_reports[v.id] = 0
-            self.speeds[v.id] = speed  # re-planned at what it shows, from now on
-            self._cause("late", f"vehicle {v.id} slowed to {speed:.3g} (mission speed"
-                                f" {m.cruise_speed:.3g})", (v.id,))
-            self.held.add(v.id)  # (held at once in _react; not judged again meanwhile)
-        elif off > self.track_tolerance:
-            self._cause("late", f"vehicle {v.id} is {off:.3f} off its planned position"
-                                f" (tolerance {self.track_tolerance:.3g})", (v.id,))
-            self.held.add(v.id)
+        late = off > self.track_tolerance
+        self.late_reports[v.id] = self.late_reports.get(v.id, 0) + 1 if late else 0
+        if slow or late:
+            log.debug("vehicle %d at t=%.2f: %.3f off, speed %s", v.id, t, off, speed)
+        if self.slow_reports[v.id] >= SLOW_REPORTS or self.late_reports[v.id] >= SLOW_REPORTS:
+            self.slow_reports[v.id] = self.late_reports[v.id] = 0
+            recent = self.recent.get(v.id, ())
+            self._deviates(v, t, pos, off, float(np.median(recent)) if recent else None)
+
+    def _speed(self, v: VehicleFlight, span: float) -> float | None:
+        """[map units/s] the path its reports trace over the last `span` of flight since it
+        departed (None: not flown that long yet)."""
+        first = self.flying_from.get(v.id)
+        if first is None or len(v.t) - first < 2:
+            return None
+        tail = max(first, len(v.t) - 64)
+        t = np.asarray(v.t[tail:], float)
+        if t[-1] - t[0] < span:
+            return None
+        k = max(0, int(np.searchsorted(t, t[-1] - span, side="right")) - 1)
+        xyz = np.asarray(v.xyz[tail + k:], float).reshape(-1, 3)
+        return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum() / (t[-1] - t[k]))
+
+    def _deviates(self, v: VehicleFlight, t: float, pos: np.ndarray, off: float,
+                  speed: float | None) -> None:
+        """A vehicle slow or off its timeline: its mission re-timed to how it flies (from
+        where it is, at the speed it shows) if that still keeps the separation from everyone
+        and the distance from the moving obstacles; else re-planned at that speed."""
+        m = self.missions[v.id]
+        moving = speed is not None and speed > MOVING_SHARE * m.cruise_speed
+        slowed = moving and speed < SLOW_SHARE * m.cruise_speed
+        flown = speed if slowed else m.cruise_speed
+        what = (f"vehicle {v.id} slowed to {speed:.3g} (mission speed {m.cruise_speed:.3g})"
+                if slowed else f"vehicle {v.id} is {off:.3f} off its planned position"
+                f" (tolerance {self.track_tolerance:.3g})")
+        if moving:
+            track = _retimed(m, pos, t, flown)
+            gap = float(np.linalg.norm(pos - positions_at(np.array([t]), *track)[0]))
+            if gap <= self.track_tolerance / 2 and (problem := self._unsafe(v.id, track)) is None:
+                self.missions[v.id] = replace(m, t=track[0], cruise_speed=flown)
+                self.retimed[v.id] = self.retimed.get(v.id, 0) + 1
+                v.events.append((v.now, "mission re-timed to its flying"))
+                self._say(f"t={self.clock:.1f} s: {what}: its mission re-timed from where it is"
+                          f" (at {flown:.3g}), still safe")
+                return
+            if gap > self.track_tolerance / 2:
+                problem = f"{gap:.3f} off its route"
+            log.info("vehicle %d not re-timed: %s", v.id, problem)
+        if slowed:
+            self.speeds[v.id] = speed
+        else:
+            self.speeds.pop(v.id, None)
+        self.held.add(v.id)
+        self._cause("late", what, (v.id,))
 
     # --- reacting -----------------------------------------------------------------------
     def _positions(self) -> dict[int, np.ndarray]:
@@ -496,24 +620,89 @@ class Replanner:
         from planner.replan import assess
 
         positions, clock = self._positions(), self.clock
-        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids} - self.gone
+        late = ({vid for kind, _, ids in causes if kind == "late" for vid in ids}
+                | self.early) - self.gone  # (held by `_guard`: re-planned now)
+        self.early = set()
         conflicts = assess(self.world, self.plan, now=clock, hazards=self.hazards(),
-                           gone=frozenset(self.gone), positions=positions)
+                           gone=self._gone(), positions=positions,
+                           moving_margin=self.moving_margin)
         affected = sorted({c.vehicle for c in conflicts} - self.gone)
         need = tuple(sorted((set(affected) | late) - self.gone - self.abandoned))
         texts = "; ".join(text for _, text, _ in causes)
         event_wall, event_t = self.event_wall, self.event_t
         self.event_wall = None
         if not need:
-            self._say(f"t={event_t:.1f} s: {texts}: no planned track is affected")
+            others = "" if all(k == "obstacle" for k, _, _ in causes) else " other"
+            self._say(f"t={event_t:.1f} s: {texts}: no{others} planned track is affected")
             return
         cause = texts + (f" crosses vehicles {_ids(affected)}" if affected and all(
             k == "obstacle" for k, _, _ in causes) else
             (f"; conflicts for vehicles {_ids(affected)}" if affected else ""))
         for c in conflicts:
             log.info("conflict: vehicle %d %s", c.vehicle, c.cause)
-        self._start(number=len(self.records) + 1, attempt=1, causes=[cause], need=need,
+        self.numbered += 1  # (a re-plan is recorded when it is done: others may start first)
+        self._start(number=self.numbered, attempt=1, causes=[cause], need=need,
                     event_wall=event_wall, event_t=event_t)
+
+    def _guard(self) -> None:
+        """Events that come while a re-plan is planned and uploaded wait for it, but the
+        vehicles they endanger do not fly on meanwhile: they are held at once (and re-planned
+        with the event's re-plan)."""
+        from planner.replan import assess
+
+        causes, self.guarded = self.pending[self.guarded:], len(self.pending)
+        late = {vid for kind, _, ids in causes if kind == "late" for vid in ids}
+        conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
+                           gone=self._gone(), positions=self._positions(),
+                           moving_margin=self.moving_margin)
+        waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
+        hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
+                - set(self.job.held) - waiting - self.early)
+        if not hold:
+            return
+        hold |= self._blocked(hold) - self.busy - set(self.job.held) - waiting - self.early
+        self.early |= hold
+        self._hold(tuple(sorted(hold)))
+        self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
+                  f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
+                  " re-planned")
+
+    def _abandon(self, ids) -> None:
+        """Held for good: from now on the others are judged (and re-planned) against where
+        these stand."""
+        ids = set(ids) - self.gone
+        if ids:
+            self.abandoned |= ids
+            self._cause("stuck", f"vehicles {_ids(ids)} hold for good")
+
+    def _gone(self) -> frozenset[int]:
+        """For the planner: the vehicles that stand where they are for good (lost, crashed,
+        held for good): the others keep the separation from their column."""
+        return frozenset(self.gone | self.abandoned)
+
+    def _blocked(self, ids) -> set[int]:
+        """The vehicles not in `ids` that would come within the separation (and the track
+        tolerance) of a vehicle of `ids` standing where it is now, before it can leave again
+        (the expected latency of re-planning them all, and the time to get out of the way):
+        each must be held with them, at once, or it flies into them while they are re-planned
+        (the planner would name it, but seconds of flight later). Transitively: a vehicle held
+        for this stands too."""
+        now, held = self.clock, set(ids)
+        reach = self.mission_set.required_separation + self.track_tolerance
+        while True:
+            until = now + self._latency_sim(len(held)) \
+                + 2 * self.mission_set.required_separation / self.plan.cruise_speed
+            standing = [_standing(self.vehicles[h], now) for h in held if self.vehicles[h].xyz]
+            more = set()
+            for o, v in self.vehicles.items():
+                if o in held or self._stands(o) or v.done or not v.xyz:
+                    continue
+                mine = _between(self._track_of(o, now), now, until)
+                if any(min_separation([mine, st]).distance < reach for st in standing):
+                    more.add(o)
+            if not more:
+                return held - set(ids)
+            held |= more
 
     def _hold(self, ids: tuple[int, ...]) -> None:
         """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
@@ -527,6 +716,7 @@ class Replanner:
             self._say(f"{e}", warning=True)
         for vid in ids:
             self.vehicles[vid].events.append((self.vehicles[vid].now, "held for a re-plan"))
+            self.flying_from.pop(vid, None)  # its speed is measured again once it leaves
         marks = {vid: len(self.vehicles[vid].t) for vid in ids}
         deadline = time.monotonic() + STOP_WAIT
         others = [lk for sid, lk in self.links.items() if sid not in self.busy]
@@ -550,12 +740,17 @@ class Replanner:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
+        if blocked := self._blocked(need):  # (first: one waiting to resume may be one)
+            log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
+                     number, blocked, need)
+            need = tuple(sorted(set(need) | blocked))
         if (waiting := self.resume) is not None and set(need) & set(waiting.held):
             taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
             waiting.held = tuple(v for v in waiting.held if v not in taken)
             if taken:
                 self._say(f"re-plan {waiting.number}: vehicles {_ids(taken)} are re-planned"
                           f" again before they left (re-plan {number})")
+        self.early -= set(need)
         self._hold(need)
         positions, now = self._positions(), self.clock
         speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
@@ -583,8 +778,9 @@ class Replanner:
     def _plan_and_upload(self, job: _Job) -> None:
         t0 = time.monotonic()
         args = dict(now=job.now, resume_at=job.resume_at, positions=job.positions,
-                    replan_ids=job.held, hazards=self.hazards(), gone=frozenset(self.gone),
-                    speeds=job.speeds or None, seed=self.seed)
+                    replan_ids=job.held, hazards=self.hazards(), gone=self._gone(),
+                    speeds=job.speeds or None, moving_margin=self.moving_margin,
+                    seed=self.seed + job.attempt - 1)  # (the same seed would fail the same way)
         r = self.pool.submit(_replan, self.world, self.plan, args).result() if self.pool \
             else _replan(self.world, self.plan, args)
         job.planning_time = time.monotonic() - t0
@@ -602,16 +798,12 @@ class Replanner:
         if set(r.replanned) - set(job.held):
             job.problem = "grow"
             return
-        leave = min(float(vp.departure_delay) for vp in r.plan.vehicles if vp.id in job.held)
-        if self.predicted_clock() + UPLOAD_GUESS * self.clock_rate() >= leave:
-            job.problem = (f"planned at t={self.predicted_clock():.1f} s, too late to leave at"
-                           f" t={leave:.1f} s")
-            return
         new = self._build(job, r.plan)
         log.info("re-plan %d: now %.2f resume_at %.2f positions %s", job.number, job.now,
                  job.resume_at, {k: list(np.round(v, 5)) for k, v in job.positions.items()})
         if (problem := self._check(job, new)) is not None:
-            job.problem = f"the new missions are not safe as flown: {problem}"
+            job.problem = "grow" if job.extra else \
+                f"the new missions are not safe as flown: {problem}"
             return
         job.missions = new
         ids = sorted(new)
@@ -647,33 +839,30 @@ class Replanner:
         for vid, m in sorted(new.items()):
             if m.clearance < radius:
                 return f"vehicle {vid} passes {m.clearance:.3f} from an obstacle"
-        tracks, ids = [], []
-        for vid, v in self.vehicles.items():
-            if vid in self.gone:
-                p = np.asarray(v.xyz[-1], float)
-                tracks.append((np.array([job.now, job.now + 1.0]), np.array([p, p])))
-            elif vid in new:
-                tracks.append(_after(new[vid].track, job.now))
-            else:
-                tracks.append(_after(self.missions[vid].track, job.now))
-            ids.append(vid)
+        ids = list(self.vehicles)
+        tracks = [_after(new[vid].track, job.now) if vid in new else self._track_of(vid, job.now)
+                  for vid in ids]
         for vid in sorted(new):
             sep = min_separation(tracks, ids=ids, only=ids.index(vid))
             if sep.distance < self.mission_set.required_separation - 1e-9:
+                if (other := sep.i if sep.j == vid else sep.j) in self.early:
+                    job.extra = (other,)  # held meanwhile where the new missions pass: with them
                 return (f"vehicles {sep.i} and {sep.j} come {sep.distance:.3f} apart at"
                         f" t={sep.t:.1f} s")
         return None
 
     def _finish(self, job: _Job) -> None:
-        held = _ids(job.held)
+        held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)
         head = f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)}"
         if job.problem == "grow":
-            extra = tuple(sorted(set(job.result.replanned) - set(job.held)))
+            extra = tuple(sorted((set(job.result.replanned) | set(job.extra)) - set(job.held)))
             log.info("re-plan %d also needs vehicles %s: holding them too", job.number, extra)
             self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
                         need=tuple(sorted(set(job.held) | set(extra))),
                         event_wall=job.event_wall, event_t=job.event_t)
             return
+        if job.problem is None and (lost := set(job.held) & self.gone):
+            job.problem = f"vehicles {_ids(lost)} were lost meanwhile"  # planned as flying
         if job.problem is None:
             failed = {vid: e for vid, e in job.uploads.items() if e is not None}
             if failed:
@@ -683,10 +872,13 @@ class Replanner:
                     f" (vehicles {_ids(verified)} have their new missions, vehicles"
                     f" {_ids(failed)} not: none flies them)" if verified else "")
             else:
-                if self.predicted_clock() + COMMAND_TIME * self.clock_rate() >= job.resume_at:
+                leave = min(m.departure_delay for m in job.missions.values())
+                late = self.predicted_clock() + COMMAND_TIME * self.clock_rate() - leave
+                if late >= 0 and (problem := self._later(job, late)) is not None:
                     job.problem = (f"missions verified at t={self.predicted_clock():.1f} s,"
-                                   f" after resume_at={job.resume_at:.1f} s (vehicles"
-                                   f" {held} have the new missions but do not fly them)")
+                                   f" after they were to leave at t={leave:.1f} s, and leaving"
+                                   f" later is not safe ({problem}; vehicles {held} have the"
+                                   " new missions but do not fly them)")
         if job.problem is not None:
             if job.attempt < MAX_ATTEMPTS:
                 self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
@@ -695,15 +887,47 @@ class Replanner:
                             need=job.held, event_wall=job.event_wall,
                             event_t=job.event_t)
                 return
-            self.abandoned |= set(job.held)
-            line = (f"{head}: {job.problem}; vehicles {held} hold where they are"
-                    f" (no safe re-plan after {job.attempt} attempts)")
+            # those the planner found no safe re-plan for hold for good; the others (held
+            # with them: they would have met them) are re-planned around them
+            r = job.result
+            failed = (set(r.failures) & set(job.held) if r is not None and r.failures
+                      else set(job.held)) - self.gone
+            others = set(job.held) - failed - self.gone
+            line = (f"{head}: {job.problem}; vehicles {_ids(failed)} hold where they are"
+                    f" (no safe re-plan after {job.attempt} attempts)"
+                    + (f"; vehicles {_ids(others)} are re-planned around them" if others else ""))
             self._say(line, warning=True)
+            self._abandon(failed)
+            if others:
+                self._cause("late", f"vehicles {_ids(others)} held for re-plan {job.number}",
+                            tuple(sorted(others)))
             self._record(Replan(number=job.number, t=job.event_t, cause="; ".join(
                 job.causes), held=job.held, replanned=(), ok=False,
                 planning_time=job.planning_time, attempts=job.attempt, line=line))
             return
         self._set_current(job)
+
+    def _later(self, job: _Job, late: float) -> str | None:
+        """Missions verified `late` [s flight] after they were to leave: all of them leave
+        later together (as long again as the commands take, and by the lateness), if that
+        keeps the separation from everyone else and the distance from the moving obstacles;
+        their vehicles hold meanwhile, so nothing changes among them. None: done; else why
+        not."""
+        shift = late + LATENCY_FACTOR * (BASE_LATENCY + UPLOAD_GUESS) * self.clock_rate()
+        later = {vid: replace(m, t=m.t + shift, departure_delay=m.departure_delay + shift)
+                 for vid, m in job.missions.items()}
+        tracks = {vid: m.track for vid, m in later.items()}
+        for vid in sorted(later):
+            if (problem := self._unsafe(vid, tracks[vid], tracks)) is not None:
+                return f"vehicle {vid}: {problem}"
+        log.info("re-plan %d: verified %.2f s late: leaving %.2f s later", job.number, late, shift)
+        job.missions, job.resume_at = later, job.resume_at + shift
+        plan = job.result.plan
+        job.result.plan = replace(plan, vehicles=[
+            replace(vp, t=np.where(vp.t > job.now + 1e-9, vp.t + shift, vp.t),
+                    departure_delay=vp.departure_delay + shift) if vp.id in later else vp
+            for vp in plan.vehicles])
+        return None
 
     def _set_current(self, job: _Job) -> None:
         """Verified in time: make the new missions current and adopt the plan."""
@@ -718,9 +942,9 @@ class Replanner:
         try:
             ack_all(links, first, self.command_timeout, self.observer)
         except FlightError as e:
-            self.abandoned |= set(job.held)
             self._say(f"re-plan {job.number}: {e}; vehicles {_ids(job.held)} hold with"
                       " their new missions, not flying them", warning=True)
+            self._abandon(job.held)
             return
         for vid, m in job.missions.items():
             v = self.vehicles[vid]
@@ -733,7 +957,11 @@ class Replanner:
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
         report the re-plan."""
-        if not job.held:  # all taken over by a later re-plan (said then)
+        # lost or crashed since: never resumed (the loss was assessed against the others'
+        # new tracks as it came, and re-plans those it makes unsafe)
+        job.held = tuple(vid for vid in job.held if vid not in self.gone)
+        self.held -= self.gone
+        if not job.held:  # all taken over by a later re-plan (said then) or lost
             self.resume = None
             return
         # sent early by the lag between the clock we see (a report's travel behind) and the
@@ -820,8 +1048,28 @@ def _replan(world: World, plan: Plan, args: dict):
     return replan(world, plan, **args)
 
 
+def _no_hazards():
+    from planner.replan import Hazards
+
+    return Hazards()
+
+
 def _ids(ids) -> str:
     return ", ".join(map(str, sorted(ids)))
+
+
+def _standing(v: VehicleFlight, now: float) -> tuple[np.ndarray, np.ndarray]:
+    """A lost or crashed vehicle where it was last seen, from `now` on."""
+    p = np.asarray(v.xyz[-1], float)
+    return np.array([now, now + 1.0]), np.array([p, p])
+
+
+def _between(track, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """A timed track between times lo < hi (held before its start and after its end)."""
+    t, x = track
+    inner = (t > lo) & (t < hi)
+    ts = np.r_[lo, t[inner], hi]
+    return ts, positions_at(ts, t, x)
 
 
 def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray, np.ndarray]:
@@ -829,3 +1077,25 @@ def _after(track: tuple[np.ndarray, np.ndarray], now: float) -> tuple[np.ndarray
     t, x = track
     later = t > now
     return np.r_[now, t[later]], np.r_[positions_at(np.array([now]), t, x), x[later]]
+
+
+def _retimed(m: VehicleMission, pos: np.ndarray, t: float,
+             speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mission `m`'s track re-timed to a vehicle at `pos` at time t flying on at `speed`:
+    where it is along the route (the nearest point of the legs around where the mission
+    puts it) is reached at t, the rest at `speed`; the points behind it are shifted alike."""
+    pts = m.points
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+    expected = float(np.interp(t, m.t, s))
+    best, at = np.inf, expected
+    for i in range(len(pts) - 1):  # the legs within a second's flight or so of it
+        if s[i + 1] < expected - 2.0 or s[i] > expected + 2.0 or s[i + 1] <= s[i]:
+            continue
+        d = pts[i + 1] - pts[i]
+        u = float(np.clip(np.dot(pos - pts[i], d) / np.dot(d, d), 0.0, 1.0))
+        gap = float(np.linalg.norm(pts[i] + u * d - pos))
+        if gap < best:
+            best, at = gap, s[i] + u * (s[i + 1] - s[i])
+    shift = t - float(np.interp(at, s, m.t))
+    new = np.where(s <= at, m.t + shift, t + (s - at) / speed)
+    return np.maximum.accumulate(new), pts

@@ -1,0 +1,261 @@
+"""Re-planning in flight: cases of the issue-16 review (findings 1, 2, 3, 4, 12), in memory
+(gcs.link.memory_pair, the real simulator in a thread playing the scenario, the real planner):
+a simulator that dies mid-flight ends the flight (timed out), not a hang; an event that comes
+while a re-plan is under way holds the vehicles it endangers at once; a held vehicle lost
+before its re-plan resumes is not resumed; a slowed vehicle is re-planned at its speed once;
+a crash is a warning line."""
+
+import _thread
+import io
+import logging
+import re
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from memory_sim import memory_sim
+
+from gcs import replanning
+from gcs.dialect import CUSTOM
+from gcs.flight_report import analyse
+from gcs.fly import fly
+from gcs.mission_build import build_missions
+from gcs.mission_protocol import MissionClient, upload_all
+from gcs.replanning import Replanner
+from missions import load_map, load_scenario
+from missions.mavlink import Cmd, CopterMode
+from planner import plan_routes
+from planner.checks import positions_at
+
+GUARD = 60.0  # [s wall] a flight that hangs is interrupted (the test fails) after this
+
+
+@pytest.fixture(scope="module")
+def map2():
+    world = load_map("map2")
+    plan = plan_routes(world, seed=0)
+    return world, plan, build_missions(world, plan)
+
+
+def _upload(links, ms):
+    for lk in links:
+        lk.wait_heartbeat(5.0)
+    assert all(o.ok for o in upload_all([MissionClient(lk) for lk in links],
+                                        [lk.dialect.mission(m.items)
+                                         for lk, m in zip(links, ms.missions)]))
+
+
+def _fly(map2, tmp_path, scenario: str | None = None, *, speedup: float = 40, stop=None,
+         watch=None, **fly_options):
+    """map2's plan flown in memory with a Replanner: (flight, replanner, stdout, stderr).
+    `scenario` (TOML) is played by the simulator and known to the gcs; `watch(replanner,
+    links)` gives the flight's on_position callback. A flight that hangs is interrupted (as
+    Ctrl-C would) after GUARD seconds."""
+    world, plan, ms = map2
+    path = None
+    if scenario is not None:
+        path = tmp_path / "scenario.toml"
+        path.write_text(scenario)
+    out, err = io.StringIO(), io.StringIO()
+    with memory_sim("map2", speedup=speedup, stop=stop,
+                    scenario=str(path) if path else None) as links:
+        _upload(links, ms)
+        replanner = Replanner(world, plan, ms, links, out=out, err=err,
+                              scenario=load_scenario(path, world) if path else None)
+        if watch is not None:
+            fly_options["on_position"] = watch(replanner, links)
+        timer = threading.Timer(GUARD, _thread.interrupt_main)
+        timer.start()
+        try:
+            flight = fly(links, ms.missions, world.embedded(), replanner=replanner,
+                         **fly_options)
+        finally:
+            timer.cancel()
+    return flight, replanner, out.getvalue(), err.getvalue()
+
+
+def test_a_simulator_that_dies_mid_flight_times_the_flight_out(map2, tmp_path, caplog):
+    stop = threading.Event()
+
+    def on_position(vid, t, xyz):
+        if t > 3.0:
+            stop.set()  # the simulator stops: every link falls silent
+
+    with caplog.at_level(logging.WARNING, logger="gcs.fly"):
+        flight, *_ = _fly(map2, tmp_path, speedup=20, stop=stop, stall_timeout=1.0,
+                          on_position=on_position)
+    assert not flight.aborted, "the flight hung until interrupted"
+    assert flight.timed_out
+    assert any("no position from" in r.getMessage() for r in caplog.records)
+    assert not any(v.lost for v in flight.vehicles)  # everyone silent at once: nobody lost
+
+
+TWO_POPUPS = """
+[[events]]
+at = 3.0
+kind = "obstacle"
+name = "west"
+type = "box"
+min = [5.6, 0.0, 0.0]
+max = [6.0, 3.0, 6.0]
+[[events]]
+at = 4.0
+kind = "obstacle"
+name = "east"
+type = "box"
+min = [12.0, 3.6, 0.0]
+max = [12.4, 5.0, 6.0]
+"""
+
+
+def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, tmp_path):
+    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1. `east` (t=4 s, while re-plan 1 is
+    planned: at speedup 40 its planning is many seconds of flight) crosses vehicle 4, which is
+    held at once, not when re-plan 1 is done (review finding 1). The flight is cut short once
+    that is seen (an operator's Ctrl-C)."""
+
+    def on_position(vid, t, xyz):
+        if t > 9.0 and not on_position.seen:
+            on_position.seen = True
+            _thread.interrupt_main()
+
+    on_position.seen = False
+    flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, on_position=on_position)
+    assert flight.aborted, out + err  # by the test, at t=9 s
+    v4 = next(v for v in flight.vehicles if v.id == 4)
+    held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
+    assert held and held[0] < 6.0, (held, out, err)
+    # (with any vehicle that would meet vehicle 4 where it holds)
+    assert re.search(r"obstacle east: vehicles ([\d, ]+, )?4(, [\d, ]+)? hold until re-plan 1 is"
+                     " done", out), out
+
+
+def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tmp_path):
+    """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1 holds them (and who else it needs);
+    once its missions are verified and it waits to resume them, vehicle 2 lands by itself
+    (still talking: the test commands LAND then, as a vehicle's own failsafe would): it is
+    not sent the resume, the others fly on to their goals (review finding 2)."""
+    world, _, ms = map2
+    west = TWO_POPUPS.split("[[events]]\nat = 4.0")[0]
+    landed = []
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            job = replanner.resume
+            if not landed and job is not None and 2 in job.held and 2 not in job.resumed:
+                landed.append(t)
+                links[1].command_long(Cmd.DO_SET_MODE, CUSTOM, CopterMode.LAND)
+        return on_position
+
+    flight, replanner, out, err = _fly(map2, tmp_path, west, watch=watch)
+    assert landed, out + err  # it waited to resume vehicle 2
+    assert replanner.records and 2 not in replanner.records[0].replanned, out + err
+    v2 = next(v for v in flight.vehicles if v.id == 2)
+    assert v2.lost and not any("resumed" in what for _, what in v2.events), (v2.events, out, err)
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles if v.id != 2), out + err
+    assert report.separated, out + err
+
+
+def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
+    """Vehicle 1 flies at 0.04 x its speed from t=45 s: it falls 0.05 behind its plan before
+    three slow reports come, and is re-planned at the speed it shows, once; it reaches its
+    goal (review finding 3: it was re-planned at the mission's speed again and again)."""
+    world, _, ms = map2
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 45.0\nkind = "slow"\n'
+                                       'vehicle = 1\nfactor = 0.04\n')
+    mine = [r for r in replanner.records if 1 in r.held]
+    assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, out + err
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
+    """A sphere appears on vehicle 1 at t=20 s: it crashes (as it must); the gcs says so in a
+    warning line of its own (review finding 12)."""
+    [at] = positions_at(np.array([20.0]), *map2[1].vehicles[0].track)
+    flight, _, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "obstacle"\n'
+                               'name = "wall"\ntype = "sphere"\nradius = 0.4\n'
+                               f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\n')
+    assert next(v for v in flight.vehicles if v.id == 1).crashed
+    assert "gcs: WARNING: vehicle 1 crashed at t=" in err, out + err
+
+
+def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, tmp_path):
+    """Vehicle 5 follows vehicle 4 two seconds behind on the same route. Vehicle 4 slows to a
+    fifth of its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
+    second or two of flight, long before any re-plan is done, so it is held with it at once
+    (the map2-popup regression of the first fix: a held vehicle was run into by the one
+    behind it, 0.204 apart, while the planner found that it had to re-plan that one too)."""
+    world, _, ms = map2
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "slow"\n'
+                                       'vehicle = 4\nfactor = 0.2\n', speedup=20)
+    first = next(r for r in replanner.records if 4 in r.held)
+    assert 5 in first.held, out + err
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert report.separated, out + err
+    assert all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_a_vehicle_flying_at_its_speed_off_its_timeline_is_re_timed_not_re_planned(map2, tmp_path):
+    """At t=10 s the gcs's timeline of vehicle 3 is put 0.3 s late (as a hold, a resume or a
+    departure dated a little wrong would): vehicle 3, flying its mission at its speed, is
+    0.15 ahead of where the gcs expects it. Its mission is re-timed from where it is (still
+    safe), not re-planned: no re-plan, no hold, everyone at the goal (the false alarms of
+    review 16: one run re-planned vehicle 1 47 times, another held vehicle 2 for good)."""
+    world, _, ms = map2
+    shifted = []
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            if not shifted and replanner.synced and replanner.clock > 10.0:
+                shifted.append(t)
+                m = replanner.missions[3]
+                replanner.missions[3] = replace(m, t=m.t + 0.3)
+        return on_position
+
+    flight, replanner, out, err = _fly(map2, tmp_path, watch=watch)
+    assert shifted
+    assert not replanner.records, out + err
+    assert "vehicle 3 is 0.1" in out and "its mission re-timed from where it is" in out, out
+    v3 = next(v for v in flight.vehicles if v.id == 3)
+    assert not any(what == "held for a re-plan" for _, what in v3.events)
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_path,
+                                                                      monkeypatch):
+    """The first re-plan's upload is held back (real uploads, started late) until the new
+    missions should have left: all five vehicles hold, so they leave later together (nothing
+    changes among them), in the first attempt: not re-planned again and again (each attempt
+    the same lateness) until held for good."""
+    world, _, ms = map2
+    popup = (Path(__file__).parents[2] / "missions/scenarios/map2-popup.toml").read_text()
+    popup = popup.replace("at = 8.0", "at = 6.0")  # (held at 8 s vehicle 4 stood where the
+    # planner's grid search finds no way out: "its goal is unreachable", held for good)
+    real, late = replanning.upload_all, []
+
+    def watch(replanner, links):
+        def upload_late(clients, missions):
+            job = replanner.job
+            if job is not None and job.number == 1 and not late:
+                leave = min(m.departure_delay for m in job.missions.values())
+                late.append(leave)
+                while replanner.predicted_clock() < leave + 1.0:
+                    time.sleep(0.01)
+            return real(clients, missions)
+
+        monkeypatch.setattr(replanning, "upload_all", upload_late)
+        return lambda vid, t, xyz: None
+
+    flight, replanner, out, err = _fly(map2, tmp_path, popup, speedup=20, watch=watch)
+    assert late, out + err
+    [first, *_] = replanner.records
+    assert first.ok and first.attempts == 1 and first.replanned == (1, 2, 3, 4, 5), out + err
+    assert first.resume_at > late[0]
+    report = analyse(flight, ms, replanner.flown_plan(), world)
+    assert report.separated and all(v.reached_goal for v in report.vehicles), out + err

@@ -393,10 +393,12 @@ class _Planner:
         ), unconstrained
 
     def first_clear_delay(self, idx: int, tracks, pending) -> float | None:
-        """The earliest of the departure delays (0, DELAYS) at which one of the seed's lanes
-        is clear and separated from the traffic and within DETOUR_TOLERANCE of the seed path
-        (one cost evaluation of the lanes per delay, against the traffic up to the latest
-        delay's horizon); None if none is (or the vehicle has no seed)."""
+        """The earliest of SCREEN_DELAYS at which one of the seed's lanes or bumps (else,
+        at any, one of its dents: candidates) is clear of obstacles, keeps the margin
+        separation from the traffic and is within DETOUR_TOLERANCE of the seed path (one
+        clear-or-not cost evaluation of them per delay, against the traffic up to the last
+        delay's horizon, kept for plan_one and _separated); None if none is (or the vehicle
+        has no seed)."""
         if self.seeds[idx] is None:
             return None
         horizon = self.horizon(idx, tracks, SCREEN_DELAYS[-1])

@@ -44,9 +44,11 @@ for and says so; the others are re-planned around them, and everyone is judged a
 they stand from then on. A vehicle that was left with a mission other than the one it flies is
 named in that line.
 
-Meanwhile (`_guard`): while a re-plan is planned and uploaded, a new event is assessed at once
-and the vehicles it endangers are held (re-planned when that re-plan is done); a held vehicle
-lost or crashed before it is resumed is never resumed.
+Meanwhile (`_guard`): while a re-plan is under way (its vehicles coming to a stand, planned,
+uploaded), a new event is assessed at once and the vehicles it endangers are held (re-planned
+when that re-plan is done); the main loop never waits for held vehicles to stand (`_launch`
+starts the planning when they do), so no event waits on that; a held vehicle lost or crashed
+before it is resumed is never resumed.
 """
 
 from __future__ import annotations
@@ -66,7 +68,7 @@ from gcs.dialect import Command
 from gcs.flight_report import departure_clock
 from gcs.flight_telemetry import Flight, VehicleFlight
 from gcs.fly import FlightError, ack_all
-from gcs.link import VehicleLink, wait_readable
+from gcs.link import VehicleLink
 from gcs.mission_build import (
     DEFAULT_TOLERANCE,
     MissionSet,
@@ -136,13 +138,16 @@ class _Job:
     attempt: int
     causes: list[str]
     held: tuple[int, ...]
-    now: float  # [s flight clock] positions taken
-    resume_at: float
     event_wall: float  # [s monotonic] when the gcs learnt of the (first) event
     event_t: float  # [s flight clock]
-    started_wall: float  # [s monotonic] this attempt's start
-    positions: dict[int, np.ndarray]
     speeds: dict[int, float]
+    marks: dict[int, int]  # the held vehicles' reports when held: standing is seen after them
+    stop_by: float  # [s monotonic] planned from where they are then if not standing yet
+    started: bool = False  # planning under way (the vehicles stand): `_launch`
+    started_wall: float = 0.0  # [s monotonic] this attempt's planning start
+    now: float = 0.0  # [s flight clock] positions taken
+    resume_at: float = 0.0
+    positions: dict[int, np.ndarray] = field(default_factory=dict)
     done: threading.Event = field(default_factory=threading.Event)
     result: object = None  # planner.replan.Replanned
     missions: dict[int, VehicleMission] = field(default_factory=dict)
@@ -374,6 +379,8 @@ class Replanner:
             self._react(causes)
         elif self.job is not None and len(self.pending) > self.guarded:
             self._guard()
+        if self.job is not None and not self.job.started:
+            self._launch(self.job)
         if self.resume is not None:
             self._resume(self.resume)
 
@@ -662,10 +669,10 @@ class Replanner:
             return
         hold |= self._blocked(hold) - self.busy - set(self.job.held) - waiting - self.early
         self.early |= hold
-        self._hold(tuple(sorted(hold)))
         self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
                   f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
                   " re-planned")
+        self._hold(tuple(sorted(hold)))
 
     def _abandon(self, ids) -> None:
         """Held for good: from now on the others are judged (and re-planned) against where
@@ -705,29 +712,20 @@ class Replanner:
             held |= more
 
     def _hold(self, ids: tuple[int, ...]) -> None:
-        """Hold `ids` now and wait (reading everyone's telemetry) until they stand still."""
+        """Hold `ids` now (recorded as decided, then commanded). Not waiting for them to
+        stand still: the main loop goes on detecting and guarding (a re-plan waits for that
+        in `_launch`)."""
         links = [self.links[vid] for vid in ids]
         self.held |= set(ids)
+        for vid in ids:
+            self.vehicles[vid].events.append((self.vehicles[vid].now, "held for a re-plan"))
+            self.flying_from.pop(vid, None)  # its speed is measured again once it leaves
         sent = time.monotonic()
         try:
             ack_all(links, lambda lk: lk.dialect.hold, self.command_timeout, self.observer)
             self.command_rtt.append(time.monotonic() - sent)
         except FlightError as e:
             self._say(f"{e}", warning=True)
-        for vid in ids:
-            self.vehicles[vid].events.append((self.vehicles[vid].now, "held for a re-plan"))
-            self.flying_from.pop(vid, None)  # its speed is measured again once it leaves
-        marks = {vid: len(self.vehicles[vid].t) for vid in ids}
-        deadline = time.monotonic() + STOP_WAIT
-        others = [lk for sid, lk in self.links.items() if sid not in self.busy]
-        while time.monotonic() < deadline:
-            if all(len(self.vehicles[vid].t) > marks[vid] and np.linalg.norm(
-                    self.velocity.get(vid, np.zeros(3))) <= STOPPED_SPEED for vid in ids):
-                return
-            wait_readable(others, 0.01)
-            for lk in others:
-                while (m := lk.poll()) is not None:
-                    self.observer(lk, m)
 
     def _latency_sim(self, n: int) -> float:
         """[s flight] the hold to ask for: the expected latency of re-planning n vehicles
@@ -752,14 +750,26 @@ class Replanner:
                           f" again before they left (re-plan {number})")
         self.early -= set(need)
         self._hold(need)
-        positions, now = self._positions(), self.clock
-        speeds = {vid: self.speeds[vid] for vid in need if vid in self.speeds}
-        job = _Job(number=number, attempt=attempt, causes=causes, held=need,
-                   now=now, resume_at=now + self._latency_sim(len(need)), event_wall=event_wall,
-                   event_t=event_t, started_wall=time.monotonic(), positions=positions,
-                   speeds=speeds)
-        self.job = job
-        threading.Thread(target=self._work, args=(job,), name=f"replan-{number}",
+        self.job = _Job(number=number, attempt=attempt, causes=causes, held=need,
+                        event_wall=event_wall, event_t=event_t,
+                        speeds={vid: self.speeds[vid] for vid in need if vid in self.speeds},
+                        marks={vid: len(self.vehicles[vid].t) for vid in need},
+                        stop_by=time.monotonic() + STOP_WAIT)
+
+    def _launch(self, job: _Job) -> None:
+        """Start the job's planning (in the helper thread) once its held vehicles report
+        standing still, or STOP_WAIT after they were held: they are re-planned from where they
+        are then. Until then the job exists (`step` guards the events that come) but plans
+        nothing."""
+        stand = all(len(self.vehicles[vid].t) > job.marks[vid] and np.linalg.norm(
+            self.velocity.get(vid, np.zeros(3))) <= STOPPED_SPEED
+            for vid in job.held if vid not in self.gone)
+        if not stand and time.monotonic() < job.stop_by:
+            return
+        job.started, job.started_wall = True, time.monotonic()
+        job.positions, job.now = self._positions(), self.clock
+        job.resume_at = job.now + self._latency_sim(len(job.held))
+        threading.Thread(target=self._work, args=(job,), name=f"replan-{job.number}",
                          daemon=True).start()
 
     def _work(self, job: _Job) -> None:

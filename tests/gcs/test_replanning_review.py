@@ -113,22 +113,44 @@ max = [12.4, 5.0, 6.0]
 
 def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, tmp_path):
     """`west` (t=3 s) crosses vehicles 1 and 2: re-plan 1. `east` (t=4 s, while re-plan 1 is
-    planned: at speedup 40 its planning is many seconds of flight) crosses vehicle 4, which is
-    held at once, not when re-plan 1 is done (review finding 1). The flight is cut short once
-    that is seen (an operator's Ctrl-C)."""
+    under way: at speedup 40 its planning is many seconds of flight) crosses vehicle 4, which is
+    held at once, before re-plan 1 is done (review finding 1), not when it resumes. The gcs is
+    told of `east` once re-plan 1 has begun (as an operator's command would; a gcs stalled
+    past t=4 s would learn of both at once, and re-plan them together): any state of re-plan 1
+    from holding its vehicles on. The flight is cut short (an operator's Ctrl-C) once vehicle 4
+    is held (+2 s for the hold to be heard) or re-plan 1 is done, whichever comes first: no
+    moment of the flight clock is assumed (under load the gcs's reaction takes seconds of
+    flight at speedup 40)."""
 
-    def on_position(vid, t, xyz):
-        if t > 9.0 and not on_position.seen:
-            on_position.seen = True
-            _thread.interrupt_main()
+    def watch(replanner, links):
+        [east] = [e for e in replanner.obstacles if e.name == "east"]
+        replanner.obstacles = [e for e in replanner.obstacles if e is not east]
+        told = []
 
-    on_position.seen = False
-    flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, on_position=on_position)
-    assert flight.aborted, out + err  # by the test, at t=9 s
+        def on_position(vid, t, xyz):
+            if replanner.job is not None and not told:
+                told.append(t)
+                replanner.obstacles.append(east)  # learnt at its time, now re-plan 1 is begun
+            if on_position.seen:
+                return
+            on_position.done = on_position.done or bool(replanner.records)
+            if 4 in replanner.held and on_position.held is None:
+                on_position.held = t
+            if ((on_position.held is not None and t > on_position.held + 2.0)  # its hold heard
+                    or on_position.done or t > 40.0):
+                on_position.seen = True
+                _thread.interrupt_main()
+
+        on_position.seen = on_position.done = False
+        on_position.held = None
+        watch.on_position = on_position
+        return on_position
+
+    flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, watch=watch)
+    assert flight.aborted, out + err  # by the test
+    assert not watch.on_position.done, ("re-plan 1 was done before vehicle 4 was held", out, err)
     v4 = next(v for v in flight.vehicles if v.id == 4)
-    held = [t - flight.t0 for t, what in v4.events if what == "held for a re-plan"]
-    assert held and held[0] < 6.0, (held, out, err)
-    # (with any vehicle that would meet vehicle 4 where it holds)
+    assert any(what == "held for a re-plan" for _, what in v4.events), (v4.events, out, err)
     assert re.search(r"obstacle east: vehicles ([\d, ]+, )?4(, [\d, ]+)? hold until re-plan 1 is"
                      " done", out), out
 

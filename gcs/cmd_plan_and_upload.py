@@ -378,7 +378,7 @@ def _run_live(args, env: Env, signals: _Signals, settings: Settings, live) -> Ex
                     replanner.on_record = live.replan
             flown = _fly(vehicles, planned, progress=None if args.quiet else env.stderr,
                          on_position=live.position if live is not None else None,
-                         replanner=replanner)
+                         replanner=replanner, scenario=settings.scenario)
             if live is not None and flown.report is not None:
                 live.flight(planned.world, planned.plan, planned.missions, uploads.vehicles,
                             flown.flight, flown.report, scenario=settings.scenario,
@@ -547,9 +547,10 @@ def _replanner(args, env: Env, settings: Settings, vehicles: _Vehicles,
 
 
 def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None,
-         replanner: Replanner | None = None) -> Flown:
+         replanner: Replanner | None = None, scenario: Scenario | None = None) -> Flown:
     """Fly every mission from one synchronised start and report planned against flown (for
-    re-planned vehicles: the plan as re-planned)."""
+    re-planned vehicles: the plan as re-planned; clearance to the `scenario`'s obstacles too,
+    where they were)."""
     order = [m for m in planned.missions.missions if m.id in vehicles.links]
     try:
         flight = fly([vehicles.links[m.id] for m in order], order, planned.world.embedded(),
@@ -557,7 +558,8 @@ def _fly(vehicles: _Vehicles, planned: Planned, *, progress, on_position=None,
     except FlightError as e:
         return Flown(error=str(e))
     plan = replanner.flown_plan() if replanner is not None else planned.plan
-    return Flown(flight=flight, report=analyse(flight, planned.missions, plan, planned.world),
+    return Flown(flight=flight, report=analyse(flight, planned.missions, plan, planned.world,
+                                               events=scenario.obstacles if scenario else ()),
                  replans=tuple(replanner.records) if replanner is not None else ())
 
 

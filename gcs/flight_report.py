@@ -103,12 +103,16 @@ def departure_clock(flight: Flight, missions: MissionSet) -> float | None:
     return float(np.median(est)) if est else None
 
 
-def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> FlightReport:
+def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World,
+            events=()) -> FlightReport:
     """`world` is the map; the embedded 3D world is what was flown. Times are from the
     departure clock (see `departure_clock`) when the telemetry allows, else from `flight.t0`
-    (the report's `t0`); `flight` is not changed."""
+    (the report's `t0`); `flight` is not changed. `events`: the scenario's obstacle events
+    known to the gcs (missions.scenario.ObstacleEvent), whose clearance counts where each one
+    was when the vehicle was there (on the flight clock, from `flight.t0`)."""
     w3 = world.embedded()
     obstacles = ObstacleSet(w3.obstacles)
+    appeared = [_Appeared(e, world) for e in events]
     reports, tracks, clear = [], {}, {}
     planned = {v.id: v for v in plan.vehicles}
     t0 = departure_clock(flight, missions)
@@ -125,6 +129,8 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
             dev = float(polyline_distance(xyz, traj).max()) if len(traj) > 1 else 0.0
             lag = float(np.linalg.norm(xyz - positions_at(t, vp.t, traj), axis=1).max())
             c = np.array([obstacles.point_clearance(p)[0] for p in xyz])
+            for a in appeared:
+                c = np.minimum(c, a.clearance(vf.track[0] - flight.t0, xyz))
             min_c = obstacles.path_clearance(xyz, step=0.02)
             flown = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
             final = float(np.linalg.norm(xyz[-1] - goal))
@@ -158,6 +164,24 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World) -> F
         tracks=tracks,
         clearance_series=clear, separation_series=series,
     )
+
+
+class _Appeared:
+    """A scenario obstacle in the flown (embedded) world: the clearance of positions xyz at
+    flight times t to it where it was then (inf where it was not there)."""
+
+    def __init__(self, e, world: World):
+        self.e, self.shape = e, ObstacleSet([world.embed(e.shape)])
+        v = np.zeros(world.dim) if e.velocity is None else np.asarray(e.velocity, float)
+        self.velocity = np.r_[v, [0.0] * (3 - world.dim)]
+
+    def clearance(self, t: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+        c = np.full(len(xyz), np.inf)
+        until = np.inf if self.e.until is None else self.e.until
+        for k in np.flatnonzero((t >= self.e.at) & (t < until)):
+            # where the vehicle was relative to the shape as it appeared
+            c[k] = self.shape.point_clearance(xyz[k] - self.velocity * (t[k] - self.e.at))[0]
+        return c
 
 
 def format_table(r: FlightReport) -> str:

@@ -68,10 +68,10 @@ def test_clearance_counts_the_scenario_obstacles_where_they_were():
         e = ObstacleEvent(name="s", **event)
         return analyse(flight, ms, plan, world, events=[e]).vehicles[0].min_clearance
 
-    def expected(at, until=np.inf, v=np.zeros(3), c0=centre):  # by hand: centre c0 at `at`
+    def expected(at, until=np.inf, v=(0.0, 0.0, 0.0), c0=centre):  # by hand: centre c0 at `at`
         t, xyz = v1.t, np.asarray(v1.xyz, float)
         there = (t >= at) & (t < until)
-        c = np.linalg.norm(xyz[there] - (c0 + np.outer(t[there] - at, v)), axis=1) - 0.2
+        c = np.linalg.norm(xyz[there] - (c0 + np.outer(t[there] - at, np.asarray(v))), axis=1) - 0.2
         return min(c.min(), base)
 
     assert expected(tk - 1.0) <= 0.05

@@ -21,10 +21,12 @@ must not be the last to start. The tests of a module that share a module-scoped 
 unit (an xdist_group, `--dist loadgroup`), so the fixture is built once, not once per worker."""
 
 import compileall
+import contextlib
 import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -94,7 +96,8 @@ def pytest_configure(config):
         os.environ[recording_picture.ENV] = tempfile.mkdtemp(prefix="salpgcs-picture-")
         config._kernels_warmup = subprocess.Popen(  # waited for in pytest_unconfigure
             [sys.executable, "-c", WARM_UP, str(done)],
-            cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+            cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            start_new_session=True)  # its group: with the ahead-of-time build it starts
 
 
 def pytest_unconfigure(config):
@@ -103,7 +106,8 @@ def pytest_unconfigure(config):
         recording_picture.stop(job)
     proc = getattr(config, "_kernels_warmup", None)
     if proc is not None:
-        proc.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)  # the warm-up and any build it started
         proc.wait()
         shutil.rmtree(config._kernels_dir, ignore_errors=True)
         shutil.rmtree(os.environ[recording_picture.ENV], ignore_errors=True)

@@ -198,7 +198,7 @@ def _route(world: World, samples: np.ndarray, tolerance: float,
     def chord(i: int, j: int) -> float:
         if (i, j) not in clear_at:
             ends = np.array([as_flown(world, *ints_at[i]), as_flown(world, *ints_at[j])])
-            clear_at[i, j] = obstacles.path_clearance(ends, step=0.02)
+            clear_at[i, j] = obstacles.path_clearance(ends, step=0.02, exact=True)
         return clear_at[i, j]
 
     sample_clear: np.ndarray | None = None

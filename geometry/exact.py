@@ -135,14 +135,18 @@ class ObstacleSet:
         out[:, self._order] = self._packed.lower_bounds(pts)
         return out
 
-    def path_clearance(self, xyz: np.ndarray, step: float = 0.02) -> float:
+    def path_clearance(self, xyz: np.ndarray, step: float = 0.02, exact: bool = False) -> float:
         """Minimum clearance along a polyline sampled every `step` map units. FCL computes
         the distances that can decide it: (sample, obstacle) pairs in order of the lower
-        bound, until the bound reaches the least FCL distance found."""
+        bound, until the bound reaches the least FCL distance found. `exact`: then each piece
+        between two samples that may come nearer than that (a distance changes by at most
+        half the piece's length between its ends) is searched for its least distance to the
+        obstacle (convex along a straight piece): the polyline's own minimum, to 1e-9."""
         pts = densify(np.asarray(xyz, float), step)
         if not self.objects or len(pts) == 0:
             return np.inf
-        bound = self.lower_bounds(pts).ravel()  # (n * m,)
+        bounds = self.lower_bounds(pts)  # (n, m)
+        bound = bounds.ravel().copy()
         m = len(self.objects)
         best = np.inf
         while True:
@@ -152,7 +156,33 @@ class ObstacleSet:
             i, k = divmod(flat, m)
             best = min(best, self._distance(pts[i], k, bound[flat]))
             bound[flat] = np.inf
+        if not exact or len(pts) < 2 or not np.isfinite(best):
+            return float(best)
+        legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        ends = np.minimum(bounds[:-1], bounds[1:])  # (n - 1, m)
+        for i, k in zip(*np.nonzero(ends < best + legs[:, None] / 2)):
+            best = min(best, self._least_on(pts[i], pts[i + 1], int(k)))
         return float(best)
+
+    def _least_on(self, a: np.ndarray, b: np.ndarray, k: int) -> float:
+        """The least signed distance from the segment a-b to obstacle k (golden-section search:
+        the distance to a convex shape is convex along a line)."""
+        g = (np.sqrt(5.0) - 1) / 2
+        lo, hi = 0.0, 1.0
+        f = lambda u: self.distance(a + u * (b - a), k)  # noqa: E731
+        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        f1, f2 = f(x1), f(x2)
+        length = float(np.linalg.norm(b - a))
+        while (hi - lo) * length > 1e-9:
+            if f1 <= f2:
+                hi, x2, f2 = x2, x1, f1
+                x1 = hi - g * (hi - lo)
+                f1 = f(x1)
+            else:
+                lo, x1, f1 = x1, x2, f2
+                x2 = lo + g * (hi - lo)
+                f2 = f(x2)
+        return min(f1, f2, f(0.0), f(1.0))
 
 
 def densify(xyz: np.ndarray, step: float) -> np.ndarray:

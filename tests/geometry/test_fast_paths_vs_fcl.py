@@ -214,6 +214,37 @@ def test_path_clearance_is_the_least_fcl_distance(seed):
         assert solids.path_clearance(xyz, step=0.05) == pytest.approx(want, abs=1e-12)
 
 
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_exact_path_clearance_is_the_polylines_own_minimum(seed):
+    """path_clearance(exact=True) is the least FCL distance over the whole polyline (scipy's
+    bounded minimization on each leg, independent of the golden-section search), never more
+    than the sampled one; a chord passing a box's edge between samples is the case the
+    missions' check needs (a re-planned mission flew 0.099999 from map 2's obstacle 3)."""
+    rng, obstacles, objs = world(seed, 3)
+    solids = ObstacleSet(obstacles)
+    for _ in range(5):
+        xyz = rng.uniform(0, 10, (4, 3))
+        want = np.inf
+        for a, b in zip(xyz[:-1], xyz[1:]):
+            for obj in objs:
+                f = lambda u: fcl_distance(obj, a + u * (b - a))  # noqa: E731, B023
+                r = minimize_scalar(f, bounds=(0.0, 1.0), method="bounded",
+                                    options={"xatol": 1e-10})
+                want = min(want, r.fun, f(0.0), f(1.0))
+        got = solids.path_clearance(xyz, step=0.05, exact=True)
+        if want > 0:  # FCL's distance is 0 inside: the exact depth is ObstacleSet's own
+            assert got == pytest.approx(want, abs=1e-7)
+        assert got <= solids.path_clearance(xyz, step=0.05) + 1e-12
+    box = ObstacleSet([Box(lo=np.array([15.1, 0.0, 2.1]), hi=np.array([15.9, 5.0, 6.0]))])
+    a, b = np.array([15.6, 3.9, 1.987]), np.array([14.9, 3.9, 2.0135])
+    u = np.linspace(0.0, 1.0, 200_001)[:, None]
+    edge = np.hypot(np.maximum(15.1 - (a + u * (b - a))[:, 0], 0.0),
+                    2.1 - (a + u * (b - a))[:, 2]).min()  # to the edge x=15.1, z=2.1
+    assert box.path_clearance(np.array([a, b]), step=0.02, exact=True) == \
+        pytest.approx(edge, abs=1e-9)
+    assert box.path_clearance(np.array([a, b]), step=0.02) > edge + 1e-5  # sampled: misses it
+
 def fcl_rest_height(obj, xy, r: float, lo: float, hi: float) -> float:
     """Where a sphere of radius r dropped at xy first touches the obstacle: the top of the
     z interval where FCL's distance from (xy, z) is at most r (-inf if none)."""

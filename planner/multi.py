@@ -192,7 +192,7 @@ class _Clearance:
         pts = densify(np.asarray(xyz, float), step)
         if len(pts) == 0:
             return np.inf
-        least = float(seed_kernels.least_signed(pts, self.packed).min())
+        least = float(seed_kernels.least_signed(pts, self.packed))
         return min(least, self.polytopes.path_clearance(pts, step=np.inf))  # inf: no new samples
 
 
@@ -225,13 +225,16 @@ def _smooth(route: np.ndarray, speed: float, clearance: _Clearance, radius: floa
 
 def _priority(world: World) -> list[int]:
     """Vehicles whose start is closest to another vehicle's goal leave first."""
+    starts = np.array([v.start for v in world.vehicles], float)
+    goals = np.array([v.goal for v in world.vehicles], float)
+    near = np.linalg.norm(starts[:, None] - goals[None], axis=-1)
+    np.fill_diagonal(near, np.inf)
+
     def key(i):
-        s = np.asarray(world.vehicles[i].start)
-        d = min(
-            (np.linalg.norm(s - np.asarray(v.goal)) for j, v in enumerate(world.vehicles) if j != i),
-            default=np.inf,
-        )
-        return (d, i)
+        # each distance within rounding of the least one again as one norm: the same values
+        # (and order of ties) as norms one by one
+        close = np.flatnonzero(near[i] <= near[i].min() + 1e-9)
+        return (min((np.linalg.norm(starts[i] - goals[j]) for j in close if j != i), default=np.inf), i)
 
     return sorted(range(len(world.vehicles)), key=key)
 

@@ -1,8 +1,8 @@
 """Compiled kernels of the adaptive seed search (planner/grid.py, AdaptiveGraph): classify
 cells against the grown obstacles, join touching cells (a hash table of the cells) into a
-graph in CSR form, find the nodes nearest a point, and A* over the graph. Also the exact
-distance to the nearest box or ball of many points (least_signed: the plan's verification,
-multi._Clearance).
+graph in CSR form, find the nodes nearest a point, and A* over the graph. Also the least
+exact distance from a polyline's points to the boxes and balls (least_signed: the plan's
+verification, multi._Clearance).
 
 Obstacles are geometry.PackedObstacles (grown by the vehicle radius, with the flyable box),
 whose flyable box's 2 * dim faces count as obstacles too (the half-spaces outside it).
@@ -151,26 +151,39 @@ def classify(centres, parent, cand_ptr, cand, half, near, gap_w, unresolved, obs
 
 @njit(cache=True, nogil=True)
 def least_signed(pts, obs):
-    """For each point, the exact signed distance to the nearest box or ball of `obs`
-    (polytopes and the flyable box are left out). One loop per kind: a loop dispatching on
-    the kind (as _signed) runs 25 times slower."""
+    """The least exact signed distance from the points of a polyline to any box or ball of
+    `obs` (polytopes and the flyable box are left out). Consecutive points are close: an
+    obstacle's distance drops by at most the step between them, so it is computed again only
+    once that bound falls below the least found so far (the result is the same as computing
+    every distance). One loop per kind: a loop dispatching on the kind (as _signed) runs 25
+    times slower."""
     n, dim = pts.shape
     box_lo, box_hi, ball_c, ball_r = obs.box_lo, obs.box_hi, obs.ball_c, obs.ball_r
-    least = np.full(n, INF)
+    nb, nc = box_lo.shape[1], ball_r.shape[0]
+    bound = np.full(nb + nc, -INF)  # a lower bound of each obstacle's distance from p
+    best = INF
     p = np.empty(dim)
     for i in range(n):
+        step = 0.0
         for k in range(dim):
+            if i > 0:
+                step += (pts[i, k] - p[k]) ** 2
             p[k] = pts[i, k]
-        best = INF
-        for o in range(box_lo.shape[1]):
-            best = min(best, _box_signed(p, o, box_lo, box_hi))
-        for o in range(ball_r.shape[0]):
-            q2 = 0.0
-            for k in range(dim):
-                q2 += (p[k] - ball_c[o, k]) ** 2
-            best = min(best, math.sqrt(q2) - ball_r[o])
-        least[i] = best
-    return least
+        step = math.sqrt(step) + 1e-9  # rounding
+        for o in range(nb):
+            bound[o] -= step
+            if bound[o] < best:
+                bound[o] = _box_signed(p, o, box_lo, box_hi)
+                best = min(best, bound[o])
+        for o in range(nc):
+            bound[nb + o] -= step
+            if bound[nb + o] < best:
+                q2 = 0.0
+                for k in range(dim):
+                    q2 += (p[k] - ball_c[o, k]) ** 2
+                bound[nb + o] = math.sqrt(q2) - ball_r[o]
+                best = min(best, bound[nb + o])
+    return best
 
 
 @njit(cache=True, nogil=True, inline="always")

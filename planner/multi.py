@@ -96,10 +96,11 @@ class _Sampled:
 
 
 def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float,
-             sampled: _Sampled | None = None) -> Traffic | None:
+             sampled: _Sampled | None = None, held_goals=()) -> Traffic | None:
     """Positions of the vehicles planned so far (and the starts of those still waiting, for
-    their first seconds) on a time grid; `sep` is the separation planned against."""
-    n = len(tracks) + len(pending_starts)
+    their first seconds; and the goals (point, from time) in `held_goals` from then on) on a
+    time grid; `sep` is the separation planned against."""
+    n = len(tracks) + len(pending_starts) + len(held_goals)
     if n == 0:
         return None
     # two vehicles close in by at most speed * dt between samples (2 * speed, half a step):
@@ -116,6 +117,9 @@ def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float,
     for s in pending_starts:
         pos.append(np.broadcast_to(np.asarray(s, float), (len(grid_t), len(s))))
         mask.append(grid_t <= leave)
+    for g, since in held_goals:
+        pos.append(np.broadcast_to(np.asarray(g, float), (len(grid_t), len(g))))
+        mask.append(grid_t >= since)
     return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask))
 
 
@@ -254,6 +258,10 @@ class _Planner:
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         self._screened = None  # (tracks, pending, horizon, Traffic) of first_clear_delay
+        # in large teams (shortcuts), the goals of the vehicles not planned yet, each from its
+        # earliest arrival on (plan_routes sets them): a vehicle planned earlier that passes
+        # there later would make it detour rather than wait (HELD_GOALS)
+        self.held_goals: list[tuple] = []
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)
 
@@ -277,7 +285,15 @@ class _Planner:
         """What plan_one plans against: the tracks, and the starts of those still pending
         (planner.replan adds moving obstacles and the flight clock)."""
         return _traffic(tracks, pending, horizon, self.sep * SEPARATION_MARGIN,
-                        self.settings.cruise_speed, self.sampled)
+                        self.settings.cruise_speed, self.sampled, self.held_goals)
+
+    def earliest_arrival(self, idx: int) -> float:
+        """[s] the least flight time of vehicle idx: its seed path (else the straight line)
+        at cruise speed."""
+        v, seed_route = self.world.vehicles[idx], self.seeds[idx]
+        d = (grid.length(seed_route) if seed_route is not None
+             else float(np.linalg.norm(np.subtract(v.goal, v.start))))
+        return d / self.settings.cruise_speed
 
     def _setup(self, idx: int, tracks, pending, delay: float, traffic: Traffic | None = None):
         """One vehicle's route problem at this departure delay (against `traffic` if given,
@@ -548,6 +564,9 @@ def plan_routes(
         streams = root.spawn(len(world.vehicles))
         planned: dict[int, VehiclePlan] = {}
         for n, idx in enumerate(order):
+            if planner.shortcuts():
+                planner.held_goals = [(world.vehicles[j].goal, planner.earliest_arrival(j))
+                                      for j in order[n + 1:]]
             vp = planner.deconflicted(
                 idx, np.random.default_rng(streams[idx]),
                 tracks=[planned[j].track for j in planned],

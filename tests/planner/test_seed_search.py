@@ -108,3 +108,27 @@ def test_the_graph_joins_exactly_the_touching_free_cells_and_finds_the_nearest_n
         near, d = seed_kernels.nearest(p, 40, g.xyz, g.lo, g.h0, g.n0, g._bucket_ptr, g._bucket)
         dist = np.linalg.norm(g.xyz - p, axis=1)
         assert np.allclose(d, np.sort(dist)[:40]) and np.allclose(dist[near], d)
+
+
+def test_least_signed_is_the_least_distance_of_every_point_to_every_box_and_ball():
+    """seed_kernels.least_signed skips obstacles its bound keeps above the least found: the
+    same value as all the distances (boxes and balls, inside ones negative)."""
+    from geometry import pack
+    from missions import Ball, Box
+    from planner import seed_kernels
+
+    rng = np.random.default_rng(4)
+    obstacles = [Box(lo=c, hi=c + rng.uniform(0.5, 2, 3)) for c in rng.uniform(0, 10, (15, 3))]
+    obstacles += [Ball(center=tuple(c), radius=0.7) for c in rng.uniform(0, 10, (5, 3))]
+    packed = pack(obstacles, 3)
+    for _ in range(5):
+        pts = np.cumsum(rng.normal(0, 0.1, (400, 3)), axis=0) + rng.uniform(2, 8, 3)
+        every = []
+        for o in obstacles:
+            if isinstance(o, Box):
+                e = np.maximum(o.lo - pts, pts - o.hi)
+                out = np.linalg.norm(np.maximum(e, 0), axis=1)
+                every.append(np.where(out > 0, out, e.max(axis=1)))
+            else:
+                every.append(np.linalg.norm(pts - o.center, axis=1) - o.radius)
+        assert seed_kernels.least_signed(pts, packed) == pytest.approx(np.min(every), abs=1e-12)

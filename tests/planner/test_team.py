@@ -71,3 +71,28 @@ def test_a_dense_swap_gives_way_by_departing_later_on_its_seed_lanes():
         assert float(v.departure_delay).is_integer(), v.departure_delay
     for v in plan.vehicles:
         assert v.length <= 1.03 * float(np.linalg.norm(np.subtract(v.goal, v.start))) + 0.01, v.id
+
+
+def test_a_vehicle_planned_earlier_keeps_clear_of_a_later_ones_goal_after_it_can_arrive():
+    """Vehicle 1 (planned first: its start is nearer a goal) flies a 38-unit line through
+    vehicle 2's goal, 18 units along (t = 36 s); vehicle 2 reaches that goal in 10 s and
+    waits there. No departure delay tried (up to 20 s) lets vehicle 2 arrive after vehicle 1
+    has passed, so vehicle 1 goes round the goal: vehicle 2 flies straight, vehicle 1 a few
+    per cent more, the plan separated. (Before, vehicle 1 flew straight through and vehicle
+    2 detoured.) Other vehicles make the team large, far off."""
+    crossing = (Vehicle(id=1, start=(1.0, 6.0, 6.0), goal=(39.0, 6.0, 6.0)),
+                Vehicle(id=2, start=(19.0, 1.0, 6.0), goal=(19.0, 6.0, 6.0)))
+    others = tuple(Vehicle(id=3 + i, start=(2.0 + 1.5 * i, 28.0, 2.0), goal=(2.0 + 1.5 * i, 28.0, 5.0))
+                   for i in range(SEED_SHORTCUT_TEAM - 1))
+    world = World(name="goal", lo=np.zeros(3), hi=np.array([40.0, 30.0, 12.0]),
+                  vehicles=crossing + others, radius=0.1, separation=0.5)
+    plan = plan_routes(world, seed=0)
+    assert plan.collision_free and plan.separated
+    assert plan.priority.index(1) < plan.priority.index(2)
+    one, two = plan.vehicles[0], plan.vehicles[1]
+    assert two.length <= 5.0 * 1.01 and two.departure_delay <= 5.0
+    assert 38.0 < one.length <= 38.0 * 1.03
+    # vehicle 1 stays the separation away from vehicle 2's goal from vehicle 2's arrival on
+    t, xyz = one.track
+    later = t >= two.track[0][-1]
+    assert np.linalg.norm(xyz[later] - np.array([19.0, 6.0, 6.0]), axis=1).min() >= world.separation

@@ -259,8 +259,8 @@ class _Planner:
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         self._screened = None  # (tracks, pending, horizon, Traffic) of first_clear_delay
         # in large teams (shortcuts), the goals of the vehicles not planned yet, each from its
-        # earliest arrival on (plan_routes sets them): a vehicle planned earlier that passes
-        # there later would make it detour rather than wait (HELD_GOALS)
+        # earliest arrival on (plan_routes sets them, _traffic holds them clear): a vehicle
+        # planned earlier that passed there later would make it detour, whatever its delay
         self.held_goals: list[tuple] = []
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)

@@ -55,6 +55,7 @@ DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure w
 # smaller teams (the paper's maps) and among round obstacles the optimizer always runs
 SEED_SHORTCUT_TEAM = 20
 SEED_SHORTCUT_GAP = 0.01
+HOLD_REACH = 4  # [margin separations] goals held clear (_Planner.goals_to_hold) near a seed path
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -287,13 +288,27 @@ class _Planner:
         return _traffic(tracks, pending, horizon, self.sep * SEPARATION_MARGIN,
                         self.settings.cruise_speed, self.sampled, self.held_goals)
 
-    def earliest_arrival(self, idx: int) -> float:
-        """[s] the least flight time of vehicle idx: its seed path (else the straight line)
-        at cruise speed."""
-        v, seed_route = self.world.vehicles[idx], self.seeds[idx]
-        d = (grid.length(seed_route) if seed_route is not None
-             else float(np.linalg.norm(np.subtract(v.goal, v.start))))
-        return d / self.settings.cruise_speed
+    def goals_to_hold(self, idx: int, later) -> list[tuple]:
+        """held_goals for vehicle idx: the goals of the vehicles `later` (indices) that lie
+        within HOLD_REACH margin separations of idx's seed path (the lanes and bumps it may
+        fly reach three; farther ones seldom matter and cost time), each with its earliest
+        arrival (its seed path, else the straight line, at cruise speed)."""
+        vehicles, seed_route = self.world.vehicles, self.seeds[idx]
+        if seed_route is not None and len(later):
+            goals = np.array([vehicles[j].goal for j in later], float)
+            a, b = seed_route[:-1], seed_route[1:]
+            d = b - a
+            s = np.clip(np.einsum("gsk,sk->gs", goals[:, None] - a, d)
+                        / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+            near = np.linalg.norm(a + s[..., None] * d - goals[:, None], axis=-1).min(axis=1)
+            later = [j for j, n in zip(later, near) if n <= HOLD_REACH * self.sep * SEPARATION_MARGIN]
+        out = []
+        for j in later:
+            v = vehicles[j]
+            d = (grid.length(self.seeds[j]) if self.seeds[j] is not None
+                 else float(np.linalg.norm(np.subtract(v.goal, v.start))))
+            out.append((v.goal, d / self.settings.cruise_speed))
+        return out
 
     def _setup(self, idx: int, tracks, pending, delay: float, traffic: Traffic | None = None):
         """One vehicle's route problem at this departure delay (against `traffic` if given,
@@ -565,8 +580,7 @@ def plan_routes(
         planned: dict[int, VehiclePlan] = {}
         for n, idx in enumerate(order):
             if planner.shortcuts():
-                planner.held_goals = [(world.vehicles[j].goal, planner.earliest_arrival(j))
-                                      for j in order[n + 1:]]
+                planner.held_goals = planner.goals_to_hold(idx, order[n + 1:])
             vp = planner.deconflicted(
                 idx, np.random.default_rng(streams[idx]),
                 tracks=[planned[j].track for j in planned],

@@ -259,9 +259,10 @@ class _Planner:
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         self._screened = None  # (tracks, pending, horizon, Traffic) of first_clear_delay
-        # in large teams (shortcuts), the goals of the vehicles not planned yet, each from its
-        # earliest arrival on (plan_routes sets them, _traffic holds them clear): a vehicle
-        # planned earlier that passed there later would make it detour, whatever its delay
+        # in large teams (shortcuts), the goals of the vehicles not planned yet near this one's
+        # way, each from its earliest arrival on (goals_to_hold; plan_routes sets them,
+        # _traffic holds them clear): a vehicle planned earlier that passed there later would
+        # make it detour, whatever its delay
         self.held_goals: list[tuple] = []
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)

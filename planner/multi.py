@@ -55,6 +55,7 @@ DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure w
 # smaller teams (the paper's maps) and among round obstacles the optimizer always runs
 SEED_SHORTCUT_TEAM = 20
 SEED_SHORTCUT_GAP = 0.01
+HOLD_REACH = 4  # [margin separations] goals held clear (_Planner.goals_to_hold) near a seed path
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -96,10 +97,11 @@ class _Sampled:
 
 
 def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float,
-             sampled: _Sampled | None = None) -> Traffic | None:
+             sampled: _Sampled | None = None, held_goals=()) -> Traffic | None:
     """Positions of the vehicles planned so far (and the starts of those still waiting, for
-    their first seconds) on a time grid; `sep` is the separation planned against."""
-    n = len(tracks) + len(pending_starts)
+    their first seconds; and the goals (point, from time) in `held_goals` from then on) on a
+    time grid; `sep` is the separation planned against."""
+    n = len(tracks) + len(pending_starts) + len(held_goals)
     if n == 0:
         return None
     # two vehicles close in by at most speed * dt between samples (2 * speed, half a step):
@@ -116,6 +118,9 @@ def _traffic(tracks, pending_starts, horizon: float, sep: float, speed: float,
     for s in pending_starts:
         pos.append(np.broadcast_to(np.asarray(s, float), (len(grid_t), len(s))))
         mask.append(grid_t <= leave)
+    for g, since in held_goals:
+        pos.append(np.broadcast_to(np.asarray(g, float), (len(grid_t), len(g))))
+        mask.append(grid_t >= since)
     return Traffic(dt=dt, pos=np.stack(pos), mask=np.stack(mask))
 
 
@@ -192,7 +197,7 @@ class _Clearance:
         pts = densify(np.asarray(xyz, float), step)
         if len(pts) == 0:
             return np.inf
-        least = float(seed_kernels.least_signed(pts, self.packed).min())
+        least = float(seed_kernels.least_signed(pts, self.packed))
         return min(least, self.polytopes.path_clearance(pts, step=np.inf))  # inf: no new samples
 
 
@@ -225,13 +230,16 @@ def _smooth(route: np.ndarray, speed: float, clearance: _Clearance, radius: floa
 
 def _priority(world: World) -> list[int]:
     """Vehicles whose start is closest to another vehicle's goal leave first."""
+    starts = np.array([v.start for v in world.vehicles], float)
+    goals = np.array([v.goal for v in world.vehicles], float)
+    near = np.linalg.norm(starts[:, None] - goals[None], axis=-1)
+    np.fill_diagonal(near, np.inf)
+
     def key(i):
-        s = np.asarray(world.vehicles[i].start)
-        d = min(
-            (np.linalg.norm(s - np.asarray(v.goal)) for j, v in enumerate(world.vehicles) if j != i),
-            default=np.inf,
-        )
-        return (d, i)
+        # each distance within rounding of the least one again as one norm: the same values
+        # (and order of ties) as norms one by one
+        close = np.flatnonzero(near[i] <= near[i].min() + 1e-9)
+        return (min((np.linalg.norm(starts[i] - goals[j]) for j in close if j != i), default=np.inf), i)
 
     return sorted(range(len(world.vehicles)), key=key)
 
@@ -251,6 +259,11 @@ class _Planner:
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)
         self._screened = None  # (tracks, pending, horizon, Traffic) of first_clear_delay
+        # in large teams (shortcuts), the goals of the vehicles not planned yet near this one's
+        # way, each from its earliest arrival on (goals_to_hold; plan_routes sets them,
+        # _traffic holds them clear): a vehicle planned earlier that passed there later would
+        # make it detour, whatever its delay
+        self.held_goals: list[tuple] = []
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)
 
@@ -274,7 +287,29 @@ class _Planner:
         """What plan_one plans against: the tracks, and the starts of those still pending
         (planner.replan adds moving obstacles and the flight clock)."""
         return _traffic(tracks, pending, horizon, self.sep * SEPARATION_MARGIN,
-                        self.settings.cruise_speed, self.sampled)
+                        self.settings.cruise_speed, self.sampled, self.held_goals)
+
+    def goals_to_hold(self, idx: int, later) -> list[tuple]:
+        """held_goals for vehicle idx: the goals of the vehicles `later` (indices) that lie
+        within HOLD_REACH margin separations of idx's seed path (the lanes and bumps it may
+        fly reach three; farther ones seldom matter and cost time), each with its earliest
+        arrival (its seed path, else the straight line, at cruise speed)."""
+        vehicles, seed_route = self.world.vehicles, self.seeds[idx]
+        if seed_route is not None and len(later):
+            goals = np.array([vehicles[j].goal for j in later], float)
+            a, b = seed_route[:-1], seed_route[1:]
+            d = b - a
+            s = np.clip(np.einsum("gsk,sk->gs", goals[:, None] - a, d)
+                        / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+            near = np.linalg.norm(a + s[..., None] * d - goals[:, None], axis=-1).min(axis=1)
+            later = [j for j, n in zip(later, near) if n <= HOLD_REACH * self.sep * SEPARATION_MARGIN]
+        out = []
+        for j in later:
+            v = vehicles[j]
+            d = (grid.length(self.seeds[j]) if self.seeds[j] is not None
+                 else float(np.linalg.norm(np.subtract(v.goal, v.start))))
+            out.append((v.goal, d / self.settings.cruise_speed))
+        return out
 
     def _setup(self, idx: int, tracks, pending, delay: float, traffic: Traffic | None = None):
         """One vehicle's route problem at this departure delay (against `traffic` if given,
@@ -545,6 +580,8 @@ def plan_routes(
         streams = root.spawn(len(world.vehicles))
         planned: dict[int, VehiclePlan] = {}
         for n, idx in enumerate(order):
+            if planner.shortcuts():
+                planner.held_goals = planner.goals_to_hold(idx, order[n + 1:])
             vp = planner.deconflicted(
                 idx, np.random.default_rng(streams[idx]),
                 tracks=[planned[j].track for j in planned],

@@ -87,6 +87,7 @@ from planner.plan import Plan
 log = logging.getLogger(__name__)
 
 LOST_TIMEOUT = 1.0  # [s of the team's clock] see the module docstring
+LOST_WALL = 0.5  # [s wall] a lone vehicle's least silence (its clock is predicted)
 TRACK_TOLERANCE = 0.05  # [map units] at most (see module docstring)
 TRACK_FLOOR = 0.02  # [map units] at least
 SLOW_SHARE = 0.9  # of the mission's speed
@@ -438,7 +439,12 @@ class Replanner:
         lk = self.links[vid]
         while (m := lk.poll()) is not None:
             self.observer(lk, m)
-        return self._team_clock(vid) - self.reported[vid] > self.lost_timeout
+        if self._team_clock(vid) - self.reported[vid] <= self.lost_timeout:
+            return False
+        alone = not any(o != vid and o not in self.gone for o in self.vehicles)
+        # alone, the clock is predicted from our wall clock: a stall of ours of a few ms is a
+        # second of flight at speedup 200, so the silence must last LOST_WALL of wall time too
+        return not alone or time.monotonic() - self.last_report[0] > LOST_WALL
 
     def _team_clock(self, vid: int) -> float:
         """[s vehicle clock] the latest report of any other vehicle still flying (a stalled

@@ -138,10 +138,10 @@ class ObstacleSet:
     def path_clearance(self, xyz: np.ndarray, step: float = 0.02, exact: bool = False) -> float:
         """Minimum clearance along a polyline sampled every `step` map units. FCL computes
         the distances that can decide it: (sample, obstacle) pairs in order of the lower
-        bound, until the bound reaches the least FCL distance found. `exact`: then each piece
-        between two samples that may come nearer than that (a distance changes by at most
-        half the piece's length between its ends) is searched for its least distance to the
-        obstacle (convex along a straight piece): the polyline's own minimum, to 1e-9."""
+        bound, until the bound reaches the least FCL distance found. `exact`: then each segment
+        that may come nearer than that to an obstacle (between two samples a distance falls
+        at most half their spacing below theirs) is searched for its least distance to it
+        (convex along a straight segment): the polyline's own minimum, to 1e-9."""
         pts = densify(np.asarray(xyz, float), step)
         if not self.objects or len(pts) == 0:
             return np.inf
@@ -158,10 +158,13 @@ class ObstacleSet:
             bound[flat] = np.inf
         if not exact or len(pts) < 2 or not np.isfinite(best):
             return float(best)
-        legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        ends = np.minimum(bounds[:-1], bounds[1:])  # (n - 1, m)
-        for i, k in zip(*np.nonzero(ends < best + legs[:, None] / 2)):
-            best = min(best, self._least_on(pts[i], pts[i + 1], int(k)))
+        xyz = np.asarray(xyz, float)
+        legs = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        n = np.maximum(1, np.ceil(legs / step)).astype(int)  # densify's pieces per segment
+        first = np.r_[0, np.cumsum(n)]  # segment j: points first[j] .. first[j + 1]
+        near = np.minimum(np.minimum.reduceat(bounds, first[:-1], axis=0), bounds[first[1:]])
+        for i, k in zip(*np.nonzero(near - (legs / n)[:, None] / 2 < best)):
+            best = min(best, self._least_on(xyz[i], xyz[i + 1], int(k)))
         return float(best)
 
     def _least_on(self, a: np.ndarray, b: np.ndarray, k: int) -> float:

@@ -119,8 +119,8 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World,
     if t0 is None or abs(t0 - flight.t0) >= 1.0:
         t0 = flight.t0
     for vf, vm in zip(flight.vehicles, missions.missions):
-        t, xyz = vf.track
-        t = t - t0
+        clock, xyz = vf.track
+        t = clock - t0
         tracks[vf.id] = (t, xyz)
         vp = planned[vf.id]
         goal = np.asarray(lift(w3, np.asarray([vp.goal]))[0])
@@ -130,7 +130,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World,
             lag = float(np.linalg.norm(xyz - positions_at(t, vp.t, traj), axis=1).max())
             c = np.array([obstacles.point_clearance(p)[0] for p in xyz])
             for a in appeared:
-                c = np.minimum(c, a.clearance(vf.track[0] - flight.t0, xyz))
+                c = np.minimum(c, a.clearance(clock - flight.t0, xyz))
             min_c = obstacles.path_clearance(xyz, step=0.02)
             flown = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum())
             final = float(np.linalg.norm(xyz[-1] - goal))

@@ -63,6 +63,9 @@ finally:
 """
 _durations: dict[str, float] = {}  # --store-durations: what this run measured
 sys.dont_write_bytecode = False  # pytest's rewritten test modules are kept (see the docstring)
+# the `sim` and `gcs` processes the tests start import this tree, whatever is installed
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    [str(ROOT), *(p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p)])
 
 
 def pytest_addoption(parser):

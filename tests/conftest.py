@@ -6,7 +6,7 @@ compiled once, by a background process started before the workers (about 35 s of
 fresh clone, two seconds from the cache): a test that may plan waits for it before it starts,
 and while nothing is cached yet the tests that never plan (tests/sim, tests/missions) run
 first, instead of each worker compiling the same kernels at once. In the same way the one
-picture test's ~45 s of headless Chromium (tests/peers/recording_picture.py) renders in the
+picture test's ~8 s of headless Chromium (tests/peers/recording_picture.py) renders in the
 background, started once the workers have collected, and that test runs last.
 
 Bytecode: our modules are compiled once, here, before the workers start, and the workers keep

@@ -67,7 +67,7 @@ def test_2d_map_opens_top_down_on_the_route_without_a_separation_panel(planned):
 
 
 @pytest.mark.skipif(not recording_picture.available(),
-                    reason="needs Chromium, Pillow and ../shared/tools/rrd-screenshot")
+                    reason="needs Chromium and Pillow")
 def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path):
     # under xdist the picture of the same `gcs plan --map map2d` renders in the background
     # while the other tests run (tests/peers/recording_picture.py); this test runs last

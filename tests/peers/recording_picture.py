@@ -1,34 +1,46 @@
-"""One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium
-(../shared/tools/rrd-screenshot). The viewer gets 20 s of real time to load and draw, and 40 s
-more only if the route is not drawn in its picture then: Chromium and `rerun --serve-web` cost
-about 1 s of CPU a second between them, 42 s with the former single 40 s wait, and the route
-was drawn after 12 s even at load 12.
+"""One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium:
+the .rrd served over HTTP to the viewer that `rerun --serve-web` hosts, Chromium driven over
+its DevTools pipe, a picture every second until the route is drawn (`drawn`, the test's own
+criteria; at most 60 s). About 8 s of CPU on 2 cores at load 4, drawn after 5-15 s; the
+former fixed waits of ../shared/tools/rrd-screenshot (20 s, then 40 s more) cost 27 s, 15 s
+of it a thread of `rerun --serve-web FILE` polling the file.
 
 Under pytest-xdist the main process starts it in the background (`start`) when the picture
 test is collected, so the suite goes on while Chromium renders; the test then reads the result
 (`result`). Run alone (`-n 0`) the test renders in the foreground."""
 
+import base64
+import contextlib
+import fcntl
 import io
 import json
 import os
+import re
+import select
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+import urllib.parse
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-TOOL = ROOT.parent / "shared" / "tools" / "rrd-screenshot"
 ENV = "SALPGCS_TEST_PICTURE"  # the directory the background job writes into
-WAITS_S = ("20", "40")  # real seconds the viewer gets to load and render: first, then again
+BUDGET_S = 60  # [s] of real time the viewer gets to draw the route
+LOOK_S = 1.0  # [s] between pictures
+WINDOW = (1600, 1000)  # [px]
+CHROMIUM_FLAGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # no GPU here
+                  "--ignore-gpu-blocklist",
+                  "--js-flags=--liftoff-only")  # the viewer's wasm not re-compiled optimised: -30 % CPU
 
 
 def available() -> bool:
-    """Chromium, Pillow and the tool are all here (else the picture test is skipped)."""
+    """Chromium and Pillow are here (else the picture test is skipped)."""
     import importlib.util
-    import shutil
 
-    return (shutil.which("chromium") is not None and TOOL.exists()
+    return (shutil.which("chromium") is not None
             and importlib.util.find_spec("PIL") is not None)
 
 
@@ -63,15 +75,147 @@ def colours(px) -> int:
     return len(np.unique(px @ np.array([1 << 16, 1 << 8, 1])))
 
 
-def render(rrd: Path, png: Path):
-    """(exit status, stderr) of rrd-screenshot RRD PNG; the longer wait only when the route
-    is not drawn after the first (the test asserts on the last picture)."""
-    for wait_s in WAITS_S:
-        run = subprocess.run([str(TOOL), str(rrd), str(png), wait_s], capture_output=True,
-                             text=True, timeout=300)
-        if run.returncode != 0 or drawn(png):
-            break
-    return run.returncode, run.stderr
+def render(rrd: Path, png: Path) -> tuple[int, str]:
+    """(0, "") once png shows the route (`drawn`), else (1, why): the recording served over
+    HTTP to Rerun's web viewer (`rerun --serve-web URL` only hosts the viewer then) in
+    headless Chromium, driven over its DevTools pipe; a picture every LOOK_S until the route
+    is drawn, at most BUDGET_S of real time."""
+    with contextlib.ExitStack() as stack:
+        tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="picture-")))
+        rrd_url = stack.enter_context(_serve_file(rrd))
+        web = _web_viewer(stack, rrd_url, tmp / "rerun.log")
+        browser = _Chromium(stack, tmp / "profile")
+        page = browser.page()
+        browser.call("Page.enable", page)
+        browser.call("Emulation.setDeviceMetricsOverride", page, width=WINDOW[0],
+                     height=WINDOW[1], deviceScaleFactor=1, mobile=False)
+        browser.call("Page.navigate", page,
+                     url=f"{web}/?url={urllib.parse.quote(rrd_url, safe='')}&persist=0")
+        deadline = time.monotonic() + BUDGET_S
+        while time.monotonic() < deadline:
+            time.sleep(LOOK_S)
+            shot = browser.call("Page.captureScreenshot", page, format="png")["data"]
+            png.write_bytes(base64.b64decode(shot))
+            if drawn(png):
+                return 0, ""
+        return 1, f"the route was not drawn within {BUDGET_S} s (last picture: {png})"
+
+
+@contextlib.contextmanager
+def _serve_file(path: Path):
+    """An HTTP URL of `path` (CORS open: the viewer's page has another port) while inside."""
+    import http.server
+    import threading
+    from functools import partial
+
+    class Handler(http.server.SimpleHTTPRequestHandler):
+        def end_headers(self):
+            self.send_header("Access-Control-Allow-Origin", "*")
+            super().end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(
+        ("127.0.0.1", 0), partial(Handler, directory=str(path.parent)))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}/{urllib.parse.quote(path.name)}"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def _web_viewer(stack: contextlib.ExitStack, rrd_url: str, log: Path) -> str:
+    """`rerun --serve-web` hosting the web viewer (given the recording's URL it serves nothing
+    else: with a file instead, one of its threads polls the file at ~0.8 core); its address."""
+    import rerun_cli
+
+    exe = Path(rerun_cli.__file__).with_name("rerun")
+    with open(log, "w") as out:
+        proc = subprocess.Popen([str(exe), "--serve-web", "--bind", "127.0.0.1",
+                                 "--web-viewer-port", "0", rrd_url],
+                                stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                                env=dict(os.environ, BROWSER="true"))
+    stack.callback(_end, proc)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and proc.poll() is None:
+        found = re.search(r"Hosting a web-viewer at (http://127\.0\.0\.1:\d+)", log.read_text())
+        if found:
+            return found.group(1)
+        time.sleep(0.05)
+    raise RuntimeError(f"rerun --serve-web did not start: {log.read_text()[-500:]}")
+
+
+class _Chromium:
+    """Headless Chromium driven over --remote-debugging-pipe (fd 3 in, fd 4 out; messages
+    end with NUL): the DevTools protocol with no websocket client."""
+
+    def __init__(self, stack: contextlib.ExitStack, profile: Path):
+        to_browser, self._to = os.pipe()
+        self._from, from_browser = os.pipe()
+
+        def fds():  # in the child: its ends of the pipes as fds 3 and 4
+            a, b = (fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (to_browser, from_browser))
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        self.proc = subprocess.Popen(
+            [shutil.which("chromium"), "--headless=new", "--no-sandbox",
+             f"--user-data-dir={profile}", "--remote-debugging-pipe", *CHROMIUM_FLAGS,
+             f"--window-size={WINDOW[0]},{WINDOW[1]}", "about:blank"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            preexec_fn=fds, pass_fds=(3, 4), start_new_session=True)  # its group: _end
+        os.close(to_browser)
+        os.close(from_browser)
+        stack.callback(os.close, self._from)
+        stack.callback(os.close, self._to)
+        stack.callback(_end, self.proc)
+        self._n, self._buf = 0, b""
+
+    def call(self, method: str, session: str | None = None, timeout: float = 60, **params):
+        self._n += 1
+        msg = {"id": self._n, "method": method, "params": params}
+        if session:
+            msg["sessionId"] = session
+        os.write(self._to, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            while b"\0" not in self._buf:
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([self._from], [], [], left)[0]:
+                    raise TimeoutError(f"Chromium did not answer {method}")
+                chunk = os.read(self._from, 1 << 20)
+                if not chunk:
+                    raise RuntimeError(f"Chromium exited ({self.proc.poll()}) during {method}")
+                self._buf += chunk
+            raw, _, self._buf = self._buf.partition(b"\0")
+            reply = json.loads(raw)
+            if reply.get("id") == self._n:
+                if "error" in reply:
+                    raise RuntimeError(f"Chromium: {method}: {reply['error']}")
+                return reply.get("result", {})
+
+    def page(self) -> str:
+        """A session on the page it opened with."""
+        target = next(t["targetId"] for t in self.call("Target.getTargets")["targetInfos"]
+                      if t["type"] == "page")
+        return self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+
+
+def _end(proc: subprocess.Popen):
+    """Stop proc (and its process group, if it leads one)."""
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM) if os.getpgid(proc.pid) == proc.pid \
+                else proc.terminate()
+            proc.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL) if os.getpgid(proc.pid) == proc.pid \
+                    else proc.kill()
+            proc.wait()
 
 
 def start(d: Path, warm: str | None):

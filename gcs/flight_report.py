@@ -27,17 +27,29 @@ from planner.plan import Plan
 GOAL_TOLERANCE = 0.05  # [map units] a vehicle this close to its goal at the end reached it
 
 
-def polyline_distance(p: np.ndarray, line: np.ndarray, chunk: int = 256) -> np.ndarray:
-    """Distance of each point p (n, 3) to the polyline `line` (m, 3)."""
+def polyline_distance(p: np.ndarray, line: np.ndarray, chunk: int = 512) -> np.ndarray:
+    """Distance of each point p (n, 3) to the polyline `line` (m, 3). Only the segments that
+    can be nearer than the point's nearest vertex are measured: those starting within that
+    distance plus the longest segment (a k-d tree of the vertices finds both)."""
+    from scipy.spatial import cKDTree
+
+    p, line = np.asarray(p, float), np.asarray(line, float)
     a, b = line[:-1], line[1:]
     ab = b - a
     den = np.maximum((ab * ab).sum(axis=1), 1e-18)
+    tree = cKDTree(a)
+    reach = float(np.sqrt(den.max()))
     out = np.empty(len(p))
     for s in range(0, len(p), chunk):
-        q = p[s : s + chunk, None, :]  # (c, 1, 3)
-        u = np.clip(((q - a) * ab).sum(axis=2) / den, 0.0, 1.0)  # (c, m-1)
-        d = np.linalg.norm(q - (a + u[..., None] * ab), axis=2)
-        out[s : s + chunk] = d.min(axis=1)
+        q = p[s : s + chunk]
+        near, _ = tree.query(q)
+        segs = tree.query_ball_point(q, near + reach + 1e-9)
+        counts = np.fromiter(map(len, segs), int, len(segs))
+        j = np.concatenate(segs).astype(int)
+        qq = np.repeat(q, counts, axis=0)
+        u = np.clip(((qq - a[j]) * ab[j]).sum(axis=1) / den[j], 0.0, 1.0)
+        d = np.linalg.norm(qq - (a[j] + u[:, None] * ab[j]), axis=1)
+        out[s : s + chunk] = np.minimum.reduceat(d, np.r_[0, np.cumsum(counts)[:-1]])
     return out
 
 
@@ -128,7 +140,7 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World,
         if len(xyz):
             dev = float(polyline_distance(xyz, traj).max()) if len(traj) > 1 else 0.0
             lag = float(np.linalg.norm(xyz - positions_at(t, vp.t, traj), axis=1).max())
-            c = np.array([obstacles.point_clearance(p)[0] for p in xyz])
+            c = obstacles.point_clearances(xyz)
             for a in appeared:
                 c = np.minimum(c, a.clearance(clock - flight.t0, xyz))
             min_c = obstacles.path_clearance(xyz, step=0.02)
@@ -178,9 +190,9 @@ class _Appeared:
     def clearance(self, t: np.ndarray, xyz: np.ndarray) -> np.ndarray:
         c = np.full(len(xyz), np.inf)
         until = np.inf if self.e.until is None else self.e.until
-        for k in np.flatnonzero((t >= self.e.at) & (t < until)):
-            # where the vehicle was relative to the shape as it appeared
-            c[k] = self.shape.point_clearance(xyz[k] - self.velocity * (t[k] - self.e.at))[0]
+        k = np.flatnonzero((t >= self.e.at) & (t < until))
+        # where the vehicle was relative to the shape as it appeared
+        c[k] = self.shape.point_clearances(xyz[k] - np.outer(t[k] - self.e.at, self.velocity))
         return c
 
 

@@ -129,6 +129,24 @@ class ObstacleSet:
                 best, which = d, k
         return float(best), which
 
+    def point_clearances(self, pts) -> np.ndarray:
+        """point_clearance(p)[0] of each point p of pts (n, dim): the lower bounds of all
+        points at once, FCL asked only for the obstacles whose bound is below the least
+        distance found so far (the others cannot be nearer)."""
+        pts = np.asarray(pts, float)
+        out = np.full(len(pts), np.inf)
+        if not self.objects or not len(pts):
+            return out
+        bounds = self.lower_bounds(pts)
+        for i, (p, b) in enumerate(zip(pts, bounds)):
+            best = np.inf
+            for k in np.argsort(b, kind="stable"):
+                if b[k] >= best:
+                    break
+                best = min(best, self._distance(p, int(k), float(b[k])))
+            out[i] = best
+        return out
+
     def lower_bounds(self, pts: np.ndarray) -> np.ndarray:
         """(n, m) lower bounds of the distance from each point to each obstacle (numpy)."""
         out = np.empty((len(pts), len(self.objects)))

@@ -6,7 +6,7 @@ import copy
 import numpy as np
 import pytest
 
-from gcs.flight_report import analyse
+from gcs.flight_report import analyse, polyline_distance
 from gcs.flight_telemetry import Flight, VehicleFlight
 from gcs.mission_build import build_missions, lift
 from geometry.shapes import Ball
@@ -87,3 +87,20 @@ def test_clearance_counts_the_scenario_obstacles_where_they_were():
         pytest.approx(expected(tk - 2.0, v=v, c0=moving.center), abs=1e-9)
     assert clear(at=tk - 2.0, shape=moving, velocity=-v) == \
         pytest.approx(expected(tk - 2.0, v=-v, c0=moving.center), abs=1e-9)  # the other way
+
+
+def test_polyline_distance_is_the_least_over_every_segment():
+    """The pruned search (segments near the nearest vertex) gives what measuring every
+    segment gives, on random walks with repeated vertices and points near and far."""
+    rng = np.random.default_rng(4)
+    for trial in range(40):
+        m = int(rng.integers(2, 200))
+        line = np.cumsum(rng.normal(size=(m, 3)) * rng.uniform(0.001, 1.0), axis=0)
+        if trial % 2:
+            line[rng.integers(0, m, 3)] = line[0]  # zero-length and doubling-back segments
+        p = line[rng.integers(0, m, 30)] + rng.normal(size=(30, 3)) * rng.uniform(0.0, 3.0)
+        a, ab = line[:-1], np.diff(line, axis=0)
+        u = np.clip(np.einsum("pmk,mk->pm", p[:, None] - a, ab)
+                    / np.maximum((ab * ab).sum(axis=1), 1e-18), 0.0, 1.0)
+        every = np.linalg.norm(p[:, None] - (a + u[..., None] * ab), axis=2).min(axis=1)
+        assert polyline_distance(p, line) == pytest.approx(every, abs=1e-12)

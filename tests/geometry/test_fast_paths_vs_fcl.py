@@ -202,6 +202,9 @@ def test_lower_bounds_and_exact_distances(seed, dim):
     got = [solids.point_clearance(pts[i]) for i in free]
     assert [k for _, k in got] == [int(exact[i].argmin()) for i in free]
     assert [d for d, _ in got] == pytest.approx([exact[i].min() for i in free], abs=1e-12)
+    many = solids.point_clearances(pts)  # all at once, FCL only where a bound is below the best
+    assert many == pytest.approx([solids.point_clearance(p)[0] for p in pts], abs=1e-12)
+    assert many[free] == pytest.approx([exact[i].min() for i in free], abs=1e-12)
 
 
 @pytest.mark.parametrize("seed", SEEDS)

@@ -39,6 +39,7 @@ from planner.plan import Plan, VehiclePlan
 log = logging.getLogger(__name__)
 
 DEFAULT_TOLERANCE = 0.02  # [map units] mission polyline vs trajectory samples
+CHORD_STEP = 0.02  # [map units] a mission leg's clearance is sampled this often (then exact)
 ROUNDING = 1.2e-7  # [deg] worst lat/lon error of the 1e-7 deg integers, with margin
 POINT_RADIUS = 0.01  # [map units] least clearance even for a point vehicle (radius 0 maps):
 # the simulator's contact radius (it needs a positive one), and a margin for the 64-gon
@@ -193,13 +194,23 @@ def _route(world: World, samples: np.ndarray, tolerance: float,
     keep = simplify(samples, max(tolerance - 2 * margin, tolerance / 2))
     added = 0
     ints_at: dict[int, tuple[int, int, float]] = {}
-    clear_at: dict[tuple[int, int], float] = {}  # (i, j) -> clearance of that rounded chord
+    sampled_at: dict[tuple[int, int], float] = {}  # (i, j) -> the rounded chord's, sampled
+    exact_at: dict[tuple[int, int], float] = {}  # (i, j) -> the same, exact
 
-    def chord(i: int, j: int) -> float:
-        if (i, j) not in clear_at:
-            ends = np.array([as_flown(world, *ints_at[i]), as_flown(world, *ints_at[j])])
-            clear_at[i, j] = obstacles.path_clearance(ends, step=0.02, exact=True)
-        return clear_at[i, j]
+    def chord(i: int, j: int, floor: float = radius) -> float:
+        """The clearance of the rounded chord i-j: exact (to 1e-9) where it may be less than
+        `floor`, else its sampled minimum, which is then at least `floor` (between two
+        samples the distance falls at most half their spacing below theirs): the exact
+        search of every chord was most of a re-plan's mission build."""
+        if (i, j) in exact_at:
+            return exact_at[i, j]
+        ends = np.array([as_flown(world, *ints_at[i]), as_flown(world, *ints_at[j])])
+        if (i, j) not in sampled_at:
+            sampled_at[i, j] = obstacles.path_clearance(ends, step=CHORD_STEP)
+        if sampled_at[i, j] - CHORD_STEP / 2 >= floor:
+            return sampled_at[i, j]
+        exact_at[i, j] = obstacles.path_clearance(ends, step=CHORD_STEP, exact=True)
+        return exact_at[i, j]
 
     sample_clear: np.ndarray | None = None
 
@@ -232,8 +243,11 @@ def _route(world: World, samples: np.ndarray, tolerance: float,
     for a in range(len(keep) - 1):
         i, j = keep[a], keep[a + 1]
         dev = max(dev, float(segment_distances(samples[i : j + 1], pts[a], pts[a + 1]).max()))
-    clearance = min(chord(keep[a], keep[a + 1]) for a in range(len(keep) - 1)) if len(keep) > 1 \
-        else obstacles.point_clearance(pts[0])[0]
+    # the least exact chord clearance: the chords in order of their sampled one, each
+    # searched exactly only while it may come below the least found so far
+    clearance = np.inf if len(keep) > 1 else obstacles.point_clearance(pts[0])[0]
+    for ij in sorted(zip(keep, keep[1:]), key=lambda ij: chord(*ij, floor=-np.inf)):
+        clearance = min(clearance, chord(*ij, floor=clearance))
     return _Route(ints=ints, points=pts, deviation=dev, clearance=clearance, added=added)
 
 

@@ -32,9 +32,10 @@ would close in on one of them standing there before it can leave (`_blocked`), a
 they report standing still; re-plan them from there (planner.replan) to leave at resume_at =
 now + the expected latency in flight time (the planning time per vehicle measured so far,
 first by a trial re-plan as the flight starts, x LATENCY_FACTOR, times the vehicles' clock
-rate); build their missions (gcs.mission_build.build_resumed_mission), check them as they
-will be flown against everyone's missions and the known static hazards, upload and verify them
-(upload_all) in a helper thread while the main loop keeps following everyone else; then
+rate) and build their missions (gcs.mission_build.build_resumed_mission), both in the
+planning process; check them as they will be flown against everyone's missions and the known
+static hazards, upload and verify them (upload_all) in a helper thread while the main loop
+keeps following everyone else; then
 DO_SET_MISSION_CURRENT to the first waypoint and, at resume_at, the dialect's resume (AUTO).
 Missions verified after they were to leave all leave later together if that is still safe
 (`_later`). A re-plan that is not ok, missions that are not safe, an upload that fails: the
@@ -161,6 +162,7 @@ class _Job:
     clients: list[MissionClient] = field(default_factory=list)  # its uploads
     handover: threading.Event = field(default_factory=threading.Event)  # links wanted
     go: threading.Event = field(default_factory=threading.Event)  # links handed over
+    trace: dict[str, float] = field(default_factory=dict)  # [s monotonic] step -> when (log)
 
 
 class Replanner:
@@ -374,6 +376,9 @@ class Replanner:
             self.job.go.set()
         if self.job is not None and self.job.done.is_set():
             job, self.job = self.job, None
+            job.trace["seen"] = time.monotonic()
+            log.info("re-plan %d attempt %d: %s", job.number, job.attempt, ", ".join(
+                f"{k} +{v - job.event_wall:.3f}" for k, v in job.trace.items()))
             self._finish(job)
         if self.job is None and self.pending:  # (a resume may still be waiting: first)
             causes, self.pending, self.guarded = self.pending, [], 0
@@ -761,6 +766,7 @@ class Replanner:
                         speeds={vid: self.speeds[vid] for vid in need if vid in self.speeds},
                         marks={vid: len(self.vehicles[vid].t) for vid in need},
                         stop_by=time.monotonic() + STOP_WAIT)
+        self.job.trace["held"] = time.monotonic()  # (acknowledged)
 
     def _launch(self, job: _Job) -> None:
         """Start the job's planning (in the helper thread) once its held vehicles report
@@ -773,6 +779,7 @@ class Replanner:
         if not stand and time.monotonic() < job.stop_by:
             return
         job.started, job.started_wall = True, time.monotonic()
+        job.trace["stood"] = job.started_wall
         job.positions, job.now = self._positions(), self.clock
         job.resume_at = job.now + self._latency_sim(len(job.held))
         threading.Thread(target=self._work, args=(job,), name=f"replan-{job.number}",
@@ -793,14 +800,18 @@ class Replanner:
 
     def _plan_and_upload(self, job: _Job) -> None:
         t0 = time.monotonic()
+        hazards = self.hazards()
         args = dict(now=job.now, resume_at=job.resume_at, positions=job.positions,
-                    replan_ids=job.held, hazards=self.hazards(), gone=self._gone(),
+                    replan_ids=job.held, hazards=hazards, gone=self._gone(),
                     speeds=job.speeds or None, moving_margin=self.moving_margin,
                     seed=self.seed + job.attempt - 1)  # (the same seed would fail the same way)
-        r = self.pool.submit(_replan, self.world, self.plan, args).result() if self.pool \
-            else _replan(self.world, self.plan, args)
-        job.planning_time = time.monotonic() - t0
-        self.per_vehicle = job.planning_time / max(len(r.replanned), 1)
+        build = dict(resume_at=job.resume_at, speeds=job.speeds, tolerance=self.tolerance,
+                     static=hazards.static)
+        r, new = self.pool.submit(_replan, self.world, self.plan, args, build).result() \
+            if self.pool else _replan(self.world, self.plan, args, build)
+        job.trace["planned"] = time.monotonic()  # and built
+        job.planning_time = r.planning_time
+        self.per_vehicle = (job.trace["planned"] - t0) / max(len(r.replanned), 1)
         job.result = r
         log.info("re-plan %d attempt %d: planned in %.2f s: ok %s, re-planned %s, failures %s",
                  job.number, job.attempt, job.planning_time, r.ok, r.replanned, r.failures)
@@ -814,7 +825,6 @@ class Replanner:
         if set(r.replanned) - set(job.held):
             job.problem = "grow"
             return
-        new = self._build(job, r.plan)
         log.info("re-plan %d: now %.2f resume_at %.2f positions %s", job.number, job.now,
                  job.resume_at, {k: list(np.round(v, 5)) for k, v in job.positions.items()})
         if (problem := self._check(job, new)) is not None:
@@ -822,29 +832,16 @@ class Replanner:
                 f"the new missions are not safe as flown: {problem}"
             return
         job.missions = new
+        job.trace["checked"] = time.monotonic()
         ids = sorted(new)
         job.handover.set()  # the main loop hands these links over between two of its reads
         job.go.wait()
+        job.trace["handed"] = time.monotonic()
         clients = job.clients = [MissionClient(self.links[vid], self.timeouts) for vid in ids]
         outcomes = upload_all(clients, [self.links[vid].dialect.mission(new[vid].items)
                                         for vid in ids])
         job.uploads = {vid: None if o.ok else str(o.error) for vid, o in zip(ids, outcomes)}
-        job.verified_wall = time.monotonic()
-
-    def _build(self, job: _Job, plan: Plan) -> dict[int, VehicleMission]:
-        shapes = list(self.w3.obstacles) + [self.world.embed(s) for s in self.hazards().static]
-        obstacles = ObstacleSet(shapes)
-        out = {}
-        for vp in plan.vehicles:
-            if vp.id not in job.held:
-                continue
-            start = next(v.start for v in self.world.vehicles if v.id == vp.id)
-            out[vp.id] = build_resumed_mission(
-                self.w3, vp, home=lift(self.w3, np.asarray([start]))[0],
-                resume_at=job.resume_at, cruise_speed=plan.cruise_speed,
-                flown_speed=job.speeds.get(vp.id), tolerance=self.tolerance,
-                obstacles=obstacles)
-        return out
+        job.verified_wall = job.trace["verified"] = time.monotonic()
 
     def _check(self, job: _Job, new: dict[int, VehicleMission]) -> str | None:
         """The new missions as they will be flown: clear of obstacles and the known static
@@ -1057,11 +1054,32 @@ def flown_plan(original: Plan, replans) -> Plan:
     return replace(original, vehicles=vehicles)
 
 
-def _replan(world: World, plan: Plan, args: dict):
-    """planner.replan.replan (in the planning process)."""
+def _replan(world: World, plan: Plan, args: dict, build: dict | None = None):
+    """planner.replan.replan, then (`build`: `_resumed_missions`' keywords) the resumed
+    missions of the vehicles asked for, if it is ok and re-planned no others: (Replanned,
+    missions or None). In the planning process: the build (an exact clearance search along
+    every mission leg near an obstacle) does not share the interpreter with the telemetry
+    loop, which had made it take twice its CPU time."""
     from planner.replan import replan
 
-    return replan(world, plan, **args)
+    r = replan(world, plan, **args)
+    if build is None or not r.ok or set(r.replanned) - set(args["replan_ids"]):
+        return r, None
+    return r, _resumed_missions(world, r.plan, args["replan_ids"], **build)
+
+
+def _resumed_missions(world: World, plan: Plan, ids, *, resume_at: float, speeds: dict,
+                      tolerance: float, static) -> dict[int, VehicleMission]:
+    """The missions of the re-planned vehicles `ids` (gcs.mission_build.build_resumed_mission),
+    their clearance measured to the map's obstacles and the static hazards."""
+    w3 = world.embedded()
+    obstacles = ObstacleSet(list(w3.obstacles) + [world.embed(s) for s in static])
+    starts = {v.id: v.start for v in world.vehicles}
+    return {vp.id: build_resumed_mission(
+                w3, vp, home=lift(w3, np.asarray([starts[vp.id]]))[0], resume_at=resume_at,
+                cruise_speed=plan.cruise_speed, flown_speed=speeds.get(vp.id),
+                tolerance=tolerance, obstacles=obstacles)
+            for vp in plan.vehicles if vp.id in ids}
 
 
 def _no_hazards():

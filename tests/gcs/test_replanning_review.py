@@ -120,7 +120,11 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
     from holding its vehicles on. The flight is cut short (an operator's Ctrl-C) once vehicle 4
     is held (+2 s for the hold to be heard) or re-plan 1 is done, whichever comes first: no
     moment of the flight clock is assumed (under load the gcs's reaction takes seconds of
-    flight at speedup 40)."""
+    flight at speedup 40). The Ctrl-C is raised by the watch itself on the main thread (the
+    next position it hears there: while a re-plan uploads, the helper thread hears that
+    re-plan's vehicles), not sent with _thread.interrupt_main: a signal handled by the main
+    thread wherever it then is was once lost (the flight flew on to the end, not aborted, in
+    a full-suite run)."""
 
     def watch(replanner, links):
         [east] = [e for e in replanner.obstacles if e.name == "east"]
@@ -131,22 +135,25 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
             if replanner.job is not None and not told:
                 told.append(t)
                 replanner.obstacles.append(east)  # learnt at its time, now re-plan 1 is begun
-            if on_position.seen:
-                return
-            on_position.done = on_position.done or bool(replanner.records)
-            if 4 in replanner.held and on_position.held is None:
-                on_position.held = t
-            if ((on_position.held is not None and t > on_position.held + 2.0)  # its hold heard
-                    or on_position.done or t > 40.0):
-                on_position.seen = True
-                _thread.interrupt_main()
+            if not on_position.seen:
+                on_position.done = on_position.done or bool(replanner.records)
+                if 4 in replanner.held and on_position.held is None:
+                    on_position.held = t
+                on_position.seen = ((on_position.held is not None
+                                     and t > on_position.held + 2.0)  # its hold heard
+                                    or on_position.done or t > 40.0)
+            if on_position.seen and not on_position.stopped \
+                    and threading.current_thread() is threading.main_thread():
+                on_position.stopped = True
+                raise KeyboardInterrupt  # the operator's Ctrl-C
 
-        on_position.seen = on_position.done = False
+        on_position.seen = on_position.done = on_position.stopped = False
         on_position.held = None
         watch.on_position = on_position
         return on_position
 
     flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, watch=watch)
+    assert watch.on_position.stopped, out + err
     assert flight.aborted, out + err  # by the test
     assert not watch.on_position.done, ("re-plan 1 was done before vehicle 4 was held", out, err)
     v4 = next(v for v in flight.vehicles if v.id == 4)

@@ -190,11 +190,12 @@ def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tm
 
 
 def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
-    """Vehicle 1 flies at 0.04 x its speed from t=45 s: it falls 0.05 behind its plan before
-    three slow reports come, and is re-planned at the speed it shows, once; it reaches its
-    goal (review finding 3: it was re-planned at the mission's speed again and again)."""
+    """Vehicle 1 flies at 0.04 x its speed from t=48 s (2.5 s before its goal: the rest takes
+    a minute of flight so): it falls 0.05 behind its plan before three slow reports come, and
+    is re-planned at the speed it shows, once; it reaches its goal (review finding 3: it was
+    re-planned at the mission's speed again and again)."""
     world, _, ms = map2
-    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 45.0\nkind = "slow"\n'
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 48.0\nkind = "slow"\n'
                                        'vehicle = 1\nfactor = 0.04\n')
     mine = [r for r in replanner.records if 1 in r.held]
     assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, out + err
@@ -215,13 +216,13 @@ def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
 
 def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, tmp_path):
     """Vehicle 5 follows vehicle 4 two seconds behind on the same route. Vehicle 4 slows to a
-    fifth of its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
+    half its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
     second or two of flight, long before any re-plan is done, so it is held with it at once
     (the map2-popup regression of the first fix: a held vehicle was run into by the one
     behind it, 0.204 apart, while the planner found that it had to re-plan that one too)."""
     world, _, ms = map2
     flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "slow"\n'
-                                       'vehicle = 4\nfactor = 0.2\n', speedup=20)
+                                       'vehicle = 4\nfactor = 0.5\n', speedup=20)
     first = next(r for r in replanner.records if 4 in r.held)
     assert 5 in first.held, out + err
     report = analyse(flight, ms, replanner.flown_plan(), world)

@@ -2,6 +2,7 @@
 share of random scenarios flown without a breach.
 
     python benchmarks/replan_latency.py [--runs N] [--random N] [--speedup S] [--skip-50]
+                                        [--trees BEFORE,AFTER]
 
 Each run is `gcs plan-and-upload --fly --scenario FILE` with the embedded simulator (real
 processes, real UDP), the latency read from its report line ("re-plan 1 ... verified in X s
@@ -15,6 +16,10 @@ processes, real UDP), the latency read from its report line ("re-plan 1 ... veri
     (tests/peers/flight_checks.py): clearance to every obstacle (the map's and the
     scenario's, where they were) and separation at every instant.
 Prints medians (and the machine's load, which the latency follows: the re-plan is CPU-bound).
+
+Side by side (--trees /work/main,.): every flight is flown by each source tree in turn (`python
+-m gcs` of that tree, in a process of its own), the same worlds and scenarios, so that both
+see the same load; a median per tree.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import io
 import os
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -45,11 +51,17 @@ LINE = re.compile(r"re-plan \d+ at t=[\d.]+ s: .*?; re-planned ([\d, ]+); verifi
                   r" \(event to verified missions; planning ([\d.]+) s\)")
 
 
-def fly(map_arg: str, scenario: str, *, seed: int, speedup: float, log: Path) -> tuple[int, str]:
+def fly(map_arg: str, scenario: str, *, seed: int, speedup: float, log: Path,
+        tree: str | None = None) -> tuple[int, str]:
+    """One flight: this tree's gcs in this process, or `tree`'s in a process of its own."""
+    argv = ["plan-and-upload", "--map", map_arg, "--fly", "--seed", str(seed), "--speedup",
+            f"{speedup:g}", "--scenario", scenario, "--sim-log", str(log), "--no-rrd"]
+    if tree is not None:
+        p = subprocess.run([sys.executable, "-m", "gcs", *argv], cwd=tree, capture_output=True,
+                           text=True, env={**os.environ, "PYTHONPATH": tree})
+        return p.returncode, p.stdout + p.stderr
     out, err = io.StringIO(), io.StringIO()
-    code = main(["plan-and-upload", "--map", map_arg, "--fly", "--seed", str(seed),
-                 "--speedup", f"{speedup:g}", "--scenario", scenario, "--sim-log", str(log),
-                 "--no-rrd"], Env(stdout=out, stderr=err))
+    code = main(argv, Env(stdout=out, stderr=err))
     return code, out.getvalue() + err.getvalue()
 
 
@@ -58,28 +70,37 @@ def latencies(text: str) -> list[tuple[int, float, float]]:
     return [(len(ids.split(",")), float(s), float(p)) for ids, s, p in LINE.findall(text)]
 
 
-def run_latency(label: str, cases, speedup: float, target: float) -> None:
+def run_latency(label: str, cases, speedup: float, target: float, trees) -> None:
     # the event's latency is its first re-plan's; later ones in the same flight (a vehicle
     # found late after resuming) are counted, not averaged in
-    got, planning, later = [], [], 0
+    got = {t: ([], [], [0]) for t in trees}
     for map_arg, scenario, seed in cases:
-        with tempfile.TemporaryDirectory() as d:
-            code, text = fly(map_arg, scenario, seed=seed, speedup=speedup,
-                             log=Path(d) / "log.jsonl")
-        lat = latencies(text)
-        if lat:
-            got.append(lat[0][1])
-            planning.append(lat[0][2])
-            later += len(lat) - 1
-        print(f"  {label} seed {seed}: exit {code}, re-plans {lat}", file=sys.stderr)
-    if got:
-        med = statistics.median(got)
-        print(f"{label}: median event-to-verified latency {med:.2f} s over {len(got)} events"
-              f" (target {target:g} s: {'met' if med < target else 'NOT met'}), of which"
-              f" planning (planner.replan) {statistics.median(planning):.2f} s; {later} later"
-              " re-plans in the same flights")
-    else:
-        print(f"{label}: no re-plan was verified")
+        for tree in trees:
+            lat_, planning, later = got[tree]
+            with tempfile.TemporaryDirectory() as d:
+                code, text = fly(map_arg, scenario, seed=seed, speedup=speedup,
+                                 log=Path(d) / "log.jsonl", tree=tree)
+            lat = latencies(text)
+            if lat:
+                lat_.append(lat[0][1])
+                planning.append(lat[0][2])
+                later[0] += len(lat) - 1
+            print(f"  {label}{_named(tree)} seed {seed}: exit {code}, re-plans {lat}",
+                  file=sys.stderr)
+    for tree, (lat_, planning, later) in got.items():
+        if lat_:
+            med = statistics.median(lat_)
+            print(f"{label}{_named(tree)}: median event-to-verified latency {med:.2f} s over"
+                  f" {len(lat_)} events ({', '.join(f'{x:.2f}' for x in lat_)}; target"
+                  f" {target:g} s: {'met' if med < target else 'NOT met'}), of which planning"
+                  f" (planner.replan) {statistics.median(planning):.2f} s; {later[0]} later"
+                  " re-plans in the same flights")
+        else:
+            print(f"{label}{_named(tree)}: no re-plan was verified")
+
+
+def _named(tree: str | None) -> str:
+    return "" if tree is None else f" [{tree}]"
 
 
 def random_world_case(d: Path, seed: int, *, vehicles: int, size: float, obstacles: int,
@@ -98,11 +119,14 @@ def main_(argv=None) -> int:
                     help="random scenarios for the breach share (default 8)")
     ap.add_argument("--speedup", type=float, default=10.0, help="simulator (default 10)")
     ap.add_argument("--skip-50", action="store_true", help="no 50-vehicle runs")
+    ap.add_argument("--trees", default="",
+                    help="BEFORE,AFTER: source trees flown side by side (see the docstring)")
     a = ap.parse_args(argv)
+    trees = [str(Path(t).resolve()) for t in a.trees.split(",")] if a.trees else [None]
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores, speedup"
           f" {a.speedup:g}")
     run_latency("5 vehicles (map 2, pop-up)", [("map2", "map2-popup", s) for s in range(a.runs)],
-                a.speedup, 0.5)
+                a.speedup, 0.5, trees)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         if not a.skip_50:
@@ -111,20 +135,24 @@ def main_(argv=None) -> int:
                 w, sc, _ = random_world_case(d, s, vehicles=50, size=40, obstacles=30,
                                              kind="popup")
                 cases.append((w, sc, 0))
-            run_latency("50 vehicles (random world, pop-up)", cases, a.speedup, 3.0)
-        clean, t0 = 0, time.monotonic()
+            run_latency("50 vehicles (random world, pop-up)", cases, a.speedup, 3.0, trees)
+        clean, t0 = dict.fromkeys(trees, 0), time.monotonic()
         for s in range(a.random):
             kind = KINDS[s % len(KINDS)]
             w, sc, world = random_world_case(d, 100 + s, vehicles=4, size=16, obstacles=12,
                                              kind=kind)
-            code, text = fly(w, sc, seed=0, speedup=a.speedup, log=d / "log.jsonl")
-            bad = check_flight(d / "log.jsonl", world).violations(world.radius,
-                                                                   world.separation)
-            clean += not bad
-            print(f"  random {kind} {s}: exit {code}, {'no breach' if not bad else bad}",
-                  file=sys.stderr)
-        print(f"random scenarios flown with no breach: {clean} of {a.random}"
-              f" ({100 * clean / max(a.random, 1):.0f} %), {time.monotonic() - t0:.0f} s")
+            for tree in trees:
+                code, text = fly(w, sc, seed=0, speedup=a.speedup, log=d / "log.jsonl",
+                                 tree=tree)
+                bad = check_flight(d / "log.jsonl", world).violations(world.radius,
+                                                                       world.separation)
+                clean[tree] += not bad
+                print(f"  random {kind} {s}{_named(tree)}: exit {code},"
+                      f" {'no breach' if not bad else bad}", file=sys.stderr)
+        for tree in trees:
+            print(f"random scenarios flown with no breach{_named(tree)}: {clean[tree]} of"
+                  f" {a.random} ({100 * clean[tree] / max(a.random, 1):.0f} %),"
+                  f" {time.monotonic() - t0:.0f} s")
     return 0
 
 

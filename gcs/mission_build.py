@@ -212,15 +212,23 @@ def _route(world: World, samples: np.ndarray, tolerance: float,
         exact_at[i, j] = obstacles.path_clearance(ends, step=CHORD_STEP, exact=True)
         return exact_at[i, j]
 
-    sample_clear: np.ndarray | None = None
+    sample_bounds: np.ndarray | None = None  # (samples, obstacles) lower bounds
+    sample_near: dict[tuple[int, int], bool] = {}  # (sample, obstacle) -> nearer than radius
 
     def trajectory_clear(i: int, j: int) -> bool:
         """Is the trajectory itself clear between samples i and j? (If not, more sub-points
-        cannot help: the plan is unsafe there and the check reports it.)"""
-        nonlocal sample_clear
-        if sample_clear is None:
-            sample_clear = np.array([obstacles.point_clearance(p)[0] for p in samples])
-        return bool(sample_clear[i : j + 1].min() >= radius)
+        cannot help: the plan is unsafe there and the check reports it.) Measured (FCL) only
+        where the distance's lower bound does not decide it."""
+        nonlocal sample_bounds
+        if sample_bounds is None:
+            sample_bounds = obstacles.lower_bounds(samples)
+        for p, k in zip(*np.nonzero(sample_bounds[i : j + 1] < radius)):
+            key = (i + int(p), int(k))
+            if key not in sample_near:
+                sample_near[key] = obstacles.distance(samples[key[0]], key[1]) < radius
+            if sample_near[key]:
+                return False
+        return True
 
     for _ in range(500):
         for k in keep:

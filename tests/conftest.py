@@ -3,7 +3,8 @@ every test module.
 
 Run in parallel (pytest-xdist, `-n` in pyproject's addopts), the planner's numba kernels are
 compiled once, by a background process started before the workers (about 35 s of one core on a
-fresh clone, two seconds from the cache): a test that may plan waits for it before it starts,
+fresh clone, two seconds from numba's cache; none once the ahead-of-time module is built, which
+holds every type the planner calls them with): a test that may plan waits for it before it starts,
 and while nothing is cached yet the tests that never plan (tests/sim, tests/missions) run
 first, instead of each worker compiling the same kernels at once. In the same way the one
 picture test's ~8 s of headless Chromium (tests/peers/recording_picture.py) renders in the
@@ -87,6 +88,15 @@ def _kernels_cached() -> bool:
     return next(iter(found), None) is not None
 
 
+def compiled_ahead_of_time() -> bool:
+    """The ahead-of-time module for these sources is built (planner.compiled): it holds the
+    kernels in every type of their warm_calls, the warm-up's plans would only load it (~1 s
+    of CPU, and the planning tests waiting for it)."""
+    from planner import compiled
+
+    return compiled.built() and os.environ.get(compiled.ENV, "").lower() != "jit"
+
+
 def pytest_configure(config):
     if not hasattr(config, "workerinput"):  # once, in the main process
         for d in SOURCES:
@@ -97,6 +107,9 @@ def pytest_configure(config):
         os.environ[WARM] = str(done)  # the workers inherit these
         os.environ[COLD] = "0" if _kernels_cached() else "1"
         os.environ[recording_picture.ENV] = tempfile.mkdtemp(prefix="salpgcs-picture-")
+        if compiled_ahead_of_time():  # every type the planner calls them with: no warm-up
+            done.touch()
+            return
         config._kernels_warmup = subprocess.Popen(  # waited for in pytest_unconfigure
             [sys.executable, "-c", WARM_UP, str(done)],
             cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -112,6 +125,7 @@ def pytest_unconfigure(config):
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # the warm-up and any build it started
         proc.wait()
+    if hasattr(config, "_kernels_dir"):
         shutil.rmtree(config._kernels_dir, ignore_errors=True)
         shutil.rmtree(os.environ[recording_picture.ENV], ignore_errors=True)
 

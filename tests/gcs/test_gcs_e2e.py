@@ -1,5 +1,5 @@
 """End to end over real UDP with the real simulator process: `gcs plan-and-upload --map map2
---fly` at a high speedup. All five vehicles reach their goals, nothing collides, separation
+--fly` at 30x. All five vehicles reach their goals, nothing collides, separation
 holds, and the Rerun recording agrees with the simulator's own flight log."""
 
 import io
@@ -18,7 +18,10 @@ from geometry import ObstacleSet
 from missions import load_map
 from planner.checks import min_separation
 
-SPEEDUP = 200
+# about as fast as the simulator flies five vehicles on a loaded machine: beyond it, it runs
+# flat out whenever the gcs is busy (the report, the recording), standing vehicles' telemetry
+# piling up for the gcs to read (at 200: ~1.9x the CPU of 30 at load 12-16)
+SPEEDUP = 30
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +113,7 @@ def test_recording_has_every_flown_track_and_checks_agree_with_the_log(flown):
         assert f"/world/uav{v.id}/mission" in rows and f"/world/uav{v.id}/trajectory" in rows
         # clearance recorded vs clearance of the simulator's logged positions
         rec_clear = column(f"/flight/clearance/uav{v.id}", "Scalars:scalars").min()
-        log_clear = min(obstacles.point_clearance(p)[0] for p in log_tracks[v.id][1])
+        log_clear = obstacles.point_clearances(log_tracks[v.id][1]).min()
         assert rec_clear >= world.radius
         assert abs(rec_clear - log_clear) < 0.01
     rec_sep = column("/flight/separation", "Scalars:scalars").min()

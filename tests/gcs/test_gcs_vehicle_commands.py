@@ -41,7 +41,11 @@ def _status_row(out):
 
 
 @pytest.mark.parametrize("kind", ["sim", "sim-px4", "mavsdk"])
-def test_status_upload_download_clear(tmp_path, kind):
+def test_status_upload_download_clear(tmp_path, kind, monkeypatch):
+    # MAVSDK's vehicle streams no position: `status` listens its full LISTEN (1 s) for one
+    # each time; 0.3 s is ~30 of our simulator's position reports at 10x (the test asserts
+    # neither the position nor the wait)
+    monkeypatch.setattr("gcs.cmd_status.LISTEN", 0.3)
     items = map2_missions()[1].missions[0].items
     src = tmp_path / "m.waypoints"
     src.write_text(to_waypoints(items))

@@ -98,6 +98,12 @@ def compiled_ahead_of_time() -> bool:
 
 
 def pytest_configure(config):
+    # pytest's last look for unraisable exceptions collects garbage five times over the whole
+    # heap (0.16 s each in a worker: ~2.4 s of CPU a run); once finds what our tests leave
+    with contextlib.suppress(ImportError):
+        from _pytest.unraisableexception import gc_collect_iterations_key
+
+        config.stash[gc_collect_iterations_key] = 1
     if not hasattr(config, "workerinput"):  # once, in the main process
         for d in SOURCES:
             compileall.compile_dir(ROOT / d, quiet=2, rx=REWRITTEN)

@@ -69,7 +69,7 @@ def test_forced_unsafe_flight_is_reported_with_violations_recorded(tmp_path):
     m.write_text(BUMP)  # goals 0.3 apart, vehicles 0.2 in radius: they must touch
     rrd = tmp_path / "f.rrd"
     code, out, err = _run(["plan-and-upload", "--map", str(m), "--pop", "5", "--iters", "3",
-                           "--force", "--fly", "--speedup", "30", "--rrd", str(rrd),
+                           "--force", "--fly", "--speedup", "100", "--rrd", str(rrd),
                            "--no-replan"])  # as planned: re-planning may save it, or not
     assert code == 1
     assert "the flight did not go as planned (vehicles 1, 2); separation violated" in err

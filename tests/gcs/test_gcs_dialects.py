@@ -33,9 +33,8 @@ def test_px4_vehicle_stores_the_mission_without_home():
 
 
 def test_map2_flies_on_the_px4_personality():
-    # 30x: about what the simulator keeps up with for five vehicles (tests/gcs/test_gcs_e2e.py)
     out, err = io.StringIO(), io.StringIO()
-    code = main(["plan-and-upload", "--map", "map2", "--fly", "--no-rrd", "--speedup", "30",
+    code = main(["plan-and-upload", "--map", "map2", "--fly", "--no-rrd", "--speedup", "300",
                  "--sim-args", "--autopilot px4"], Env(stdout=out, stderr=err))
     assert code == 0, err.getvalue()
     text = out.getvalue()

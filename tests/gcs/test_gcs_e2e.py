@@ -1,5 +1,5 @@
 """End to end over real UDP with the real simulator process: `gcs plan-and-upload --map map2
---fly` at 30x. All five vehicles reach their goals, nothing collides, separation
+--fly` at a high speedup. All five vehicles reach their goals, nothing collides, separation
 holds, and the Rerun recording agrees with the simulator's own flight log."""
 
 import io
@@ -18,10 +18,7 @@ from geometry import ObstacleSet
 from missions import load_map
 from planner.checks import min_separation
 
-# about as fast as the simulator flies five vehicles on a loaded machine: beyond it, it runs
-# flat out whenever the gcs is busy (the report, the recording), standing vehicles' telemetry
-# piling up for the gcs to read (at 200: ~1.9x the CPU of 30 at load 12-16)
-SPEEDUP = 30
+SPEEDUP = 200
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,7 @@ from missions import load_map
 
 def test_map2d_plans_uploads_and_flies_to_its_goal(tmp_path):
     out, err = io.StringIO(), io.StringIO()
-    # 30x: the simulator keeps up (at 200 it ran flat out whenever the gcs was busy: 5 s of
-    # its CPU at load 15, for a 15 s flight)
-    argv = ["plan-and-upload", "--map", "map2d", "--fly", "--speedup", "30", "--no-rrd",
+    argv = ["plan-and-upload", "--map", "map2d", "--fly", "--speedup", "200", "--no-rrd",
             "--sim-log", str(tmp_path / "log.jsonl"), "--out", str(tmp_path / "plan.json")]
     code = main(argv, Env(stdout=out, stderr=err))
     assert code == 0, err

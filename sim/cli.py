@@ -6,6 +6,7 @@ import argparse
 import logging
 import signal
 import sys
+from collections.abc import Callable
 from enum import IntEnum
 from typing import TYPE_CHECKING, TextIO
 
@@ -58,7 +59,7 @@ def _seed(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="sim", description=__doc__)
-    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    ap.add_argument("--version", action=_Version, nargs=0, help="show the version and exit")
     sub = ap.add_subparsers(dest="command", required=True)
     defaults = _WithDefaults
     s = sub.add_parser("serve", help="simulate a map's vehicles, one MAVLink endpoint each",
@@ -102,13 +103,19 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
+class _Version(argparse.Action):
+    """--version, the installed package's version looked up only when asked (importlib.metadata
+    costs ~25 ms of every start-up)."""
 
-    try:
-        return version("salpgcs")
-    except PackageNotFoundError:
-        return "unknown"
+    def __call__(self, parser, namespace, values, option_string=None):
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("salpgcs")
+        except PackageNotFoundError:
+            v = "unknown"
+        print(f"{parser.prog} {v}")
+        parser.exit()
 
 
 def read_key(path: str) -> bytes:
@@ -183,7 +190,10 @@ def _scenario(path: str, world, n: int):
     return scenario
 
 
-def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
+def serve(args: argparse.Namespace, out: TextIO,
+          should_stop: Callable[[], bool] | None = None) -> ExitStatus:
+    """`sim serve`: until SIGINT/SIGTERM, or (another thread of this process serving, as the
+    tests do) until should_stop()."""
     from .server import Server
 
     config = serve_config(args)
@@ -192,13 +202,19 @@ def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
     except OSError as e:
         what = f"--log {args.log}" if e.filename else f"sockets on --host {args.host}"
         raise UsageError(f"cannot open {what}: {e.strerror or e}") from None
-    stop = {"flag": False}
+    if should_stop is None:
+        stop = {"flag": False}
 
-    def on_signal(signum, frame):
-        stop["flag"] = True
+        def on_signal(signum, frame):
+            stop["flag"] = True
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+
+        def should_stop():
+            return stop["flag"]
+    for name in ("sim.server", "sim.vehicle", "sim.mission"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     log = logging.getLogger("sim")
     for i, link in enumerate(server.links):
         host, port = config.out_addrs[i]
@@ -207,7 +223,7 @@ def serve(args: argparse.Namespace, out: TextIO) -> ExitStatus:
         la = link.address
         log.info("vehicle %d listens on %s:%d", i + 1, la[0], la[1])
     print("ready", file=out, flush=True)
-    server.run(lambda: stop["flag"], max_time=args.duration)
+    server.run(should_stop, max_time=args.duration)
     for i, link in enumerate(server.links):
         st = link.stats
         log.info("vehicle %d: %d datagrams in, %d out, %d undecodable, %d unsigned rejected, "
@@ -230,10 +246,6 @@ def main(argv: list[str] | None = None, out: TextIO | None = None,
     quiet = getattr(args, "quiet", False)
     logging.basicConfig(level=logging.WARNING if quiet else logging.INFO, stream=err,
                         format="sim: %(message)s")
-    if args.command == "serve":
-        logging.getLogger("sim.server").setLevel(logging.WARNING)
-        logging.getLogger("sim.vehicle").setLevel(logging.WARNING)
-        logging.getLogger("sim.mission").setLevel(logging.WARNING)
     try:
         if args.command == "serve":
             return serve(args, out)

@@ -6,13 +6,16 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 
 from __future__ import annotations
 
+import io
 import json
+import logging
 import os
 import re
 import select
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +26,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 import missions  # noqa: E402
+from sim import cli  # noqa: E402
 
 mavlink = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
@@ -56,18 +60,32 @@ def port_of(conn) -> int:
 
 @dataclass
 class Sim:
-    proc: subprocess.Popen
+    """A running `sim serve`: the process (`proc`), or the same command served by a thread of
+    this process (`thread`; the real CLI code and Server over real loopback UDP, its stdout
+    lines and log lines kept as the process's would be)."""
     conns: list
     stderr_path: Path
     log_path: Path | None
     stdout_lines: list = field(default_factory=list)
+    proc: subprocess.Popen | None = None
+    thread: threading.Thread | None = None
+    stop_event: threading.Event = field(default_factory=threading.Event)
+    status: int | None = None  # the thread's exit status
 
     def listen_ports(self) -> dict[int, int]:
         text = self.stderr_path.read_text()
         return {int(a): int(b) for a, b in re.findall(r"vehicle (\d+) listens on [\d.]+:(\d+)",
                                                        text)}
 
+    def alive(self) -> bool:
+        return self.proc.poll() is None if self.proc is not None else self.thread.is_alive()
+
     def stop(self, sig_term: bool = True) -> int:
+        if self.proc is None:
+            self.stop_event.set()
+            self.thread.join(10)
+            assert not self.thread.is_alive(), "the simulator thread did not stop"
+            return self.status
         if self.proc.poll() is None:
             self.proc.terminate() if sig_term else self.proc.send_signal(2)
             try:
@@ -78,18 +96,78 @@ class Sim:
         return self.proc.returncode
 
 
+class _Lines(io.TextIOBase):
+    """A text stream keeping complete lines (the thread's stdout)."""
+
+    def __init__(self, lines: list):
+        self.lines, self._part = lines, ""
+
+    def write(self, text: str) -> int:
+        *done, self._part = (self._part + text).split("\n")
+        self.lines += done
+        return len(text)
+
+
+class _ThreadLog(logging.Handler):
+    """The `sim` loggers' records of the calling thread into `path`, formatted as `sim serve`
+    formats them on its stderr."""
+
+    def __init__(self, path: Path):
+        super().__init__(logging.INFO)
+        self.file = open(path, "w")  # noqa: SIM115 - closed by _serve_in_thread
+        self.setFormatter(logging.Formatter("sim: %(message)s"))
+        ident = threading.get_ident()
+        self.addFilter(lambda record: record.thread == ident)
+
+    def emit(self, record):
+        self.file.write(self.format(record) + "\n")
+        self.file.flush()
+
+
+def _serve_in_thread(sim: Sim, argv: list[str]) -> None:
+    logger = logging.getLogger("sim")
+    logger.setLevel(logging.INFO)  # as `sim serve` without --quiet
+    handler = _ThreadLog(sim.stderr_path)
+    logger.addHandler(handler)
+    try:
+        args = cli.build_parser().parse_args(argv)
+        sim.status = cli.serve(args, _Lines(sim.stdout_lines), should_stop=sim.stop_event.is_set)
+    except cli.UsageError as e:
+        handler.file.write(f"sim: error: {e}\n")
+        sim.status = cli.ExitStatus.BAD_INPUT
+    finally:
+        logger.removeHandler(handler)
+        handler.file.close()
+
+
 def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "map1",
               log: bool = True, conns=None, timeout: float = 15.0,
-              explicit_ports: bool = True) -> Sim:
+              explicit_ports: bool = True, process: bool = False) -> Sim:
+    """`sim serve --map MAP --vehicles N ARGS`, each vehicle sending to one of `conns`, served
+    by a thread of this process, or with `process` the real `python -m sim` process (for
+    what only a process has: signals, exit status, its start-up)."""
     conns = conns if conns is not None else [connect_udpin() for _ in range(vehicles)]
     ports = ["--out-ports", ",".join(str(port_of(c)) for c in conns)] if explicit_ports else []
     log_path = tmp_path / "flight.jsonl" if log else None
-    cmd = [sys.executable, "-m", "sim", "serve", "--map", map_name, "--vehicles",
-           str(vehicles), *ports, *args]
+    argv = ["serve", "--map", map_name, "--vehicles", str(vehicles), *ports, *args]
     if log_path:
-        cmd += ["--log", str(log_path)]
+        argv += ["--log", str(log_path)]
     stderr_path = tmp_path / f"sim-stderr-{time.monotonic_ns()}.txt"
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
+    if not process:
+        sim = Sim(conns=conns, stderr_path=stderr_path, log_path=log_path)
+        sim.thread = threading.Thread(target=_serve_in_thread, args=(sim, argv),
+                                      name="sim serve", daemon=True)
+        sim.thread.start()
+        deadline = time.monotonic() + timeout
+        while "ready" not in sim.stdout_lines and sim.thread.is_alive() \
+                and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if "ready" in sim.stdout_lines:
+            return sim
+        sim.stop()
+        raise RuntimeError(f"sim did not become ready: {stderr_path.read_text()}")
+    proc = subprocess.Popen([sys.executable, "-m", "sim", *argv], cwd=REPO,
+                            stdout=subprocess.PIPE,
                             stderr=open(stderr_path, "w"))  # noqa: SIM115
     sim = Sim(proc=proc, conns=conns, stderr_path=stderr_path, log_path=log_path)
     deadline = time.monotonic() + timeout  # a guard against a hung start, not a speed limit:

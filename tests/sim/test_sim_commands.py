@@ -184,6 +184,6 @@ def test_known_killers_refused_with_a_reason(sim_factory):
     assert upload(conn, items) == mavlink.MAV_MISSION_INVALID_PARAM7
     for _ in range(2):  # two more periodic HOME_POSITIONs: still alive and well
         assert wait_msg(conn, "HOME_POSITION", 5) is not None
-    assert sim.proc.poll() is None
+    assert sim.alive()
     sim.stop()
     assert "0 handler errors, 0 encode errors" in sim.stderr_path.read_text()

@@ -143,7 +143,7 @@ def test_fuzz_every_vehicle_survives(sim_factory, arena):
     finally:
         sock.close()
     assert sent >= 10_000
-    assert sim.proc.poll() is None, "the simulator died"
+    assert sim.alive(), "the simulator died"
     # every vehicle still answers
     for vid in (1, 2, 3):
         hello(c[vid - 1], vid)
@@ -232,7 +232,7 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
             sock.sendto(f, ("127.0.0.1", port))
             commands += msg_id(f) in ACKED_IDS
             while commands - acks > ACK_WINDOW:
-                if sim.proc.poll() is not None:
+                if not sim.alive():
                     break
                 select.select([sock], [], [], 0.05)
                 drain()
@@ -241,7 +241,7 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
         drain()
     finally:
         sock.close()
-    assert sim.proc.poll() is None, "the simulator died"
+    assert sim.alive(), "the simulator died"
     span = (stamps[-1] - stamps[0]) / 1000  # [s sim] the attack's duration
     assert span > 1.0
     assert abs(beats - span) <= 2, f"{beats} heartbeats in {span:.1f} s of sim time"

@@ -158,7 +158,7 @@ def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_clean_shutdown_flushes_log(sim_factory, sig):
-    sim = sim_factory("--speedup", "10", vehicles=2)
+    sim = sim_factory("--speedup", "10", vehicles=2, process=True)
     hello(sim.conns[0])
     assert wait_msg(sim.conns[0], "GLOBAL_POSITION_INT", 10, cond=lambda m: m.time_boot_ms > 3200)
     sim.proc.send_signal(sig)

@@ -10,7 +10,7 @@ from sim_harness import collect_sim_time, command, hello, mavlink, wait_msg
 
 
 def test_startup_lines_and_heartbeat_identity(sim_factory):
-    sim = sim_factory(vehicles=2)
+    sim = sim_factory(vehicles=2, process=True)  # the lines a parent process reads
     assert sim.stdout_lines[-1] == "ready"
     for i, conn in enumerate(sim.conns):
         port = conn.port.getsockname()[1]

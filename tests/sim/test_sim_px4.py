@@ -90,7 +90,7 @@ def test_mavsdk_mission_plugin_flies_px4_personality(sim_factory, mavsdk_ground)
     deadline = time.monotonic() + 30
     while not mission.is_mission_finished():
         assert time.monotonic() < deadline, f"not finished: {mission.mission_progress()}"
-        assert sim.proc.poll() is None
+        assert sim.alive()
         time.sleep(0.1)
     progress = mission.mission_progress()
     assert (progress.current, progress.total) == (3, 3)

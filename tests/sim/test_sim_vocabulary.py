@@ -105,7 +105,7 @@ def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_gro
         if p.total and p.current >= p.total:
             break
         assert time.monotonic() < deadline, f"mission not finished: {p.current}/{p.total}"
-        assert sim.proc.poll() is None
+        assert sim.alive()
         time.sleep(0.1)
 
 

@@ -11,8 +11,7 @@ MISSION_CLEAR_ALL comes only with an invalid mission type (any other is a valid 
 from __future__ import annotations
 
 import os
-
-import numpy as np
+import random
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -36,18 +35,18 @@ HANDLED = ["COMMAND_LONG", "COMMAND_INT", "MISSION_ITEM_INT", "MISSION_ITEM", "M
 FIXED = {"target_component": 1, "confirmation": 0, "target_network": 0}
 
 
-def _value(ftype: str, n: int, name: str, rng: np.random.Generator):
+def _value(ftype: str, n: int, name: str, rng: random.Random):
     if ftype == "char":
         return bytes(rng.choice(PARAM_NAMES)) if name == "param_id" else b"\xff" * max(n, 1)
     if ftype in ("float", "double"):
         vals = [float(rng.choice(HOSTILE_FLOATS)) for _ in range(max(n, 1))]
     else:
         lims = INT_LIMITS[ftype]
-        vals = [int(lims[rng.integers(len(lims))]) for _ in range(max(n, 1))]
+        vals = [int(rng.choice(lims)) for _ in range(max(n, 1))]
     return vals if n else vals[0]
 
 
-def hostile_message(kind: str, sysid: int, rng: np.random.Generator):
+def hostile_message(kind: str, sysid: int, rng: random.Random):
     """One message of type `kind` for vehicle `sysid` with hostile values in every field."""
     cls = mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{kind}")]
     fields = {}
@@ -76,7 +75,7 @@ def hostile_message(kind: str, sysid: int, rng: np.random.Generator):
 def hostile_frames(n: int, sysid: int, seed: int = 0, src_system: int = 66) -> list[bytes]:
     """n packed frames, cycling over HANDLED; every 40th is a well-formed MISSION_COUNT(3)
     from the attacker, so the hostile items that follow reach item validation."""
-    rng = np.random.default_rng(seed)
+    rng = random.Random(seed)  # (numpy's Generator: 4x the time, per draw)
     enc = mavlink.MAVLink(None, srcSystem=src_system, srcComponent=190)
     out = []
     for k in range(n):

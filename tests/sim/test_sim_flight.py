@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from sim_harness import (
     ARENA,
+    collect_sim_time,
     command,
     events,
     fly,
@@ -52,8 +53,8 @@ def test_exact_polyline_and_timing(sim_factory):
     fly(conn, mission_for(world, 1, pts, speed=5.0))
     done = wait_msg(conn, "STATUSTEXT", 20, cond=lambda m: m.text == "Mission complete")
     assert done is not None
-    reached = wait_msg(conn, "MISSION_ITEM_REACHED", 2)
-    assert reached is None or reached.seq == 6
+    after = collect_sim_time(conn, 5.0)  # 5 s of sim time on (was: 2 s of wall time)
+    assert {m.seq for m in after.get("MISSION_ITEM_REACHED", [])} <= {6}
     recs = read_log(sim)
     t0 = events(recs, 1, "mission_start")[0]["t"]
     t_end = events(recs, 1, "item_reached 6")[0]["t"]
@@ -177,7 +178,7 @@ def test_synchronised_start_and_vehicle_collision(sim_factory, arena):
 
 
 def test_arming_rules(sim_factory):
-    sim = sim_factory(vehicles=1)
+    sim = sim_factory("--speedup", "10", vehicles=1)  # heartbeats at 10 Hz of wall time
     conn = sim.conns[0]
     hello(conn)
     assert command(conn, 300) == mavlink.MAV_RESULT_FAILED  # disarmed, no mission

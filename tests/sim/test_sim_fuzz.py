@@ -6,12 +6,13 @@ flies, and the flights under fire kept their exact timing."""
 from __future__ import annotations
 
 import json
+import math
+import random
 import select
 import socket
 import struct
 import time
 
-import numpy as np
 import pytest
 from hostile_frames import ACKED_IDS, hostile_frames, msg_id
 from sim_harness import ARENA, command, events, exit_counters, fly, hello, mavlink, mission_for, wait_msg
@@ -35,14 +36,14 @@ INT_CODES = {"int8_t": "b", "uint8_t": "B", "int16_t": "h", "uint16_t": "H",
 
 def random_value(ftype, n, rng):
     if ftype == "char":
-        return bytes(rng.integers(0, 256, max(n, 1), dtype=np.uint8)).rstrip(b"\0")
+        return rng.randbytes(max(n, 1)).rstrip(b"\0")
     if ftype in ("float", "double"):
-        return float(rng.choice([np.nan, np.inf, -np.inf, 0.0, 1e30, rng.normal() * 1e3]))
+        return float(rng.choice([math.nan, math.inf, -math.inf, 0.0, 1e30, rng.gauss(0, 1e3)]))
     code = INT_CODES[ftype.replace("_mavlink_version", "")]
     if code in "qQ":
-        return int(rng.integers(0, 2**62))
+        return rng.randrange(2**62)
     lo, hi = FMT_RANDOM[code]
-    return int(rng.integers(lo, hi, endpoint=True))
+    return rng.randint(lo, hi)
 
 
 def random_fields(cls, rng):
@@ -63,37 +64,36 @@ def make_datagrams(rng, target_sysid, templates):
     classes = [mavlink.mavlink_map[mavlink.__dict__[f"MAVLINK_MSG_ID_{n}"]] for n in TARGETED]
     all_classes = list(mavlink.mavlink_map.values())
     for _k in range(N_DATAGRAMS):
-        kind = rng.integers(0, 6)
+        kind = rng.randrange(6)
         if kind == 0:  # random bytes, sometimes with a MAVLink start marker
-            d = bytearray(rng.integers(0, 256, rng.integers(1, 300), dtype=np.uint8))
+            d = bytearray(rng.randbytes(rng.randrange(1, 300)))
             if rng.random() < 0.5:
                 d[0] = 0xFD
             yield bytes(d)
         elif kind == 1:  # truncated valid frame
-            t = templates[rng.integers(len(templates))]
-            yield t[: rng.integers(1, len(t))]
+            t = rng.choice(templates)
+            yield t[: rng.randrange(1, len(t))]
         elif kind == 2:  # bit flips in a valid frame
-            t = bytearray(templates[rng.integers(len(templates))])
-            for _ in range(rng.integers(1, 4)):
-                t[rng.integers(len(t))] ^= 1 << int(rng.integers(8))
+            t = bytearray(rng.choice(templates))
+            for _ in range(rng.randrange(1, 4)):
+                t[rng.randrange(len(t))] ^= 1 << rng.randrange(8)
             yield bytes(t)
         else:  # well-formed frame (valid CRC), random fields, often aimed at the target
-            cls = classes[rng.integers(len(classes))] if kind >= 4 else \
-                all_classes[rng.integers(len(all_classes))]
+            cls = rng.choice(classes) if kind >= 4 else rng.choice(all_classes)
             try:
                 msg = cls(*random_fields(cls, rng))
                 if hasattr(msg, "target_system"):
                     msg.target_system = target_sysid if rng.random() < 0.6 else \
-                        int(rng.integers(0, 256))
+                        rng.randrange(256)
                 if cls.__name__ == "MAVLink_command_long_message" and \
                         msg.command in SAFE_COMMANDS:
                     msg.command = 31000  # keep the target armed-state/mode out of chance
                 if cls.__name__ == "MAVLink_mission_count_message" and rng.random() < 0.3:
                     msg.count = 65535
-                enc.srcSystem = int(rng.integers(1, 256))
+                enc.srcSystem = rng.randrange(1, 256)
                 yield bytes(msg.pack(enc))
             except (struct.error, OverflowError, ValueError, TypeError):
-                yield bytes(rng.integers(0, 256, 40, dtype=np.uint8))
+                yield rng.randbytes(40)
 
 
 @pytest.fixture
@@ -127,7 +127,7 @@ def test_fuzz_every_vehicle_survives(sim_factory, arena):
     while c[1].recv_match(blocking=False) is not None:
         pass
     fuzz_start = wait_msg(c[1], "GLOBAL_POSITION_INT", 2, sysid=2).time_boot_ms / 1000  # [s sim]
-    rng = np.random.default_rng(2024)
+    rng = random.Random(2024)  # (numpy's Generator: several times the time, per draw)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = 0
     try:

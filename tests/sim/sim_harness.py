@@ -1,4 +1,7 @@
-"""Helpers that start the real simulator process and talk to it over real UDP with pymavlink.
+"""Helpers that start `sim serve` and talk to it over real UDP with pymavlink. By default the
+command is served by a thread of the test process (the real sim.cli and Server, ~no start-up:
+a `python -m sim` process costs ~0.3 s of CPU to import and build its map); `process=True`
+starts the real process where the process is what is tested.
 
 Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes them with
 --out-ports (as the ground station does), so no fixed port is ever used.

@@ -1,4 +1,5 @@
-"""Faults, signing, bad command lines and clean shutdown, against the real process."""
+"""Faults, signing, bad command lines and clean shutdown (the last two against the real
+process)."""
 
 from __future__ import annotations
 

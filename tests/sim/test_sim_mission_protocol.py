@@ -1,4 +1,5 @@
-"""The mission protocol, vehicle side, over real UDP against the real process."""
+"""The mission protocol, vehicle side, over real UDP against the real `sim serve` (served in
+this process, tests/sim/sim_harness.py)."""
 
 from __future__ import annotations
 

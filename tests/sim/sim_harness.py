@@ -9,6 +9,7 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import logging
@@ -127,9 +128,27 @@ class _ThreadLog(logging.Handler):
         self.file.flush()
 
 
+_LOGGERS = ("sim", "sim.server", "sim.vehicle", "sim.mission")  # the levels `sim serve` sets
+_serving = {"threads": 0, "levels": {}}  # threads serving now, the levels before the first
+_serving_lock = threading.Lock()
+
+
+def _serving_logs(on: bool) -> None:
+    """`sim serve`'s log levels while any thread serves, this process's own levels again after
+    the last (other tests in this worker see no change)."""
+    with _serving_lock:
+        if on and _serving["threads"] == 0:
+            _serving["levels"] = {n: logging.getLogger(n).level for n in _LOGGERS}
+            logging.getLogger("sim").setLevel(logging.INFO)  # as `sim serve` without --quiet
+        _serving["threads"] += 1 if on else -1
+        if not on and _serving["threads"] == 0:
+            for name, level in _serving["levels"].items():
+                logging.getLogger(name).setLevel(level)
+
+
 def _serve_in_thread(sim: Sim, argv: list[str]) -> None:
+    _serving_logs(True)
     logger = logging.getLogger("sim")
-    logger.setLevel(logging.INFO)  # as `sim serve` without --quiet
     handler = _ThreadLog(sim.stderr_path)
     logger.addHandler(handler)
     try:
@@ -141,6 +160,7 @@ def _serve_in_thread(sim: Sim, argv: list[str]) -> None:
     finally:
         logger.removeHandler(handler)
         handler.file.close()
+        _serving_logs(False)
 
 
 def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "map1",
@@ -205,10 +225,10 @@ def sim_factory(tmp_path):
     try:
         yield make
     finally:
-        for s in started:
-            s.stop()
-            for c in s.conns:
-                c.close()
+        with contextlib.ExitStack() as stack:  # every one stopped, even if one fails to
+            for s in started:
+                stack.callback(lambda s=s: [c.close() for c in s.conns])
+                stack.callback(s.stop)
 
 
 # --- plain pymavlink client helpers --------------------------------------------------------

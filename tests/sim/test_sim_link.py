@@ -4,6 +4,7 @@ telemetry rates and the start-up lines a parent process waits for."""
 from __future__ import annotations
 
 import itertools
+import re
 import time
 
 from sim_harness import collect_sim_time, command, hello, mavlink, wait_msg
@@ -23,6 +24,25 @@ def test_startup_lines_and_heartbeat_identity(sim_factory):
         assert not hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert conn.flightmode == "STABILIZE"  # pymavlink decodes ArduCopter modes
         assert hb.get_header().mlen and conn.WIRE_PROTOCOL_VERSION == "2.0"
+
+
+def test_a_thread_of_the_tests_serves_as_the_process_does(sim_factory):
+    """sim_factory serves `sim serve` in a thread of the test process unless asked for the
+    process (tests/sim/sim_harness.py): for the same command, the same lines on stdout and in
+    the log, the same exit status, and the vehicles answer alike."""
+    def numbers_out(lines):
+        return [re.sub(r"\d+(\.\d+)?", "N", line) for line in lines]
+
+    runs = []
+    for process in (True, False):
+        sim = sim_factory("--speedup", "10", vehicles=2, process=process)
+        for i, conn in enumerate(sim.conns):
+            assert hello(conn, sysid=i + 1).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        assert sim.stop() == 0
+        runs.append((numbers_out(sim.stdout_lines),
+                     numbers_out(sim.stderr_path.read_text().splitlines())))
+    assert runs[0] == runs[1]
+    assert runs[0][0][-1] == "ready" and len(runs[0][1]) == 5  # 2 listening, 2 counts, stopped
 
 
 def test_telemetry_and_requests(sim_factory):

@@ -10,16 +10,13 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 from __future__ import annotations
 
 import contextlib
-import io
 import json
-import logging
 import os
 import re
 import select
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,9 +25,9 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
+from sim_thread import ServeThread  # noqa: E402 - tests/peers
 
 import missions  # noqa: E402
-from sim import cli  # noqa: E402
 
 mavlink = mavutil.mavlink
 REPO = Path(__file__).resolve().parents[2]
@@ -65,16 +62,13 @@ def port_of(conn) -> int:
 @dataclass
 class Sim:
     """A running `sim serve`: the process (`proc`), or the same command served by a thread of
-    this process (`thread`; the real CLI code and Server over real loopback UDP, its stdout
-    lines and log lines kept as the process's would be)."""
+    this process (`thread`, tests/peers/sim_thread.py)."""
     conns: list
     stderr_path: Path
     log_path: Path | None
     stdout_lines: list = field(default_factory=list)
     proc: subprocess.Popen | None = None
-    thread: threading.Thread | None = None
-    stop_event: threading.Event = field(default_factory=threading.Event)
-    status: int | None = None  # the thread's exit status
+    thread: ServeThread | None = None
 
     def listen_ports(self) -> dict[int, int]:
         text = self.stderr_path.read_text()
@@ -82,14 +76,11 @@ class Sim:
                                                        text)}
 
     def alive(self) -> bool:
-        return self.proc.poll() is None if self.proc is not None else self.thread.is_alive()
+        return self.thread.alive() if self.proc is None else self.proc.poll() is None
 
     def stop(self, sig_term: bool = True) -> int:
         if self.proc is None:
-            self.stop_event.set()
-            self.thread.join(10)
-            assert not self.thread.is_alive(), "the simulator thread did not stop"
-            return self.status
+            return self.thread.stop()
         if self.proc.poll() is None:
             self.proc.terminate() if sig_term else self.proc.send_signal(2)
             try:
@@ -98,69 +89,6 @@ class Sim:
                 self.proc.kill()
                 self.proc.wait(5)
         return self.proc.returncode
-
-
-class _Lines(io.TextIOBase):
-    """A text stream keeping complete lines (the thread's stdout)."""
-
-    def __init__(self, lines: list):
-        self.lines, self._part = lines, ""
-
-    def write(self, text: str) -> int:
-        *done, self._part = (self._part + text).split("\n")
-        self.lines += done
-        return len(text)
-
-
-class _ThreadLog(logging.Handler):
-    """The `sim` loggers' records of the calling thread into `path`, formatted as `sim serve`
-    formats them on its stderr."""
-
-    def __init__(self, path: Path):
-        super().__init__(logging.INFO)
-        self.file = open(path, "w")  # noqa: SIM115 - closed by _serve_in_thread
-        self.setFormatter(logging.Formatter("sim: %(message)s"))
-        ident = threading.get_ident()
-        self.addFilter(lambda record: record.thread == ident)
-
-    def emit(self, record):
-        self.file.write(self.format(record) + "\n")
-        self.file.flush()
-
-
-_LOGGERS = ("sim", "sim.server", "sim.vehicle", "sim.mission")  # the levels `sim serve` sets
-_serving = {"threads": 0, "levels": {}}  # threads serving now, the levels before the first
-_serving_lock = threading.Lock()
-
-
-def _serving_logs(on: bool) -> None:
-    """`sim serve`'s log levels while any thread serves, this process's own levels again after
-    the last (other tests in this worker see no change)."""
-    with _serving_lock:
-        if on and _serving["threads"] == 0:
-            _serving["levels"] = {n: logging.getLogger(n).level for n in _LOGGERS}
-            logging.getLogger("sim").setLevel(logging.INFO)  # as `sim serve` without --quiet
-        _serving["threads"] += 1 if on else -1
-        if not on and _serving["threads"] == 0:
-            for name, level in _serving["levels"].items():
-                logging.getLogger(name).setLevel(level)
-
-
-def _serve_in_thread(sim: Sim, argv: list[str]) -> None:
-    _serving_logs(True)
-    logger = logging.getLogger("sim")
-    handler = _ThreadLog(sim.stderr_path)
-    logger.addHandler(handler)
-    try:
-        args = cli.build_parser().parse_args(argv)
-        sim.status = cli.serve(args, _Lines(sim.stdout_lines), should_stop=sim.stop_event.is_set)
-    except cli.UsageError as e:
-        handler.file.write(f"sim: error: {e}\n")
-        sim.status = cli.ExitStatus.BAD_INPUT
-    finally:
-        logger.removeHandler(handler)
-        handler.file.close()
-        _serving_logs(False)
 
 
 def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "map1",
@@ -177,18 +105,9 @@ def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "ma
         argv += ["--log", str(log_path)]
     stderr_path = tmp_path / f"sim-stderr-{time.monotonic_ns()}.txt"
     if not process:
-        sim = Sim(conns=conns, stderr_path=stderr_path, log_path=log_path)
-        sim.thread = threading.Thread(target=_serve_in_thread, args=(sim, argv),
-                                      name="sim serve", daemon=True)
-        sim.thread.start()
-        deadline = time.monotonic() + timeout
-        while "ready" not in sim.stdout_lines and sim.thread.is_alive() \
-                and time.monotonic() < deadline:
-            time.sleep(0.005)
-        if "ready" in sim.stdout_lines:
-            return sim
-        sim.stop()
-        raise RuntimeError(f"sim did not become ready: {stderr_path.read_text()}")
+        thread = ServeThread(argv, stderr_path).start(timeout)
+        return Sim(conns=conns, stderr_path=stderr_path, log_path=log_path, thread=thread,
+                   stdout_lines=thread.stdout_lines)
     proc = subprocess.Popen([sys.executable, "-m", "sim", *argv], cwd=REPO,
                             stdout=subprocess.PIPE,
                             stderr=open(stderr_path, "w"))  # noqa: SIM115

@@ -7,11 +7,11 @@ import itertools
 import re
 import time
 
-from sim_harness import collect_sim_time, command, hello, mavlink, wait_msg
+from sim_harness import collect_sim_time, command, hello, mavlink, port_of, wait_msg
 
 
 def test_startup_lines_and_heartbeat_identity(sim_factory):
-    sim = sim_factory(vehicles=2, process=True)  # the lines a parent process reads
+    sim = sim_factory(vehicles=2)  # the process prints the same (the test below)
     assert sim.stdout_lines[-1] == "ready"
     for i, conn in enumerate(sim.conns):
         port = conn.port.getsockname()[1]
@@ -36,6 +36,8 @@ def test_a_thread_of_the_tests_serves_as_the_process_does(sim_factory):
     runs = []
     for process in (True, False):
         sim = sim_factory("--speedup", "10", vehicles=2, process=process)
+        assert sim.stdout_lines == [f"vehicle {i + 1} sysid {i + 1} -> 127.0.0.1:{port_of(c)}"
+                                    for i, c in enumerate(sim.conns)] + ["ready"]
         for i, conn in enumerate(sim.conns):
             assert hello(conn, sysid=i + 1).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
         assert sim.stop() == 0

@@ -120,7 +120,11 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
     from holding its vehicles on. The flight is cut short (an operator's Ctrl-C) once vehicle 4
     is held (+2 s for the hold to be heard) or re-plan 1 is done, whichever comes first: no
     moment of the flight clock is assumed (under load the gcs's reaction takes seconds of
-    flight at speedup 40)."""
+    flight at speedup 40). The Ctrl-C is raised by the watch itself on the main thread (the
+    next position it hears there: while a re-plan uploads, the helper thread hears that
+    re-plan's vehicles), not sent with _thread.interrupt_main: a signal handled by the main
+    thread wherever it then is was once lost (the flight flew on to the end, not aborted, in
+    a full-suite run)."""
 
     def watch(replanner, links):
         [east] = [e for e in replanner.obstacles if e.name == "east"]
@@ -131,22 +135,25 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
             if replanner.job is not None and not told:
                 told.append(t)
                 replanner.obstacles.append(east)  # learnt at its time, now re-plan 1 is begun
-            if on_position.seen:
-                return
-            on_position.done = on_position.done or bool(replanner.records)
-            if 4 in replanner.held and on_position.held is None:
-                on_position.held = t
-            if ((on_position.held is not None and t > on_position.held + 2.0)  # its hold heard
-                    or on_position.done or t > 40.0):
-                on_position.seen = True
-                _thread.interrupt_main()
+            if not on_position.seen:
+                on_position.done = on_position.done or bool(replanner.records)
+                if 4 in replanner.held and on_position.held is None:
+                    on_position.held = t
+                on_position.seen = ((on_position.held is not None
+                                     and t > on_position.held + 2.0)  # its hold heard
+                                    or on_position.done or t > 40.0)
+            if on_position.seen and not on_position.stopped \
+                    and threading.current_thread() is threading.main_thread():
+                on_position.stopped = True
+                raise KeyboardInterrupt  # the operator's Ctrl-C
 
-        on_position.seen = on_position.done = False
+        on_position.seen = on_position.done = on_position.stopped = False
         on_position.held = None
         watch.on_position = on_position
         return on_position
 
     flight, _, out, err = _fly(map2, tmp_path, TWO_POPUPS, watch=watch)
+    assert watch.on_position.stopped, out + err
     assert flight.aborted, out + err  # by the test
     assert not watch.on_position.done, ("re-plan 1 was done before vehicle 4 was held", out, err)
     v4 = next(v for v in flight.vehicles if v.id == 4)
@@ -183,11 +190,12 @@ def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tm
 
 
 def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
-    """Vehicle 1 flies at 0.04 x its speed from t=45 s: it falls 0.05 behind its plan before
-    three slow reports come, and is re-planned at the speed it shows, once; it reaches its
-    goal (review finding 3: it was re-planned at the mission's speed again and again)."""
+    """Vehicle 1 flies at 0.04 x its speed from t=48 s (2.5 s before its goal: the rest takes
+    a minute of flight so): it falls 0.05 behind its plan before three slow reports come, and
+    is re-planned at the speed it shows, once; it reaches its goal (review finding 3: it was
+    re-planned at the mission's speed again and again)."""
     world, _, ms = map2
-    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 45.0\nkind = "slow"\n'
+    flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 48.0\nkind = "slow"\n'
                                        'vehicle = 1\nfactor = 0.04\n')
     mine = [r for r in replanner.records if 1 in r.held]
     assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, out + err
@@ -208,13 +216,13 @@ def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
 
 def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, tmp_path):
     """Vehicle 5 follows vehicle 4 two seconds behind on the same route. Vehicle 4 slows to a
-    fifth of its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
+    half its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
     second or two of flight, long before any re-plan is done, so it is held with it at once
     (the map2-popup regression of the first fix: a held vehicle was run into by the one
     behind it, 0.204 apart, while the planner found that it had to re-plan that one too)."""
     world, _, ms = map2
     flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "slow"\n'
-                                       'vehicle = 4\nfactor = 0.2\n', speedup=20)
+                                       'vehicle = 4\nfactor = 0.5\n', speedup=20)
     first = next(r for r in replanner.records if 4 in r.held)
     assert 5 in first.held, out + err
     report = analyse(flight, ms, replanner.flown_plan(), world)

@@ -112,7 +112,7 @@ def test_clock_starts_with_the_mission_and_a_popup_in_front_is_a_collision(arena
     (hit,) = events(recs, 1, "collision obstacle wall")
     # the sphere (radius 0.1) touches x = 5 with its centre at 4.9, 3.9 units from the start;
     # a crash is logged at the end of its step (0.02 s), where the contact was
-    assert start + 3.9 / SPEED <= hit["t"] <= start + 3.9 / SPEED + 0.02 + 1e-9
+    assert start + 3.9 / SPEED - 1e-9 <= hit["t"] <= start + 3.9 / SPEED + 0.02 + 1e-9
     assert hit["xyz"] == pytest.approx([4.9, 5, 2], abs=2e-3)  # 1e-7 deg rounding: 1.1 cm
     assert events(recs, 1, "disarmed")
     check = check_flight(tmp_path / "flight.jsonl", arena)  # touching: centre 1 radius away
@@ -154,7 +154,8 @@ def test_a_moving_sphere_hits_a_vehicle_standing_still_when_it_reaches_it(arena,
     (appears,) = scenario_lines(recs, "scenario obstacle ball appears")
     assert appears["velocity"] == [0, -0.5, 0]
     (hit,) = events(recs, 2, "collision obstacle ball")
-    assert start + 1.0 + 7.2 <= hit["t"] <= start + 1.0 + 7.2 + 0.02 + 1e-9  # its step's end
+    # in its step's end (1e-9 of rounding either side: 0.34 + 1.0 + 7.2 = 8.540000000000001)
+    assert start + 1.0 + 7.2 - 1e-9 <= hit["t"] <= start + 1.0 + 7.2 + 0.02 + 1e-9
     assert hit["xyz"] == [9, 5, 2] and not events(recs, 1, "collision")
     flog = read_flight_log(tmp_path / "flight.jsonl")
     (ball,) = flog.obstacles

@@ -807,14 +807,15 @@ class Replanner:
                     seed=self.seed + job.attempt - 1)  # (the same seed would fail the same way)
         build = dict(resume_at=job.resume_at, speeds=job.speeds, tolerance=self.tolerance,
                      static=hazards.static)
-        r, new = self.pool.submit(_replan, self.world, self.plan, args, build).result() \
+        r, new, cpu = self.pool.submit(_replan, self.world, self.plan, args, build).result() \
             if self.pool else _replan(self.world, self.plan, args, build)
         job.trace["planned"] = time.monotonic()  # and built
         job.planning_time = r.planning_time
         self.per_vehicle = (job.trace["planned"] - t0) / max(len(r.replanned), 1)
         job.result = r
-        log.info("re-plan %d attempt %d: planned in %.2f s: ok %s, re-planned %s, failures %s",
-                 job.number, job.attempt, job.planning_time, r.ok, r.replanned, r.failures)
+        log.info("re-plan %d attempt %d: planned in %.2f s (CPU %.3f s, then the missions'"
+                 " build %.3f s): ok %s, re-planned %s, failures %s", job.number, job.attempt,
+                 job.planning_time, *cpu, r.ok, r.replanned, r.failures)
         if not r.ok:
             why = "; ".join(f"vehicle {vid}: {f}" for vid, f in sorted(r.failures.items()))
             job.problem = f"no safe re-plan ({why or 'not safe'})"
@@ -1057,15 +1058,17 @@ def flown_plan(original: Plan, replans) -> Plan:
 def _replan(world: World, plan: Plan, args: dict, build: dict | None = None):
     """planner.replan.replan, then (`build`: `_resumed_missions`' keywords) the resumed
     missions of the vehicles asked for, if it is ok and re-planned no others: (Replanned,
-    missions or None). In the planning process: the build (an exact clearance search along
-    every mission leg near an obstacle) does not share the interpreter with the telemetry
-    loop, which had made it take twice its CPU time."""
+    missions or None, (CPU s of the plan, of the build)). In the planning process: the build
+    (an exact clearance search along every mission leg near an obstacle) does not share the
+    interpreter with the telemetry loop, which had made it take twice its CPU time."""
     from planner.replan import replan
 
+    c0 = time.process_time()
     r = replan(world, plan, **args)
-    if build is None or not r.ok or set(r.replanned) - set(args["replan_ids"]):
-        return r, None
-    return r, _resumed_missions(world, r.plan, args["replan_ids"], **build)
+    c1 = time.process_time()
+    missions = None if build is None or not r.ok or set(r.replanned) - set(args["replan_ids"]) \
+        else _resumed_missions(world, r.plan, args["replan_ids"], **build)
+    return r, missions, (c1 - c0, time.process_time() - c1)
 
 
 def _resumed_missions(world: World, plan: Plan, ids, *, resume_at: float, speeds: dict,

@@ -16,6 +16,12 @@ Rows:
 - `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
 - `python` the interpreter alone.
 
+Then the timeline of the whole command, both processes on one clock (SALPGCS_TRACE: each
+traces its steps, gcs.recording_writer.trace): when the program forks the writer, plans,
+writes the plan file and sends the job, and hears "written"; when the writer has imported rerun
+and gcs.recording, read the job and closed the recording; and when the command ends. Trees
+before the trace have only the end.
+
 Then the stages of one `gcs plan` run in one process (wall and CPU seconds of each, from
 perf_counter and process_time): the imports, kernels.load() (nothing with the ahead-of-time
 module; numba's set-up on the first compiled call, then each kernel from its cache without),
@@ -88,7 +94,8 @@ def tree_at(rev: str) -> Path:
 
 
 def env_for(tree: Path, extra: dict | None = None) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", *JIT)}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONDONTWRITEBYTECODE", "SALPGCS_TRACE", *JIT)}
     env.update(PYTHONPATH=str(tree), PYTHONPYCACHEPREFIX=str(TMP / "pyc"), **(extra or {}))
     return env
 
@@ -132,6 +139,26 @@ def import_times(tree: Path, out: Path) -> dict[str, float | None]:
         if m[2] in found and found[m[2]] is None:
             found[m[2]] = int(m[1]) / 1e6
     return found
+
+
+def timeline(tree: Path, out: Path, runs: int) -> dict[str, float]:
+    """Median seconds from the start of `gcs plan` to each event its processes trace, and to
+    its end (the parent sees the process exit)."""
+    found: dict[str, list[float]] = {}
+    trace = out / "trace"
+    for _ in range(runs):
+        trace.unlink(missing_ok=True)
+        cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
+        t0 = time.time()
+        subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
+                       capture_output=True, check=True)
+        end = time.time()
+        lines = trace.read_text().splitlines() if trace.exists() else []
+        for at, _, event in (line.partition(" ") for line in lines):
+            found.setdefault(event, []).append(float(at) - t0)
+        found.setdefault("(the command ends)", []).append(end - t0)
+    return dict(sorted(((k, statistics.median(v)) for k, v in found.items()),
+                       key=lambda kv: kv[1]))
 
 
 def stages(tree: Path, out: Path, runs: int) -> dict[str, tuple[float, float]]:
@@ -194,6 +221,13 @@ def main() -> None:
         if args.rev:
             row += f"{med['this tree'] / med[args.rev]:>12.2f}"
         print(row)
+    print(f"\ntimeline of `gcs plan` (both processes), median s from its start over {args.runs}"
+          " runs")
+    lines = {t: timeline(tree, out, args.runs) for t, tree in trees.items()}
+    print(f"{'':42}" + "".join(f"{t:>22}" for t in trees))
+    for event in {e: None for t in trees for e in lines[t]}:
+        print(f"{event:42}" + "".join(
+            f"{lines[t][event]:>22.3f}" if event in lines[t] else f"{'-':>22}" for t in trees))
     print(f"\nstages of one `gcs plan` in one process, median of {args.runs}, wall / CPU s"
           " (the exit: wall only)")
     split = {t: stages(tree, out, args.runs) for t, tree in trees.items()}

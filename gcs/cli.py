@@ -165,18 +165,12 @@ def main(argv: list[str] | None = None, env: Env | None = None) -> int:
         return ExitStatus.INTERRUPTED
     finally:
         if argv is None:  # the program itself (tests pass argv and keep their collector)
-            if "gcs.recording_writer" in sys.modules:
-                sys.modules["gcs.recording_writer"].RecordingWriter.close_early()
             gc.freeze()  # the exit's collections skip what the command built: 0.3-0.7 s
 
 
 def _main(argv: list[str] | None, env: Env) -> int:
     if argv is None:
         gc.disable()  # the imports build ~100 000 objects that live to the end: no collections
-        if _command_of(sys.argv[1:]) == "plan":  # its recording writer imports rerun meanwhile
-            from .recording_writer import RecordingWriter
-
-            RecordingWriter.start_early()
     parser, modules = build_parser(sys.argv[1:] if argv is None else argv)
     if argv is None:
         gc.freeze()  # ... and later collections skip them

@@ -19,7 +19,7 @@ from planner.plan import MAX_SPEED
 
 from .cli import Env, ExitStatus
 from .options import number, output_file
-from .recording_writer import RecordingWriter
+from .recording_writer import RecordingWriter, trace
 
 MAX_EVALUATIONS = 1_000_000  # pop x iters per vehicle (the paper's largest: 150 x 500)
 MAX_TRAFFIC_SAMPLES = 1_000_000  # other vehicles x time steps of the separation grid (~40 s here)
@@ -175,6 +175,7 @@ def write_outputs(world: World, plan: Plan, out: str, rrd: str,
         save_plan(plan, out)
     except OSError as e:
         raise OSError(e.errno, e.strerror or str(e), out) from None
+    trace("program: plan file written")
     try:
         if writer is None or not writer.write(rrd, world, plan):
             from .recording import write_plan_recording
@@ -186,8 +187,9 @@ def write_outputs(world: World, plan: Plan, out: str, rrd: str,
 
 
 def run(args, env: Env) -> ExitStatus:
-    writer = RecordingWriter.early() or (
-        RecordingWriter() if env.program and RecordingWriter.worth_it() else None)
+    # the program (not a test calling main) forks its recording writer now, with numpy and
+    # the planner imported: the writer imports only rerun, while this process plans
+    writer = RecordingWriter() if env.program and RecordingWriter.worth_it() else None
     try:
         return _run(args, env, writer)
     finally:
@@ -200,6 +202,7 @@ def _run(args, env: Env, writer: RecordingWriter | None) -> ExitStatus:
     if isinstance(result, ExitStatus):
         return result
     world, plan = result
+    trace("program: planned")
     out = args.out or f"{world.name}-plan.json"
     rrd = args.rrd or f"{world.name}-plan.rrd"
     if Path(out).resolve() == Path(rrd).resolve():

@@ -428,21 +428,20 @@ def _log_convergence_plot(rec, plan: Plan) -> None:
 
 
 def _clearances(obstacles: ObstacleSet, xyz: np.ndarray) -> np.ndarray:
-    """ObstacleSet.point_clearance of each point, with FCL asked only for the obstacles whose
-    lower bound (numpy, all points at once) is below the least distance found so far: the
-    others cannot be nearer."""
+    """ObstacleSet.point_clearance of each point: the lower bounds (numpy, all points at once)
+    are the distances to boxes and balls; FCL is asked only for a convex obstacle's points
+    whose bound is below the least distance found so far (the others cannot be nearer)."""
     xyz = np.asarray(xyz, float)
     out = np.full(len(xyz), np.inf)
     if not len(obstacles) or not len(xyz):
         return out
     bounds = obstacles.lower_bounds(xyz)
-    for i, (p, b) in enumerate(zip(xyz, bounds)):
-        best = np.inf
-        for k in np.argsort(b, kind="stable"):
-            if b[k] >= best:
-                break
-            best = min(best, obstacles._distance(p, int(k), float(b[k])))
-        out[i] = best
+    convex = np.array([isinstance(o, Convex) for o in obstacles.obstacles])
+    if not convex.all():
+        out = bounds[:, ~convex].min(axis=1)
+    for k in np.flatnonzero(convex):
+        for i in np.flatnonzero(bounds[:, k] < out):
+            out[i] = min(out[i], obstacles._distance(xyz[i], int(k), float(bounds[i, k])))
     return out
 
 

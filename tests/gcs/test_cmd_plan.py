@@ -121,6 +121,30 @@ def program(tmp_path, *args):
                                     text=True, cwd=tmp_path, env=env)
 
 
+def comparable(path):
+    """What a viewer shows of a recording, in a form two recordings of the same plan can be
+    compared in: each chunk's columns (recording and blueprint), with the clock times, the
+    blueprint's random ids and the summary's planning time left out."""
+    import re
+    import warnings
+
+    import rerun_peer
+    from rerun.error_utils import RerunWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RerunWarning)  # e.g. "RRD file has no footer"
+        stores = [rerun_peer.read(path), rerun_peer.read(path, blueprint=True)]
+    some_id = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+    rows = []
+    for store in stores:
+        for entity, chunks in store.items():
+            for c in chunks:
+                c = {k: v for k, v in c.items() if k not in (
+                    "log_time", "RecordingInfo:start_time", "ViewportBlueprint:root_container")}
+                rows.append(some_id.sub("ID", repr((entity, sorted(c.items())))))
+    return sorted(re.sub(r"seed 0, [0-9.]+ s\)", "seed 0, T s)", r) for r in rows)
+
+
 def test_the_program_writes_the_recording_and_leaves_no_process(tmp_path):
     marker, p = program(tmp_path, "--map", "map2d", "--pop", "4", "--iters", "3")
     out, err = p.communicate(timeout=120)
@@ -132,6 +156,22 @@ def test_the_program_writes_the_recording_and_leaves_no_process(tmp_path):
     assert json.loads((tmp_path / "p.json").read_text())["map"] == "map2d"
     assert marked(marker) == []
     assert sorted(f.name for f in tmp_path.iterdir()) == ["p.json", "p.rrd"]  # no temporary
+    # complete (its footer written: the writer ends with os._exit once the file is closed),
+    # and what the same plan's recording written in this process holds, blueprint included
+    code, _, err = run(["plan", "--map", "map2d", "--pop", "4", "--iters", "3", "--out",
+                        str(tmp_path / "q.json"), "--rrd", str(tmp_path / "q.rrd")])
+    assert code == ExitStatus.OK, err
+    here = comparable(tmp_path / "q.rrd")
+    assert comparable(tmp_path / "p.rrd") == here and len(here) > 40
+
+
+def test_the_program_on_bad_input_leaves_no_file_and_no_writer(tmp_path):
+    marker, p = program(tmp_path, "--map", str(ROOT / "tests/fixtures/map4_paper.toml"))
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == ExitStatus.BAD_INPUT and "is inside obstacle 2" in err
+    assert "Traceback" not in err
+    assert marked(marker) == []
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_sigterm_while_planning_leaves_no_file_and_no_writer(tmp_path):
@@ -153,19 +193,32 @@ def test_sigterm_while_planning_leaves_no_file_and_no_writer(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_writer_that_cannot_create_the_file_says_so(tmp_path):
-    from gcs.cmd_plan import RecordingWriter
-    from missions import load_map
-    from planner import plan_routes
+WRITER_SCRIPT = """import sys
+from gcs.recording_writer import RecordingWriter
+from missions import load_map
+from planner import plan_routes
 
-    world = load_map("map2d")
-    plan = plan_routes(world, pop=4, iters=2)
-    writer = RecordingWriter()
-    try:
-        with pytest.raises(OSError) as e:
-            writer.write(str(tmp_path / "gone" / "p.rrd"), world, plan)
-    finally:
-        writer.close()
-    assert e.value.filename == str(tmp_path / "gone" / "p.rrd")
-    assert "cannot create the recording" in e.value.strerror
+world = load_map("map2d")
+plan = plan_routes(world, pop=4, iters=2)
+writer = RecordingWriter()
+try:
+    writer.write(sys.argv[1], world, plan)
+except OSError as e:
+    print(f"{e.filename}|{e.strerror}")
+finally:
+    writer.close()
+print("writer exit status", writer.returncode)
+"""
+
+
+def test_a_writer_that_cannot_create_the_file_says_so(tmp_path):
+    # in a process of its own: the writer is forked, which a test process (threads) is not for
+    rrd = tmp_path / "gone" / "p.rrd"
+    p = subprocess.run([sys.executable, "-c", WRITER_SCRIPT, str(rrd)], capture_output=True,
+                       text=True, timeout=120, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert p.returncode == 0, p.stderr
+    said, status = p.stdout.splitlines()
+    filename, _, strerror = said.partition("|")
+    assert filename == str(rrd) and "cannot create the recording" in strerror
+    assert status == "writer exit status 0"
     assert list(tmp_path.iterdir()) == []

@@ -6,14 +6,16 @@ which heavy packages each loads and what importing them costs (python -X importt
 
 Rows:
 - `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
-  process that imports rerun while the first plans, gcs.cmd_plan.RecordingWriter);
+  process, forked once the command's imports are done, which imports rerun while the first
+  plans, gcs.recording_writer.RecordingWriter);
 - `... no recording` the same process with the recording not written (gcs.recording's
   write_plan_recording a no-op, no RecordingWriter: rerun is never imported);
 - `... numba JIT kernels` the whole command with SALPGCS_KERNELS=jit: the kernels from numba's
   cache instead of the ahead-of-time module (planner/compiled.py; trees before it: the same);
 - `floor` python + numpy + the planner's kernels made ready (kernels.load()), what any
   planning process pays before it plans; `numpy + numba` numba's import alone;
-- `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
+- `import rerun`: python + numpy + rerun (the writer, forked with numpy imported, pays this
+  less python + numpy before it writes);
 - `python` the interpreter alone.
 
 Then the timeline of the whole command, both processes on one clock (SALPGCS_TRACE: each
@@ -199,13 +201,16 @@ def main() -> None:
         for cmd in cmds.values():
             timed(cmd, tree, out)
     samples = {(c, t): [] for c in cmds for t in trees}
+    loads = []
     for i in range(args.runs):
         print(f"run {i + 1}/{args.runs}", file=sys.stderr, flush=True)
+        loads.append(os.getloadavg()[0])
         for c, cmd in cmds.items():
             for t, tree in trees.items():  # interleaved: the load is shared alike
                 samples[c, t].append(timed(cmd, tree, out))
     print(f"median of {args.runs} runs, wall / CPU seconds (python {sys.version.split()[0]},"
-          f" {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+          f" {os.cpu_count()} cores, load {statistics.median(loads):.1f}: 1-minute average at"
+          f" each run's start, {min(loads):.1f}-{max(loads):.1f})")
     head = f"{'':28}" + "".join(f"{t:>22}" for t in trees)
     if args.rev:
         head += f"{'wall ratio':>12}"

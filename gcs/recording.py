@@ -427,24 +427,6 @@ def _log_convergence_plot(rec, plan: Plan) -> None:
                                                    colors=[(0, 0, 0, 0)]), static=True)
 
 
-def _clearances(obstacles: ObstacleSet, xyz: np.ndarray) -> np.ndarray:
-    """ObstacleSet.point_clearance of each point: the lower bounds (numpy, all points at once)
-    are the distances to boxes and balls; FCL is asked only for a convex obstacle's points
-    whose bound is below the least distance found so far (the others cannot be nearer)."""
-    xyz = np.asarray(xyz, float)
-    out = np.full(len(xyz), np.inf)
-    if not len(obstacles) or not len(xyz):
-        return out
-    bounds = obstacles.lower_bounds(xyz)
-    convex = np.array([isinstance(o, Convex) for o in obstacles.obstacles])
-    if not convex.all():
-        out = bounds[:, ~convex].min(axis=1)
-    for k in np.flatnonzero(convex):
-        for i in np.flatnonzero(bounds[:, k] < out):
-            out[i] = min(out[i], obstacles._distance(xyz[i], int(k), float(bounds[i, k])))
-    return out
-
-
 def log_plan(rec, world: World, plan: Plan, end: float | None = None, replans=()) -> None:
     """Routes, quintic trajectories and the planned position on the clock, convergence
     curves and the plan's checks. After re-plans in flight (gcs.replanning.Replan) the ghost
@@ -476,7 +458,7 @@ def log_plan(rec, world: World, plan: Plan, end: float | None = None, replans=()
                  name=f"uav{v.id}", color=col, width=2.0, timeline="iteration",
                  sequence=True)
         t, xyz = _decimate(v.t, v.xyz)
-        clearance = _clearances(obstacles, xyz)
+        clearance = obstacles.point_clearances(xyz)
         _scalars(rec, f"checks/clearance/uav{v.id}", t, clearance, name=f"uav{v.id} planned",
                  color=pale(col), width=1.5)
         low = clearance < world.radius

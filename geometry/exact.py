@@ -131,20 +131,20 @@ class ObstacleSet:
 
     def point_clearances(self, pts) -> np.ndarray:
         """point_clearance(p)[0] of each point p of pts (n, dim): the lower bounds of all
-        points at once, FCL asked only for the obstacles whose bound is below the least
-        distance found so far (the others cannot be nearer)."""
+        points at once, which are the distances to boxes and balls; FCL asked only for a
+        convex obstacle's points whose bound is below the least distance found so far (the
+        others cannot be nearer)."""
         pts = np.asarray(pts, float)
         out = np.full(len(pts), np.inf)
         if not self.objects or not len(pts):
             return out
         bounds = self.lower_bounds(pts)
-        for i, (p, b) in enumerate(zip(pts, bounds)):
-            best = np.inf
-            for k in np.argsort(b, kind="stable"):
-                if b[k] >= best:
-                    break
-                best = min(best, self._distance(p, int(k), float(b[k])))
-            out[i] = best
+        convex = np.array([isinstance(o, Convex) for o in self.obstacles])
+        if not convex.all():
+            out = bounds[:, ~convex].min(axis=1)
+        for k in np.flatnonzero(convex):
+            for i in np.flatnonzero(bounds[:, k] < out):
+                out[i] = min(out[i], self._distance(pts[i], int(k), float(bounds[i, k])))
         return out
 
     def lower_bounds(self, pts: np.ndarray) -> np.ndarray:

@@ -94,7 +94,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, message):
     assert not (tmp_path / "x.json").exists()
 
 
-# --- the program: its recording is written by a second process (gcs.cmd_plan.RecordingWriter)
+# --- the program: its recording is written by a forked process (gcs.recording_writer)
 
 ROOT = Path(__file__).resolve().parents[2]  # this checkout, not whichever is installed
 
@@ -198,11 +198,10 @@ from gcs.recording_writer import RecordingWriter
 from missions import load_map
 from planner import plan_routes
 
-world = load_map("map2d")
-plan = plan_routes(world, pop=4, iters=2)
-writer = RecordingWriter()
+writer = RecordingWriter()  # forked before planning, as the program does
 try:
-    writer.write(sys.argv[1], world, plan)
+    world = load_map("map2d")
+    writer.write(sys.argv[1], world, plan_routes(world, pop=4, iters=2))
 except OSError as e:
     print(f"{e.filename}|{e.strerror}")
 finally:

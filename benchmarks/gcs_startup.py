@@ -6,15 +6,23 @@ which heavy packages each loads and what importing them costs (python -X importt
 
 Rows:
 - `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
-  process that imports rerun while the first plans, gcs.cmd_plan.RecordingWriter);
+  process, forked once the command's imports are done, which imports rerun while the first
+  plans, gcs.recording_writer.RecordingWriter);
 - `... no recording` the same process with the recording not written (gcs.recording's
   write_plan_recording a no-op, no RecordingWriter: rerun is never imported);
 - `... numba JIT kernels` the whole command with SALPGCS_KERNELS=jit: the kernels from numba's
   cache instead of the ahead-of-time module (planner/compiled.py; trees before it: the same);
 - `floor` python + numpy + the planner's kernels made ready (kernels.load()), what any
   planning process pays before it plans; `numpy + numba` numba's import alone;
-- `import rerun`: python + numpy + rerun, what the recording writer pays before it writes;
+- `import rerun`: python + numpy + rerun (the writer, forked with numpy imported, pays this
+  less python + numpy before it writes);
 - `python` the interpreter alone.
+
+Then the timeline of the whole command, both processes on one clock (SALPGCS_TRACE: each
+traces its steps, gcs.recording_writer.trace): when the program forks the writer, plans,
+writes the plan file and sends the job, and hears "written"; when the writer has imported rerun
+and gcs.recording, read the job and closed the recording; and when the command ends. Trees
+before the trace have only the end.
 
 Then the stages of one `gcs plan` run in one process (wall and CPU seconds of each, from
 perf_counter and process_time): the imports, kernels.load() (nothing with the ahead-of-time
@@ -88,7 +96,8 @@ def tree_at(rev: str) -> Path:
 
 
 def env_for(tree: Path, extra: dict | None = None) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", *JIT)}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONDONTWRITEBYTECODE", "SALPGCS_TRACE", *JIT)}
     env.update(PYTHONPATH=str(tree), PYTHONPYCACHEPREFIX=str(TMP / "pyc"), **(extra or {}))
     return env
 
@@ -134,6 +143,26 @@ def import_times(tree: Path, out: Path) -> dict[str, float | None]:
     return found
 
 
+def timeline(tree: Path, out: Path, runs: int) -> dict[str, float]:
+    """Median seconds from the start of `gcs plan` to each event its processes trace, and to
+    its end (the parent sees the process exit)."""
+    found: dict[str, list[float]] = {}
+    trace = out / "trace"
+    for _ in range(runs):
+        trace.unlink(missing_ok=True)
+        cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
+        t0 = time.time()
+        subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
+                       capture_output=True, check=True)
+        end = time.time()
+        lines = trace.read_text().splitlines() if trace.exists() else []
+        for at, _, event in (line.partition(" ") for line in lines):
+            found.setdefault(event, []).append(float(at) - t0)
+        found.setdefault("(the command ends)", []).append(end - t0)
+    return dict(sorted(((k, statistics.median(v)) for k, v in found.items()),
+                       key=lambda kv: kv[1]))
+
+
 def stages(tree: Path, out: Path, runs: int) -> dict[str, tuple[float, float]]:
     """Median (wall, CPU) seconds of each stage of STAGES over `runs` runs; the exit's wall
     time (from the last line to the end of the process) with and without gc.freeze()."""
@@ -172,13 +201,16 @@ def main() -> None:
         for cmd in cmds.values():
             timed(cmd, tree, out)
     samples = {(c, t): [] for c in cmds for t in trees}
+    loads = []
     for i in range(args.runs):
         print(f"run {i + 1}/{args.runs}", file=sys.stderr, flush=True)
+        loads.append(os.getloadavg()[0])
         for c, cmd in cmds.items():
             for t, tree in trees.items():  # interleaved: the load is shared alike
                 samples[c, t].append(timed(cmd, tree, out))
     print(f"median of {args.runs} runs, wall / CPU seconds (python {sys.version.split()[0]},"
-          f" {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f})")
+          f" {os.cpu_count()} cores, load {statistics.median(loads):.1f}: 1-minute average at"
+          f" each run's start, {min(loads):.1f}-{max(loads):.1f})")
     head = f"{'':28}" + "".join(f"{t:>22}" for t in trees)
     if args.rev:
         head += f"{'wall ratio':>12}"
@@ -194,6 +226,13 @@ def main() -> None:
         if args.rev:
             row += f"{med['this tree'] / med[args.rev]:>12.2f}"
         print(row)
+    print(f"\ntimeline of `gcs plan` (both processes), median s from its start over {args.runs}"
+          " runs")
+    lines = {t: timeline(tree, out, args.runs) for t, tree in trees.items()}
+    print(f"{'':42}" + "".join(f"{t:>22}" for t in trees))
+    for event in {e: None for t in trees for e in lines[t]}:
+        print(f"{event:42}" + "".join(
+            f"{lines[t][event]:>22.3f}" if event in lines[t] else f"{'-':>22}" for t in trees))
     print(f"\nstages of one `gcs plan` in one process, median of {args.runs}, wall / CPU s"
           " (the exit: wall only)")
     split = {t: stages(tree, out, args.runs) for t, tree in trees.items()}

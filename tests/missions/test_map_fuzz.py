@@ -11,6 +11,7 @@ import math
 import random
 import tomllib
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,9 +165,19 @@ def test_mutants_never_crash_and_never_drop_what_was_written(tmp_path, name):
     assert fingerprint(load_map(str(path))) == original.replace(f'"{name}"', f'"{name}"', 1)
     rng = random.Random(f"salpgcs-{name}")  # seeded: the same mutants every run
     tried, refused = 0, 0
+
+    def fresh(text: str) -> Path:
+        """A new file named as the map's for each mutant: ext4 flushes a file truncated and
+        rewritten in place (~3 ms of wall time each, a new file ~0.05 ms)."""
+        path = tmp_path / str(tried)
+        path.mkdir()
+        path /= f"{name}.toml"
+        path.write_text(text)
+        return path
+
     for _ in range(N_PER_MAP):
         kind, mutant, must_name = mutate(rng, doc)
-        path.write_text(to_toml(mutant))
+        path = fresh(to_toml(mutant))
         tried += 1
         try:
             world = load_map(str(path))
@@ -181,7 +192,7 @@ def test_mutants_never_crash_and_never_drop_what_was_written(tmp_path, name):
             assert fingerprint(world) != original or mutant == doc, \
                 f"{kind}: accepted, but the world did not change: {to_toml(mutant)}"
     for _ in range(25):
-        path.write_text(text_mutant(rng, text))
+        path = fresh(text_mutant(rng, text))
         tried += 1
         try:
             load_map(str(path))

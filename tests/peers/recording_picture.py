@@ -1,9 +1,10 @@
 """One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium:
 the .rrd served over HTTP to the viewer that `rerun --serve-web` hosts, Chromium driven over
 its DevTools pipe, a picture every second until the route is drawn (`drawn`, the test's own
-criteria; at most 60 s). About 8 s of CPU on 2 cores at load 4, drawn after 5-15 s; the
-former fixed waits of ../shared/tools/rrd-screenshot (20 s, then 40 s more) cost 27 s, 15 s
-of it a thread of `rerun --serve-web FILE` polling the file.
+criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the route drawn after 5-15 s),
+~12 s at load 9 (after ~18 s); the former fixed waits of ../shared/tools/rrd-screenshot (20 s,
+then 40 s more) cost 27 s at load 4, 15 s of it a thread of `rerun --serve-web FILE` polling
+the file.
 
 Under pytest-xdist the main process starts it in the background (`start`) when the picture
 test is collected, so the suite goes on while Chromium renders; the test then reads the result
@@ -155,23 +156,26 @@ class _Chromium:
     def __init__(self, stack: contextlib.ExitStack, profile: Path):
         to_browser, self._to = os.pipe()
         self._from, from_browser = os.pipe()
-
-        def fds():  # in the child: its ends of the pipes as fds 3 and 4
-            a, b = (fcntl.fcntl(fd, fcntl.F_DUPFD, 10) for fd in (to_browser, from_browser))
-            os.dup2(a, 3)
-            os.dup2(b, 4)
-
+        low = to_browser, from_browser  # renumbered above 4, which the shell then fills
+        to_browser, from_browser = (fcntl.fcntl(fd, fcntl.F_DUPFD_CLOEXEC, 10) for fd in low)
+        for fd in low:
+            os.close(fd)
+        argv = [shutil.which("chromium"), "--headless=new", "--no-sandbox",
+                f"--user-data-dir={profile}", "--remote-debugging-pipe", *CHROMIUM_FLAGS,
+                f"--window-size={WINDOW[0]},{WINDOW[1]}", "about:blank"]
+        # its ends of the pipes as fds 3 and 4, by the bash it is exec'd from (no preexec_fn:
+        # the caller may run threads, e.g. _serve_file's)
+        shell = (f'exec "$@" 3<&{to_browser} 4>&{from_browser} {to_browser}<&-'
+                 f' {from_browser}>&-')
         self.proc = subprocess.Popen(
-            [shutil.which("chromium"), "--headless=new", "--no-sandbox",
-             f"--user-data-dir={profile}", "--remote-debugging-pipe", *CHROMIUM_FLAGS,
-             f"--window-size={WINDOW[0]},{WINDOW[1]}", "about:blank"],
+            ["bash", "-c", shell, "bash", *argv], pass_fds=(to_browser, from_browser),
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=fds, pass_fds=(3, 4), start_new_session=True)  # its group: _end
+            start_new_session=True)  # its own group, with its renderers: _end
         os.close(to_browser)
         os.close(from_browser)
         stack.callback(os.close, self._from)
         stack.callback(os.close, self._to)
-        stack.callback(_end, self.proc)
+        stack.callback(_end, self.proc, group=True)
         self._n, self._buf = 0, b""
 
     def call(self, method: str, session: str | None = None, timeout: float = 60, **params):
@@ -204,18 +208,17 @@ class _Chromium:
         return self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
 
 
-def _end(proc: subprocess.Popen):
-    """Stop proc (and its process group, if it leads one)."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM) if os.getpgid(proc.pid) == proc.pid \
-                else proc.terminate()
-            proc.wait(timeout=10)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL) if os.getpgid(proc.pid) == proc.pid \
-                    else proc.kill()
-            proc.wait()
+def _end(proc: subprocess.Popen, group: bool = False) -> None:
+    """Stop proc (with group=True its whole process group: Chromium's renderers too)."""
+    kill = (lambda sig: os.killpg(proc.pid, sig)) if group else proc.send_signal
+    with contextlib.suppress(ProcessLookupError):
+        kill(signal.SIGTERM)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            kill(signal.SIGKILL)
+        proc.wait()
 
 
 def start(d: Path, warm: str | None):

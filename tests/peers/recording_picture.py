@@ -38,10 +38,10 @@ CHROMIUM_FLAGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # n
 
 
 def available() -> bool:
-    """Chromium and Pillow are here (else the picture test is skipped)."""
+    """Chromium, bash and Pillow are here (else the picture test is skipped)."""
     import importlib.util
 
-    return (shutil.which("chromium") is not None
+    return (shutil.which("chromium") is not None and shutil.which("bash") is not None
             and importlib.util.find_spec("PIL") is not None)
 
 

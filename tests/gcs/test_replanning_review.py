@@ -122,9 +122,9 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
     moment of the flight clock is assumed (under load the gcs's reaction takes seconds of
     flight at speedup 40). The Ctrl-C is raised by the watch itself on the main thread (the
     next position it hears there: while a re-plan uploads, the helper thread hears that
-    re-plan's vehicles), not sent with _thread.interrupt_main: a signal handled by the main
-    thread wherever it then is was once lost (the flight flew on to the end, not aborted, in
-    a full-suite run)."""
+    re-plan's vehicles), not sent with _thread.interrupt_main, which the main thread takes
+    wherever it then is: one full-suite run flew on to the end, not aborted (not reproduced
+    in 24 runs; a KeyboardInterrupt raised in a finalizer or callback is dropped)."""
 
     def watch(replanner, links):
         [east] = [e for e in replanner.obstacles if e.name == "east"]

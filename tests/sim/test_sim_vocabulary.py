@@ -5,6 +5,7 @@ pymavlink and with MAVSDK's MissionRaw (its own .plan importer)."""
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -87,8 +88,10 @@ def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_gro
     assert Param(system).get_param_int("RTL_ALT") == 1500  # ArduCopter's type: INT32
     assert Param(system).get_param_float("WPNAV_SPEED") == 500.0
     telemetry = Telemetry(system)
-    deadline = time.monotonic() + 5  # MAVSDK shows NO_GPS until a GPS_RAW_INT arrives
-    while telemetry.gps_info().fix_type != FixType.FIX_3D and time.monotonic() < deadline:
+    deadline = time.monotonic() + 5  # MAVSDK shows NO_GPS until a GPS_RAW_INT arrives, and
+    while (telemetry.gps_info().fix_type != FixType.FIX_3D  # a NaN voltage until a battery
+           or math.isnan(telemetry.battery().voltage_v)) \
+            and time.monotonic() < deadline:  # report (nan in 1 of 6 runs at load 14)
         time.sleep(0.05)
     assert telemetry.gps_info().fix_type == FixType.FIX_3D
     assert telemetry.battery().voltage_v == pytest.approx(16.8)

@@ -162,3 +162,39 @@ def vehicle_contacts(p0: np.ndarray, p1: np.ndarray, moving: np.ndarray,
         tc = (-bk - disc**0.5) / ak if ak > 0 else 0.0
         out.append((int(i[k]), int(j[k]), min(max(tc, 0.0), 1.0)))
     return out
+
+
+class VehicleContacts:
+    """vehicle_contacts() step after step, skipped while no pair can be near: after a full
+    check it keeps the smallest gap between the spheres at the step's end; a pair closes by
+    at most the two vehicles' path lengths since, so while twice the longest move of each
+    step summed stays below that gap, there is no contact to find (the same answer, cheaper).
+    A position that did not continue from the last step's end forces the full check."""
+
+    TOLERANCE = 1e-6  # [map units] kept off the gap (rounding in the closest-approach test)
+
+    def __init__(self, radius: float):
+        self.radius = radius
+        self._last: np.ndarray | None = None  # p1 of the last step
+        self._gap = -np.inf  # [map units] smallest sphere gap at the last full check
+        self._spent = np.inf  # [map units] closing bound since
+
+    def __call__(self, p0: np.ndarray, p1: np.ndarray,
+                 moving: np.ndarray) -> list[tuple[int, int, float]]:
+        if self._last is not None and self._last.shape == p0.shape \
+                and np.array_equal(self._last, p0):
+            d = p1 - p0
+            self._spent += 2.0 * float(np.sqrt((d * d).sum(axis=1).max()))
+        else:
+            self._spent = np.inf
+        self._last = p1.copy()
+        if self._spent < self._gap:
+            return []
+        out = vehicle_contacts(p0, p1, moving, self.radius)
+        if len(p1) >= 2:
+            i, j = _pairs(len(p1))
+            dd = p1[i] - p1[j]
+            self._gap = float(np.sqrt((dd * dd).sum(axis=1).min())) - 2.0 * self.radius \
+                - self.TOLERANCE
+            self._spent = 0.0
+        return out

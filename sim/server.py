@@ -17,7 +17,7 @@ import numpy as np
 from missions import World
 from missions.scenario import Scenario
 
-from .collision import SweptSphere, vehicle_contacts
+from .collision import SweptSphere, VehicleContacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
@@ -77,6 +77,7 @@ class Server:
         self.flightlog = FlightLog(config.log_path)
         self.obstacles = SweptSphere(world.obstacles, world.radius)
         self.radius = self.obstacles.radius  # [map units] >= MIN_RADIUS, as for obstacles
+        self.contacts = VehicleContacts(self.radius)
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
         self.selector = selectors.DefaultSelector()
@@ -250,7 +251,7 @@ class Server:
             alive = np.array([not v.crashed for v in self.vehicles])
             for k, name, t in self.scenario.hits(self.time - self.dt, self.dt, p0, p1, alive):
                 note(k, t, f"Collision with obstacle {name}", f"collision obstacle {name}")
-        for i, j, t in vehicle_contacts(p0, p1, moving, self.radius):
+        for i, j, t in self.contacts(p0, p1, moving):
             note(i, t, f"Collision with vehicle {j + 1}", f"collision vehicle {j + 1}")
             note(j, t, f"Collision with vehicle {i + 1}", f"collision vehicle {i + 1}")
         floor = float(self.world.lo[2])

@@ -2,7 +2,10 @@
 this tree and (with --rev) the tree at a git revision side by side, runs interleaved; then
 which heavy packages each loads and what importing them costs (python -X importtime).
 
-    python benchmarks/gcs_startup.py [--runs 7] [--rev main~5]
+    python benchmarks/gcs_startup.py [--runs 7] [--rev main~5] [--short]
+
+(--short: only the two `gcs plan` rows and the timeline, for a quiet moment on a shared
+machine.)
 
 Rows:
 - `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
@@ -189,6 +192,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="runs of each command (default 7)")
     ap.add_argument("--rev", help="also time the tree at this git revision, side by side")
+    ap.add_argument("--short", action="store_true",
+                    help="only `gcs plan` with and without the recording, and the timeline")
     args = ap.parse_args()
     TMP.mkdir(exist_ok=True)
     trees = {"this tree": ROOT}
@@ -196,6 +201,8 @@ def main() -> None:
         trees[args.rev] = tree_at(args.rev)
     out = Path(tempfile.mkdtemp(prefix="run-", dir=TMP))
     cmds = commands(out)
+    if args.short:
+        cmds = dict(list(cmds.items())[:2])
     for name, tree in trees.items():  # warm: numba's cache, the .pyc files
         print(f"warming {name} ({tree}) ...", file=sys.stderr, flush=True)
         for cmd in cmds.values():
@@ -233,6 +240,8 @@ def main() -> None:
     for event in {e: None for t in trees for e in lines[t]}:
         print(f"{event:42}" + "".join(
             f"{lines[t][event]:>22.3f}" if event in lines[t] else f"{'-':>22}" for t in trees))
+    if args.short:
+        return
     print(f"\nstages of one `gcs plan` in one process, median of {args.runs}, wall / CPU s"
           " (the exit: wall only)")
     split = {t: stages(tree, out, args.runs) for t, tree in trees.items()}

@@ -10,6 +10,7 @@ import gc
 import os
 import pickle
 import signal
+import sys
 import threading
 from typing import TYPE_CHECKING
 
@@ -60,10 +61,11 @@ class RecordingWriter:
 
     @staticmethod
     def worth_it() -> bool:
-        """Only with a second core to import rerun on, and a process that may fork (no other
-        thread: one could hold a lock the copy would wait for forever)."""
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 2
-        return cores > 1 and hasattr(os, "fork") and threading.active_count() == 1
+        """Only with a second core to import rerun on, and where the process may fork: on
+        Linux (macOS's system libraries are not safe in a forked child), with no other
+        thread (one could hold a lock the copy would wait for forever)."""
+        return (sys.platform == "linux" and len(os.sched_getaffinity(0)) > 1
+                and threading.active_count() == 1)
 
     def write(self, rrd: str, world: World, plan: Plan) -> bool:
         """Have the recording written and wait for the writer's word: True once written

@@ -146,24 +146,25 @@ def import_times(tree: Path, out: Path) -> dict[str, float | None]:
     return found
 
 
-def timeline(tree: Path, out: Path, runs: int) -> dict[str, float]:
-    """Median seconds from the start of `gcs plan` to each event its processes trace, and to
-    its end (the parent sees the process exit)."""
-    found: dict[str, list[float]] = {}
+def timeline(trees: dict[str, Path], out: Path, runs: int) -> dict[str, dict[str, float]]:
+    """Per tree, median seconds from the start of `gcs plan` to each event its processes
+    trace, and to its end (the parent sees the process exit); the trees' runs interleaved."""
+    found: dict[str, dict[str, list[float]]] = {t: {} for t in trees}
     trace = out / "trace"
+    cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
     for _ in range(runs):
-        trace.unlink(missing_ok=True)
-        cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
-        t0 = time.time()
-        subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
-                       capture_output=True, check=True)
-        end = time.time()
-        lines = trace.read_text().splitlines() if trace.exists() else []
-        for at, _, event in (line.partition(" ") for line in lines):
-            found.setdefault(event, []).append(float(at) - t0)
-        found.setdefault("(the command ends)", []).append(end - t0)
-    return dict(sorted(((k, statistics.median(v)) for k, v in found.items()),
-                       key=lambda kv: kv[1]))
+        for t, tree in trees.items():
+            trace.unlink(missing_ok=True)
+            t0 = time.time()
+            subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
+                           capture_output=True, check=True)
+            end = time.time()
+            lines = trace.read_text().splitlines() if trace.exists() else []
+            for at, _, event in (line.partition(" ") for line in lines):
+                found[t].setdefault(event, []).append(float(at) - t0)
+            found[t].setdefault("(the command ends)", []).append(end - t0)
+    return {t: dict(sorted(((k, statistics.median(v)) for k, v in events.items()),
+                           key=lambda kv: kv[1])) for t, events in found.items()}
 
 
 def stages(tree: Path, out: Path, runs: int) -> dict[str, tuple[float, float]]:
@@ -235,7 +236,7 @@ def main() -> None:
         print(row)
     print(f"\ntimeline of `gcs plan` (both processes), median s from its start over {args.runs}"
           " runs")
-    lines = {t: timeline(tree, out, args.runs) for t, tree in trees.items()}
+    lines = timeline(trees, out, args.runs)
     print(f"{'':42}" + "".join(f"{t:>22}" for t in trees))
     for event in {e: None for t in trees for e in lines[t]}:
         print(f"{event:42}" + "".join(

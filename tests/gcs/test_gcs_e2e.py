@@ -110,7 +110,7 @@ def test_recording_has_every_flown_track_and_checks_agree_with_the_log(flown):
         assert f"/world/uav{v.id}/mission" in rows and f"/world/uav{v.id}/trajectory" in rows
         # clearance recorded vs clearance of the simulator's logged positions
         rec_clear = column(f"/flight/clearance/uav{v.id}", "Scalars:scalars").min()
-        log_clear = min(obstacles.point_clearance(p)[0] for p in log_tracks[v.id][1])
+        log_clear = obstacles.point_clearances(log_tracks[v.id][1]).min()
         assert rec_clear >= world.radius
         assert abs(rec_clear - log_clear) < 0.01
     rec_sep = column("/flight/separation", "Scalars:scalars").min()

@@ -1,4 +1,7 @@
-"""Helpers that start the real simulator process and talk to it over real UDP with pymavlink.
+"""Helpers that start `sim serve` and talk to it over real UDP with pymavlink. By default the
+command is served by a thread of the test process (the real sim.cli and Server, ~no start-up:
+a `python -m sim` process costs ~0.3 s of CPU to import and build its map); `process=True`
+starts the real process where the process is what is tested.
 
 Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes them with
 --out-ports (as the ground station does), so no fixed port is ever used.
@@ -6,6 +9,7 @@ Ports: the test binds its `udpin:` sockets on ephemeral ports first and passes t
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -21,6 +25,7 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
+from sim_thread import ServeThread  # noqa: E402 - tests/peers
 
 import missions  # noqa: E402
 
@@ -56,18 +61,26 @@ def port_of(conn) -> int:
 
 @dataclass
 class Sim:
-    proc: subprocess.Popen
+    """A running `sim serve`: the process (`proc`), or the same command served by a thread of
+    this process (`thread`, tests/peers/sim_thread.py)."""
     conns: list
     stderr_path: Path
     log_path: Path | None
     stdout_lines: list = field(default_factory=list)
+    proc: subprocess.Popen | None = None
+    thread: ServeThread | None = None
 
     def listen_ports(self) -> dict[int, int]:
         text = self.stderr_path.read_text()
         return {int(a): int(b) for a, b in re.findall(r"vehicle (\d+) listens on [\d.]+:(\d+)",
                                                        text)}
 
+    def alive(self) -> bool:
+        return self.thread.alive() if self.proc is None else self.proc.poll() is None
+
     def stop(self, sig_term: bool = True) -> int:
+        if self.proc is None:
+            return self.thread.stop()
         if self.proc.poll() is None:
             self.proc.terminate() if sig_term else self.proc.send_signal(2)
             try:
@@ -80,16 +93,23 @@ class Sim:
 
 def start_sim(tmp_path: Path, *args: str, vehicles: int = 1, map_name: str = "map1",
               log: bool = True, conns=None, timeout: float = 15.0,
-              explicit_ports: bool = True) -> Sim:
+              explicit_ports: bool = True, process: bool = False) -> Sim:
+    """`sim serve --map MAP --vehicles N ARGS`, each vehicle sending to one of `conns`, served
+    by a thread of this process, or with `process` the real `python -m sim` process (for
+    what only a process has: signals, exit status, its start-up)."""
     conns = conns if conns is not None else [connect_udpin() for _ in range(vehicles)]
     ports = ["--out-ports", ",".join(str(port_of(c)) for c in conns)] if explicit_ports else []
     log_path = tmp_path / "flight.jsonl" if log else None
-    cmd = [sys.executable, "-m", "sim", "serve", "--map", map_name, "--vehicles",
-           str(vehicles), *ports, *args]
+    argv = ["serve", "--map", map_name, "--vehicles", str(vehicles), *ports, *args]
     if log_path:
-        cmd += ["--log", str(log_path)]
+        argv += ["--log", str(log_path)]
     stderr_path = tmp_path / f"sim-stderr-{time.monotonic_ns()}.txt"
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
+    if not process:
+        thread = ServeThread(argv, stderr_path).start(timeout)
+        return Sim(conns=conns, stderr_path=stderr_path, log_path=log_path, thread=thread,
+                   stdout_lines=thread.stdout_lines)
+    proc = subprocess.Popen([sys.executable, "-m", "sim", *argv], cwd=REPO,
+                            stdout=subprocess.PIPE,
                             stderr=open(stderr_path, "w"))  # noqa: SIM115
     sim = Sim(proc=proc, conns=conns, stderr_path=stderr_path, log_path=log_path)
     deadline = time.monotonic() + timeout  # a guard against a hung start, not a speed limit:
@@ -124,10 +144,10 @@ def sim_factory(tmp_path):
     try:
         yield make
     finally:
-        for s in started:
-            s.stop()
-            for c in s.conns:
-                c.close()
+        with contextlib.ExitStack() as stack:  # every one stopped, even if one fails to
+            for s in started:
+                stack.callback(lambda s=s: [c.close() for c in s.conns])
+                stack.callback(s.stop)
 
 
 # --- plain pymavlink client helpers --------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Faults, signing, bad command lines and clean shutdown, against the real process."""
+"""Faults, signing, bad command lines and clean shutdown (the last two against the real
+process)."""
 
 from __future__ import annotations
 
@@ -101,8 +102,10 @@ def test_lossy_link_upload_still_exact(sim_factory):
     conn = sim.conns[0]
     hello(conn, timeout=10)
     items = sample_items(15)
-    assert upload(conn, items, timeout=20, retry=0.3) == mavlink.MAV_MISSION_ACCEPTED
-    got = download(conn, timeout=10)
+    # re-sent after 0.15 s of silence: above the link's worst round trip (2 x (20 ms latency
+    # + 30 ms reorder hold)), so a retry means a loss, or a duplicate for the vehicle to bear
+    assert upload(conn, items, timeout=20, retry=0.15) == mavlink.MAV_MISSION_ACCEPTED
+    got = download(conn, timeout=10, retry=0.15)
     assert [(m.seq, m.command, m.x, m.y) for m in got[1:]] == \
         [(i["seq"], i["command"], i["x"], i["y"]) for i in items[1:]]
     # and the loss is visible to the ground station: about 1/5 of positions missing, counted
@@ -158,7 +161,7 @@ def test_signing_rejects_unsigned_wrong_and_replayed(sim_factory, tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_clean_shutdown_flushes_log(sim_factory, sig):
-    sim = sim_factory("--speedup", "10", vehicles=2)
+    sim = sim_factory("--speedup", "10", vehicles=2, process=True)
     hello(sim.conns[0])
     assert wait_msg(sim.conns[0], "GLOBAL_POSITION_INT", 10, cond=lambda m: m.time_boot_ms > 3200)
     sim.proc.send_signal(sig)

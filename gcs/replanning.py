@@ -698,25 +698,31 @@ class Replanner:
         held for good): the others keep the separation from their column."""
         return frozenset(self.gone | self.abandoned)
 
-    def _blocked(self, ids) -> set[int]:
+    def _blocked(self, ids, stay=frozenset()) -> set[int]:
         """The vehicles not in `ids` that would come within the separation (and the track
         tolerance) of a vehicle of `ids` standing where it is now, before it can leave again
         (the expected latency of re-planning them all, and the time to get out of the way):
         each must be held with them, at once, or it flies into them while they are re-planned
         (the planner would name it, but seconds of flight later). Transitively: a vehicle held
-        for this stands too."""
+        for this stands too. `stay`: those of `ids` the planner found no safe re-plan for (a
+        retry): they may hold for good, so they are kept clear of until every mission ends
+        (an attempt may take longer than expected: one run under load let vehicle 5 pass
+        vehicle 1, held over its goal, 0.356 apart while a second attempt was planned)."""
         now, held = self.clock, set(ids)
         reach = self.mission_set.required_separation + self.track_tolerance
+        end = max(float(m.t[-1]) for m in self.missions.values())
         while True:
             until = now + self._latency_sim(len(held)) \
                 + 2 * self.mission_set.required_separation / self.plan.cruise_speed
-            standing = [_standing(self.vehicles[h], now) for h in held if self.vehicles[h].xyz]
+            standing = [(_standing(self.vehicles[h], now), max(until, end) if h in stay
+                         else until) for h in held if self.vehicles[h].xyz]
             more = set()
             for o, v in self.vehicles.items():
                 if o in held or self._stands(o) or v.done or not v.xyz:
                     continue
-                mine = _between(self._track_of(o, now), now, until)
-                if any(min_separation([mine, st]).distance < reach for st in standing):
+                track = self._track_of(o, now)
+                if any(min_separation([_between(track, now, hi), st]).distance < reach
+                       for st, hi in standing):
                     more.add(o)
             if not more:
                 return held - set(ids)
@@ -745,11 +751,11 @@ class Replanner:
         return LATENCY_FACTOR * wall * self.clock_rate()
 
     def _start(self, *, number: int, attempt: int, causes: list[str], need: tuple[int, ...],
-               event_wall: float, event_t: float) -> None:
+               event_wall: float, event_t: float, stay=frozenset()) -> None:
         need = tuple(vid for vid in need if vid not in self.gone)
         if not need:
             return
-        if blocked := self._blocked(need):  # (first: one waiting to resume may be one)
+        if blocked := self._blocked(need, stay):  # (first: one waiting to resume may be one)
             log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
                      number, blocked, need)
             need = tuple(sorted(set(need) | blocked))
@@ -894,18 +900,18 @@ class Replanner:
                                    f" later is not safe ({problem}; vehicles {held} have the"
                                    " new missions but do not fly them)")
         if job.problem is not None:
+            r = job.result
+            unplanned = set(r.failures) & set(job.held) - self.gone if r is not None else set()
             if job.attempt < MAX_ATTEMPTS:
                 self._say(f"{head}: {job.problem}; vehicles {held} hold, re-planning again",
                           warning=True)
                 self._start(number=job.number, attempt=job.attempt + 1, causes=job.causes,
                             need=job.held, event_wall=job.event_wall,
-                            event_t=job.event_t)
+                            event_t=job.event_t, stay=unplanned)
                 return
             # those the planner found no safe re-plan for hold for good; the others (held
             # with them: they would have met them) are re-planned around them
-            r = job.result
-            failed = (set(r.failures) & set(job.held) if r is not None and r.failures
-                      else set(job.held)) - self.gone
+            failed = unplanned or set(job.held) - self.gone
             others = set(job.held) - failed - self.gone
             line = (f"{head}: {job.problem}; vehicles {_ids(failed)} hold where they are"
                     f" (no safe re-plan after {job.attempt} attempts)"

@@ -219,15 +219,42 @@ def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, 
     half its speed at t=20 s and is held for a re-plan: vehicle 5 would reach it within a
     second or two of flight, long before any re-plan is done, so it is held with it at once
     (the map2-popup regression of the first fix: a held vehicle was run into by the one
-    behind it, 0.204 apart, while the planner found that it had to re-plan that one too)."""
+    behind it, 0.204 apart, while the planner found that it had to re-plan that one too).
+    The pair is 1.0 apart and closes at 0.25 a second once 4 slows: the gcs has about 1.6 s
+    of flight to see it (0.2 s to fall the track tolerance behind, three reports) and hold
+    both. That is 80 ms of wall time at speedup 20, which a loaded machine does not grant a
+    process that runs the simulator and the gcs side by side: at load 3-9, 4 of 30 runs
+    failed, the slowdown seen 2-16 s of flight late (the pair already 0.26-0.48 apart, no
+    safe re-plan left; or vehicle 5 already past). At speedup 10 (160 ms) all 15 runs saw it
+    within 0.5 s of flight and held both 0.9 or more apart. The flight is cut short (an
+    operator's Ctrl-C, raised on the main thread as in the test above) once that re-plan's
+    vehicles have left their hold points on their new missions: what the test is about is
+    over, and the rest of the flight would double its wall time at this speedup."""
     world, _, ms = map2
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            mine = [r for r in replanner.records if 4 in r.held]
+            if mine and not on_position.stopped and not set(mine[0].held) & set(
+                    replanner.departing) and threading.current_thread() is threading.main_thread():
+                on_position.stopped = True
+                raise KeyboardInterrupt  # the operator's Ctrl-C
+
+        on_position.stopped = False
+        watch.on_position = on_position
+        return on_position
+
     flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "slow"\n'
-                                       'vehicle = 4\nfactor = 0.5\n', speedup=20)
+                                       'vehicle = 4\nfactor = 0.5\n', speedup=10, watch=watch)
     first = next(r for r in replanner.records if 4 in r.held)
     assert 5 in first.held, out + err
+    assert first.ok and first.replanned == first.held, out + err
+    assert watch.on_position.stopped and flight.aborted, out + err  # by the test
+    for vid in first.held:  # both left on their new missions
+        assert "resumed on its new mission" in [w for _, w in flight.vehicles[vid - 1].events]
     report = analyse(flight, ms, replanner.flown_plan(), world)
     assert report.separated, out + err
-    assert all(v.reached_goal for v in report.vehicles), out + err
+    assert not any(v.crashed for v in report.vehicles), out + err
 
 
 def test_a_vehicle_flying_at_its_speed_off_its_timeline_is_re_timed_not_re_planned(map2, tmp_path):

@@ -18,6 +18,7 @@ import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from missions.mavlink import signing_timestamp
@@ -31,6 +32,21 @@ log = logging.getLogger(__name__)
 
 MAX_DATAGRAM = 65535
 MAX_BATCH = 512  # datagrams taken from one socket per poll
+_HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink 2: magic, len, flags x2, seq, sys, comp, id
+_CRC = struct.Struct("<H")
+
+
+def _pack_unsigned(msg, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False):
+    """pymavlink's MAVLink_message._pack for an unsigned MAVLink 2 frame: trailing zero
+    bytes of the payload stripped (one kept), header, CRC with crc_extra. The same bytes at
+    a third of the cost (no header object, no version string parsed per message)."""
+    if force_mavlink1 or mav.signing.sign_outgoing:
+        return mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1)
+    payload = payload.rstrip(b"\0") or payload[:1]
+    msg_id = msg._header.msgId  # not msg.id: a field of some messages (BATTERY_STATUS)
+    frame = _HEADER.pack(mavlink.PROTOCOL_MARKER_V2, len(payload), 0, 0, mav.seq,
+                         mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16) + payload
+    return frame + _CRC.pack(mavlink.x25crc(frame[1:] + bytes((crc_extra,))).crc)
 
 
 @dataclass(kw_only=True)
@@ -197,7 +213,10 @@ class Link:
             s = self.mav.signing  # or a ground station joining later rejects us as stale
             s.timestamp = max(s.timestamp, signing_timestamp())
         try:
-            getattr(self.mav, name + "_send")(**fields)
+            msg = getattr(self.mav, name + "_encode")(**fields)
+            if not self.signed:
+                msg._pack = partial(_pack_unsigned, msg)
+            self.mav.send(msg)
         except (struct.error, OverflowError, ValueError, TypeError) as e:
             self.stats.encode_errors += 1  # never let one bad field stop the vehicle
             if self.stats.encode_errors <= 10 or self.stats.encode_errors % 1000 == 0:

@@ -2,7 +2,10 @@
 this tree and (with --rev) the tree at a git revision side by side, runs interleaved; then
 which heavy packages each loads and what importing them costs (python -X importtime).
 
-    python benchmarks/gcs_startup.py [--runs 7] [--rev main~5]
+    python benchmarks/gcs_startup.py [--runs 7] [--rev main~5] [--short]
+
+(--short: only the two `gcs plan` rows and the timeline, for a quiet moment on a shared
+machine.)
 
 Rows:
 - `gcs plan` the whole command: parse, plan, plan file, Rerun recording (written by a second
@@ -143,24 +146,25 @@ def import_times(tree: Path, out: Path) -> dict[str, float | None]:
     return found
 
 
-def timeline(tree: Path, out: Path, runs: int) -> dict[str, float]:
-    """Median seconds from the start of `gcs plan` to each event its processes trace, and to
-    its end (the parent sees the process exit)."""
-    found: dict[str, list[float]] = {}
+def timeline(trees: dict[str, Path], out: Path, runs: int) -> dict[str, dict[str, float]]:
+    """Per tree, median seconds from the start of `gcs plan` to each event its processes
+    trace, and to its end (the parent sees the process exit); the trees' runs interleaved."""
+    found: dict[str, dict[str, list[float]]] = {t: {} for t in trees}
     trace = out / "trace"
+    cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
     for _ in range(runs):
-        trace.unlink(missing_ok=True)
-        cmd = [sys.executable, *PLAN, "--out", str(out / "p.json"), "--rrd", str(out / "p.rrd")]
-        t0 = time.time()
-        subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
-                       capture_output=True, check=True)
-        end = time.time()
-        lines = trace.read_text().splitlines() if trace.exists() else []
-        for at, _, event in (line.partition(" ") for line in lines):
-            found.setdefault(event, []).append(float(at) - t0)
-        found.setdefault("(the command ends)", []).append(end - t0)
-    return dict(sorted(((k, statistics.median(v)) for k, v in found.items()),
-                       key=lambda kv: kv[1]))
+        for t, tree in trees.items():
+            trace.unlink(missing_ok=True)
+            t0 = time.time()
+            subprocess.run(cmd, env=env_for(tree, {"SALPGCS_TRACE": str(trace)}), cwd=out,
+                           capture_output=True, check=True)
+            end = time.time()
+            lines = trace.read_text().splitlines() if trace.exists() else []
+            for at, _, event in (line.partition(" ") for line in lines):
+                found[t].setdefault(event, []).append(float(at) - t0)
+            found[t].setdefault("(the command ends)", []).append(end - t0)
+    return {t: dict(sorted(((k, statistics.median(v)) for k, v in events.items()),
+                           key=lambda kv: kv[1])) for t, events in found.items()}
 
 
 def stages(tree: Path, out: Path, runs: int) -> dict[str, tuple[float, float]]:
@@ -189,6 +193,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=7, help="runs of each command (default 7)")
     ap.add_argument("--rev", help="also time the tree at this git revision, side by side")
+    ap.add_argument("--short", action="store_true",
+                    help="only `gcs plan` with and without the recording, and the timeline")
     args = ap.parse_args()
     TMP.mkdir(exist_ok=True)
     trees = {"this tree": ROOT}
@@ -196,6 +202,8 @@ def main() -> None:
         trees[args.rev] = tree_at(args.rev)
     out = Path(tempfile.mkdtemp(prefix="run-", dir=TMP))
     cmds = commands(out)
+    if args.short:
+        cmds = dict(list(cmds.items())[:2])
     for name, tree in trees.items():  # warm: numba's cache, the .pyc files
         print(f"warming {name} ({tree}) ...", file=sys.stderr, flush=True)
         for cmd in cmds.values():
@@ -228,11 +236,13 @@ def main() -> None:
         print(row)
     print(f"\ntimeline of `gcs plan` (both processes), median s from its start over {args.runs}"
           " runs")
-    lines = {t: timeline(tree, out, args.runs) for t, tree in trees.items()}
+    lines = timeline(trees, out, args.runs)
     print(f"{'':42}" + "".join(f"{t:>22}" for t in trees))
     for event in {e: None for t in trees for e in lines[t]}:
         print(f"{event:42}" + "".join(
             f"{lines[t][event]:>22.3f}" if event in lines[t] else f"{'-':>22}" for t in trees))
+    if args.short:
+        return
     print(f"\nstages of one `gcs plan` in one process, median of {args.runs}, wall / CPU s"
           " (the exit: wall only)")
     split = {t: stages(tree, out, args.runs) for t, tree in trees.items()}

@@ -137,13 +137,17 @@ def main() -> None:
                     flying[(t, mode)] = r["flying"]
                     logs.setdefault((t, mode), set()).add(
                         hashlib.sha256(Path(log).read_bytes()).hexdigest()[:12])
-    print(f"{args.map}, {args.steps} steps, median of {args.rounds} (steps per CPU second)")
-    print(f"{'tree':<28} {'mode':<6} {'steps/CPU s':>12} {'ratio':>6} {'flying':>6} log")
+    print(f"{args.map}, {args.steps} steps, {args.rounds} rounds: steps per CPU second, median"
+          " and best (the least disturbed run on a shared machine)")
+    print(f"{'tree':<28} {'mode':<6} {'median':>7} {'ratio':>6} {'best':>7} {'ratio':>6}"
+          f" {'flying':>6} log")
     for mode in ("fly", "stand"):
-        base = statistics.median(res[(trees[0], mode)])
+        base = res[(trees[0], mode)]
         for t in trees:
-            m = statistics.median(res[(t, mode)])
-            print(f"{t:<28} {mode:<6} {m:>12.0f} {m / base:>6.2f} {flying[(t, mode)]:>6} "
+            r = res[(t, mode)]
+            m, b = statistics.median(r), max(r)
+            print(f"{t:<28} {mode:<6} {m:>7.0f} {m / statistics.median(base):>6.2f} {b:>7.0f}"
+                  f" {b / max(base):>6.2f} {flying[(t, mode)]:>6} "
                   f"{','.join(sorted(logs[(t, mode)]))}")
         same = len(set().union(*(logs[(t, mode)] for t in trees))) == 1
         print(f"{'':<28} {mode:<6} flight logs {'identical' if same else 'DIFFER'}")

@@ -56,13 +56,27 @@ class VehicleState:
         self.personality = personality
         self.first = personality.first_item  # seq of the first flown item (0 or 1)
         self.fence = FenceState()  # the fence list's zones and the breaches (sim.fence)
+        self._geodetic: dict[bytes, tuple[float, float, float]] = {}  # of pos and home
 
     def geodetic(self, xyz=None) -> tuple[float, float, float]:
-        return to_geodetic(self.world.geo, self.pos if xyz is None else xyz)
+        if xyz is not None:
+            return to_geodetic(self.world.geo, xyz)
+        return self._cached(self.pos)
+
+    def _cached(self, p: np.ndarray) -> tuple[float, float, float]:
+        """to_geodetic of the own position or home: telemetry asks for it several times a
+        step (positions, GPS, HUD, relative altitudes); the last few points are kept."""
+        key = p.tobytes()
+        g = self._geodetic.get(key)
+        if g is None:
+            if len(self._geodetic) > 4:
+                self._geodetic.clear()
+            g = self._geodetic[key] = to_geodetic(self.world.geo, p)
+        return g
 
     @property
     def home_alt(self) -> float:
-        return self.geodetic(self.home)[2]  # [m AMSL]
+        return self._cached(self.home)[2]  # [m AMSL]
 
     @property
     def has_mission(self) -> bool:

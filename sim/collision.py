@@ -198,3 +198,42 @@ class VehicleContacts:
                 - self.TOLERANCE
             self._spent = 0.0
         return out
+
+
+class ObstacleContacts:
+    """SweptSphere.hits() for the moving vehicles step after step, skipped while none can be
+    near an obstacle's box: after a full check it keeps each vehicle's clearance, the
+    farthest any axis of its sphere's box is off each obstacle's box, nearest obstacle;
+    while every moving vehicle's path length since stays below its own, no swept box can
+    reach an obstacle's (the same answer, cheaper). A position that did not continue from
+    the last step's end forces the full check."""
+
+    TOLERANCE = 1e-6  # [map units]
+
+    def __init__(self, swept: SweptSphere):
+        self.swept = swept
+        self._last: np.ndarray | None = None  # p1 of the last step
+        self._clear: np.ndarray | None = None  # [map units] per vehicle, at the last check
+        self._spent: np.ndarray | None = None  # [map units] path length since
+
+    def __call__(self, p0: np.ndarray, p1: np.ndarray,
+                 moving: np.ndarray) -> list[tuple[int, int, float]]:
+        """(vehicle index, obstacle index, contact time in [0, 1]) as SweptSphere.hits."""
+        if self._last is not None and self._last.shape == p0.shape \
+                and np.array_equal(self._last, p0):
+            d = p1 - p0
+            self._spent += np.sqrt((d * d).sum(axis=1))
+            if (self._spent[moving] < self._clear[moving]).all():
+                self._last = p1.copy()
+                return []
+        self._last = p1.copy()
+        idx = np.flatnonzero(moving)
+        out = [(int(idx[k]), j, t) for k, j, t in self.swept.hits(p0[idx], p1[idx])]
+        s, r = self.swept, self.swept.radius
+        if s.objects:
+            sep = np.maximum(s.lo[None] - r - p1[:, None], p1[:, None] - s.hi[None] - r)
+            self._clear = sep.max(axis=2).min(axis=1) - self.TOLERANCE
+        else:
+            self._clear = np.full(len(p1), np.inf)
+        self._spent = np.zeros(len(p1))
+        return out

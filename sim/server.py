@@ -17,7 +17,7 @@ import numpy as np
 from missions import World
 from missions.scenario import Scenario
 
-from .collision import SweptSphere, VehicleContacts
+from .collision import ObstacleContacts, SweptSphere, VehicleContacts
 from .faults import FaultConfig, FaultyChannel
 from .flightlog import FlightLog
 from .link import Link
@@ -78,6 +78,7 @@ class Server:
         self.obstacles = SweptSphere(world.obstacles, world.radius)
         self.radius = self.obstacles.radius  # [map units] >= MIN_RADIUS, as for obstacles
         self.contacts = VehicleContacts(self.radius)
+        self.obstacle_contacts = ObstacleContacts(self.obstacles)
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
         self.selector = selectors.DefaultSelector()
@@ -244,9 +245,8 @@ class Server:
             if k not in first or t < first[k][0]:
                 first[k] = (t, text, event)
 
-        idx = np.flatnonzero(moving)
-        for k, j, t in self.obstacles.hits(p0[idx], p1[idx]):
-            note(int(idx[k]), t, f"Collision with obstacle {j + 1}", f"collision obstacle {j + 1}")
+        for k, j, t in self.obstacle_contacts(p0, p1, moving):
+            note(k, t, f"Collision with obstacle {j + 1}", f"collision obstacle {j + 1}")
         if self.scenario is not None:  # its obstacles where they are, moving ones too
             alive = np.array([not v.crashed for v in self.vehicles])
             for k, name, t in self.scenario.hits(self.time - self.dt, self.dt, p0, p1, alive):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.collision import VehicleContacts, vehicle_contacts
+from missions import load_map
+from sim.collision import ObstacleContacts, SweptSphere, VehicleContacts, vehicle_contacts
 
 
 def test_vehicle_contacts_with_the_gap_check_finds_exactly_what_the_full_check_finds():
@@ -68,3 +69,30 @@ def test_link_packs_the_same_bytes_as_pymavlink():
     assert len({f[4] for f in got}) == 256
     link.close()
     peer.close()
+
+
+def test_obstacle_contacts_with_the_clearance_check_find_exactly_what_the_full_check_finds():
+    world = load_map("map2").embedded()
+    swept = SweptSphere(world.obstacles, world.radius)
+    contacts = ObstacleContacts(swept)
+    rng = np.random.default_rng(12)
+    lo, hi = np.asarray(world.lo, float), np.asarray(world.hi, float)
+    n = 5
+    pos = rng.uniform(lo, hi, (n, 3))
+    found = skipped = 0
+    for step in range(2000):
+        p0 = pos.copy()
+        if step % 400 == 200:  # a jump: never trusted
+            p0[step % n] = rng.uniform(lo, hi)
+        moves = rng.normal(0, 0.05, (n, 3)) * (rng.random(n) < 0.8)[:, None]
+        p1 = np.clip(p0 + moves, lo, hi)
+        moving = np.any(p0 != p1, axis=1)
+        idx = np.flatnonzero(moving)
+        full = [(int(idx[k]), j, t) for k, j, t in swept.hits(p0[idx], p1[idx])]
+        got = contacts(p0, p1, moving)
+        skipped += contacts._spent.any()  # not reset: no full check this step
+        assert got == full, step
+        found += len(got)
+        pos = p1
+    assert found > 10
+    assert skipped > 200

@@ -1,13 +1,17 @@
 """CPU share of one `sim serve` process simulating N vehicles in real time (speedup 1) at
 10 Hz telemetry, all of them flying (AUTO, back-and-forth missions), at N = 5, 50, 100.
 Target: 100 vehicles under 50 % of one core. Also checks the telemetry kept its rate.
+With --flat TREES: the `sim serve` process of each tree (map2, 5 vehicles, UDP) run flat out,
+flying and standing, rounds interleaved: its steps (sim time / 0.02 s) per CPU second.
 
     python benchmarks/sim_cpu.py [--counts 5,50,100] [--seconds 10]
+    python benchmarks/sim_cpu.py --flat /work/main,. [--seconds 5] [--rounds 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -37,11 +41,48 @@ def measure(n: int, seconds: float, tmp: Path) -> dict:
             "flying": sum(len(s["lons"]) > 10 for s in stats.values())}
 
 
+def flat(tree: Path, fly: bool, seconds: float) -> float:
+    """Steps per CPU second of `tree`'s `sim serve` running flat out (5 vehicles, map2)."""
+    sim_fleet.ROOT = tree  # the process runs `python -m sim` there
+    proc, conns = sim_fleet.start("map2", 5, "--speedup", "1e6", "--rate", "10")
+    try:
+        if fly:
+            sim_fleet.prepare(missions.load_map("map2"), conns, legs=400)
+            sim_fleet.mission_start(conns)
+        sim_fleet.drain(conns, 0.5)
+        c0 = sim_fleet.cpu_seconds(proc.pid)
+        stats = sim_fleet.drain(conns, seconds)
+        cpu = sim_fleet.cpu_seconds(proc.pid) - c0
+    finally:
+        sim_fleet.stop(proc, conns)
+    steps = min(s["ms1"] - s["ms0"] for s in stats.values()) / 1000 / 0.02
+    return steps / cpu
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--counts", default="5,50,100")
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--flat", default=None, help="comma-separated trees")
+    ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
+    if args.flat:
+        trees = [Path(t).resolve() for t in args.flat.split(",")]
+        res: dict = {}
+        for _ in range(args.rounds):
+            for mode in ("fly", "stand"):
+                for t in trees:
+                    res.setdefault((t, mode), []).append(flat(t, mode == "fly", args.seconds))
+        print(f"sim serve flat out, map2, 5 vehicles, {args.rounds} rounds of {args.seconds:g} s:"
+              " steps per CPU second, median and best")
+        for mode in ("fly", "stand"):
+            base = res[(trees[0], mode)]
+            for t in trees:
+                r = res[(t, mode)]
+                print(f"{str(t):<28} {mode:<6} {statistics.median(r):>7.0f}"
+                      f" {statistics.median(r) / statistics.median(base):>5.2f}"
+                      f" {max(r):>7.0f} {max(r) / max(base):>5.2f}", flush=True)
+        return
     print(f"{'vehicles':>8} {'CPU % of a core':>16} {'GPI Hz min/mean':>16} {'datagrams/s':>12}"
           f" {'flying':>7}")
     with tempfile.TemporaryDirectory() as d:

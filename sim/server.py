@@ -234,6 +234,8 @@ class Server:
             log.warning("%s", e)
 
     def _collisions(self) -> None:
+        if self.scenario is None and not any(v.flew for v in self.vehicles):
+            return  # nothing moved
         p0 = np.array([v.prev for v in self.vehicles])
         p1 = np.array([v.pos for v in self.vehicles])
         moving = np.any(p0 != p1, axis=1)

@@ -91,6 +91,7 @@ class Vehicle(VehicleState):
                                         check_position=self._check_item)
         self.telemetry = Telemetry(self, rate=rate)
         self.speed_factor = 1.0  # a slowed vehicle (sim.scenario) flies at this x commanded
+        self.flew = False  # flown in the last step (else it did not move)
         self.refusals = 0  # commands and messages refused by sim.limits
         self._refusal_window, self._refusal_sent = 0.0, 0
 
@@ -189,7 +190,8 @@ class Vehicle(VehicleState):
         self.prev = self.pos.copy()
         if self.armed:
             self.armed_time += dt
-        if self.armed and not self.crashed:
+        self.flew = self.armed and not self.crashed  # only flying moves a vehicle in a step
+        if self.flew:
             self._fly(dt)
             self.substep = dt
             if self.condition is not None and self.mode == CopterMode.AUTO \

@@ -164,6 +164,11 @@ def vehicle_contacts(p0: np.ndarray, p1: np.ndarray, moving: np.ndarray,
     return out
 
 
+def _continues(last: np.ndarray | None, p0: np.ndarray) -> bool:
+    """Do this step's start positions continue from the last step's ends (nothing jumped)?"""
+    return last is not None and last.shape == p0.shape and np.array_equal(last, p0)
+
+
 class VehicleContacts:
     """vehicle_contacts() step after step, skipped while no pair can be near: after a full
     check it keeps the smallest gap between the spheres at the step's end; a pair closes by
@@ -181,8 +186,7 @@ class VehicleContacts:
 
     def __call__(self, p0: np.ndarray, p1: np.ndarray,
                  moving: np.ndarray) -> list[tuple[int, int, float]]:
-        if self._last is not None and self._last.shape == p0.shape \
-                and np.array_equal(self._last, p0):
+        if _continues(self._last, p0):
             d = p1 - p0
             self._spent += 2.0 * float(np.sqrt((d * d).sum(axis=1).max()))
         else:
@@ -219,8 +223,7 @@ class ObstacleContacts:
     def __call__(self, p0: np.ndarray, p1: np.ndarray,
                  moving: np.ndarray) -> list[tuple[int, int, float]]:
         """(vehicle index, obstacle index, contact time in [0, 1]) as SweptSphere.hits."""
-        if self._last is not None and self._last.shape == p0.shape \
-                and np.array_equal(self._last, p0):
+        if _continues(self._last, p0):
             d = p1 - p0
             self._spent += np.sqrt((d * d).sum(axis=1))
             if (self._spent[moving] < self._clear[moving]).all():

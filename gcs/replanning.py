@@ -558,7 +558,7 @@ class Replanner:
         self.judged[v.id] = n
         m = self.missions[v.id]
         t = v.t[-1] - self.start
-        if t < m.departure_delay + SETTLE_AFTER or t > m.t[-1] + 1.0:
+        if t < m.departure_delay + SETTLE_AFTER:  # (after its mission's end, not done: late)
             self.slow_reports[v.id] = self.late_reports[v.id] = 0
             return
         pos = np.asarray(v.xyz[-1])

@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 from memory_sim import memory_sim
 
-from gcs import replanning
 from gcs.dialect import CUSTOM
 from gcs.flight_report import analyse
 from gcs.fly import fly
@@ -287,29 +286,33 @@ def test_a_vehicle_flying_at_its_speed_off_its_timeline_is_re_timed_not_re_plann
     assert all(v.reached_goal for v in report.vehicles), out + err
 
 
-def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_path,
-                                                                      monkeypatch):
-    """The first re-plan's upload is held back (real uploads, started late) until the new
-    missions should have left: all five vehicles hold, so they leave later together (nothing
+def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_path):
+    """The first re-plan's missions are held back (checked late, then uploaded for real) until
+    they should have left: all five vehicles hold, so they leave later together (nothing
     changes among them), in the first attempt: not re-planned again and again (each attempt
-    the same lateness) until held for good."""
+    the same lateness) until held for good. They are held back before the links are handed
+    over to the upload: the main loop reads everyone meanwhile, as the upload thread does
+    during a slow upload. (Held back inside the upload, with nobody reading the links, the
+    backlog read afterwards put the gcs's clock back by most of the pause: 1 of 4 runs found
+    the missions in time, in a fresh clone's suite too.)"""
     world, _, ms = map2
     popup = (Path(__file__).parents[2] / "missions/scenarios/map2-popup.toml").read_text()
     popup = popup.replace("at = 8.0", "at = 6.0")  # (held at 8 s vehicle 4 stood where the
     # planner's grid search finds no way out: "its goal is unreachable", held for good)
-    real, late = replanning.upload_all, []
+    late = []
 
     def watch(replanner, links):
-        def upload_late(clients, missions):
-            job = replanner.job
-            if job is not None and job.number == 1 and not late:
-                leave = min(m.departure_delay for m in job.missions.values())
-                late.append(leave)
-                while replanner.predicted_clock() < leave + 1.0:
-                    time.sleep(0.01)
-            return real(clients, missions)
+        check = replanner._check
 
-        monkeypatch.setattr(replanning, "upload_all", upload_late)
+        def check_late(job, new):
+            if job.number == 1 and not late:
+                leave = min(m.departure_delay for m in new.values())
+                late.append(leave)
+                while replanner.clock < leave + 1.0:  # the clock heard, a lower bound
+                    time.sleep(0.01)
+            return check(job, new)
+
+        replanner._check = check_late
         return lambda vid, t, xyz: None
 
     flight, replanner, out, err = _fly(map2, tmp_path, popup, speedup=20, watch=watch)

@@ -34,6 +34,8 @@ from . import kernels, seed_kernels
 from .problem import ObstacleArrays, flyable_box
 
 SEED_CLEARANCE = 0.05  # [map units] every passage wider than 2 * radius + this is found
+NUDGE = (1e-3, 3e-3, 1e-2)  # [map units] how far a start or goal on a grown obstacle's boundary
+# is moved off it to join the seed graph
 NEAR = 1.25  # [cells] a cell is in a gap if both obstacles come this close to it ...
 SEED_BUDGET = 1_000_000  # cells classified at most (all levels; a 25-unit tunnel in a 100-unit map needs 1M)
 RESOLVED = 1.3 + np.sqrt([0, 1, 2, 3])  # ... and the gap is narrower than this many cells
@@ -217,15 +219,35 @@ class AdaptiveGraph:
             return None
         if not np.isfinite(obstacles.first_hit(start[None], goal[None])[0]):
             return np.vstack([start, goal])
-        src, src_w = self._joins(start, obstacles)
-        dst, dst_w = self._joins(goal, obstacles)
+        s, src, src_w = self._joins_near(start, obstacles)
+        g, dst, dst_w = self._joins_near(goal, obstacles)
         if len(src) == 0 or len(dst) == 0:
             return None
         nodes = seed_kernels.graph_astar(self.indptr, self.indices, self.weights, self.xyz,
-                                         src, src_w, dst, dst_w, goal)
+                                         src, src_w, dst, dst_w, g)
         if len(nodes) == 0:
             return None
-        return np.vstack([start, self.xyz[nodes], goal])
+        return np.vstack([start, *([s] if s is not start else []), self.xyz[nodes],
+                          *([g] if g is not goal else []), goal])
+
+    def _joins_near(self, p: np.ndarray, obstacles: ObstacleArrays):
+        """(q, nodes, distances): _joins of q = p, or, when p sees no node because it lies on
+        a grown obstacle's boundary (a vehicle held where its route passes an obstacle at the
+        radius exactly: every segment from it starts with a hit), of the first point within
+        NUDGE of it that sees one (the distances include the nudge)."""
+        near, d = self._joins(p, obstacles)
+        if len(near):
+            return p, near, d
+        dim = len(p)
+        dirs = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
+        dirs = dirs[np.any(dirs != 0, axis=1)]
+        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+        for eps in NUDGE:
+            for q in p + eps * dirs:
+                near, d = self._joins(q, obstacles)
+                if len(near):
+                    return q, near, d + eps
+        return p, near, d
 
 
 def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray,

@@ -63,6 +63,8 @@ def test_no_safe_replan_holds_the_vehicle_and_says_so_while_the_others_fly_on():
     # and it stays there for good while the others fly to their goals
     moving = np.flatnonzero(np.linalg.norm(xyz - xyz[-1], axis=1) >= 1e-3)
     stopped = t[moving[-1] + 1] if len(moving) else t[0]
-    assert stopped - flight.t0 > 3.0  # it did fly on until the shed appeared
+    # it did fly on until the shed appeared (at t=3 s; held at once at 40x, it may stand from
+    # the report at 3.0 on: `>` failed once on 10.0 - 7.0)
+    assert stopped - flight.t0 >= 3.0 - 1e-9
     assert t[-1] - stopped > 20.0  # then held for good while the others flew on
     assert not flight.timed_out

@@ -62,3 +62,23 @@ def test_polished_seed_paths_stay_collision_free_and_get_no_longer(name):
             assert np.allclose(p[0], v.start) and np.allclose(p[-1], v.goal)
             assert not np.isfinite(obstacles.first_hit(p[:-1], p[1:])).any()
         assert grid.length(polished) <= grid.length(taut) + 1e-12
+
+
+@pytest.mark.parametrize("start", [(16.0, 4.63, 2.0), (15.99, 4.63, 2.0), (16.0, 2.0, 2.0)])
+def test_a_start_on_a_grown_obstacles_edge_still_joins_the_seed_graph(start):
+    """A vehicle held where its route passes map 2's obstacle 3 at the radius exactly (0.1
+    below its lower face and 0.1 beside it, or 0.01 closer in x): every segment from there
+    starts with a hit, and the seed search found no passage, so the re-plan held the vehicle
+    for good ("its goal is unreachable", a fresh clone's suite). The start joins the graph
+    from a point moved off it by at most 0.01; the route is clear of every obstacle by the
+    radius, less that, by FCL."""
+    from geometry import ObstacleSet, densify
+
+    w = load_map("map2")
+    path = grid.shortest_path(w, np.array(start), np.array((0.0, 1.0, 5.0)), 0.1)
+    assert path is not None
+    assert np.allclose(path[0], start) and np.allclose(path[-1], (0.0, 1.0, 5.0))
+    obstacles = ObstacleSet(w.obstacles)
+    here = obstacles.point_clearance(np.array(start))[0]
+    clear = min(obstacles.point_clearance(p)[0] for p in densify(path, 0.01))
+    assert clear >= min(here, 0.1) - 0.01 - 1e-9, clear

@@ -182,6 +182,7 @@ class MissionClient:
         count_at = heard = self._send("MISSION_COUNT", count=n, mission_type=mission_type)
         repeated = False
         answered = 0.0  # when we last sent an item
+        packets: dict[int, int] = {}  # item seq -> MAVLink sequence number of its last request
         try:
             while True:
                 if highest < 0:  # nothing requested yet: MISSION_COUNT may have been lost
@@ -231,10 +232,14 @@ class MissionClient:
                     log.debug("%s: ignoring request for item %d of %d", self.vehicle, seq, n)
                     continue
                 heard = time.monotonic()
+                # the same packet twice (a link that duplicates datagrams) is no re-request:
+                # its gap (~0) would make a lost final ACK look due at once (`_ack_wait`)
+                duplicate = packets.get(seq) == m.get_seq()
+                packets[seq] = m.get_seq()
                 if highest < 0 and not repeated:
                     self.rtt.sample(heard - count_at)
-                elif 0 <= seq <= highest and answered:  # a re-request: the vehicle's timer
-                    self.rerequest_gaps.append(heard - answered)
+                elif 0 <= seq <= highest and answered and not duplicate:  # a re-request: the
+                    self.rerequest_gaps.append(heard - answered)  # vehicle's timer
                     del self.rerequest_gaps[:-_RoundTrip.KEEP]
                 progress.reached(seq)
                 answered = self._send("MISSION_ITEM_INT", resend=seq <= highest,

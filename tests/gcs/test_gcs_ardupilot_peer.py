@@ -135,38 +135,53 @@ def test_a_download_window_falls_back_for_a_vehicle_that_answers_in_order():
 
 
 def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int], *,
-                      wait_for: dict[int, float] | None = None) -> None:
-    """A vehicle that loses the first copy of the items in `lose` and re-requests only
-    after 2 s of waiting (or wait_for[seq] s), the slow end of what vehicles do."""
+                      wait_for: dict[int, float] | None = None, duplicated: bool = False,
+                      counts: list | None = None) -> None:
+    """A vehicle that loses the items in `lose` once (every copy until it re-requests, or
+    the transfer starts over) and re-requests only after 2 s of waiting (or wait_for[seq]
+    s), the slow end of what vehicles do.
+    `duplicated`: every request arrives twice, the same packet (a link that duplicates
+    datagrams). `counts` gets every MISSION_COUNT's count."""
     wait_for = wait_for or {}
     v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                    source_component=1, dialect="ardupilotmega")
     mission, expected, count, asked_at, last_hb = [], 0, 0, 0.0, 0.0
-    lost: set[int] = set()
+    asked_again: set[int] = set()  # items in `lose` past their loss
+    dropped: set[int] = set()
+
+    def request(seq: int) -> None:
+        buf = v.mav.mission_request_int_encode(255, 190, seq).pack(v.mav)
+        for _ in range(2 if duplicated else 1):
+            v.write(buf)
+
     while not stop.is_set():
         now = time.monotonic()
         if now - last_hb > 0.2:
             v.mav.heartbeat_send(2, 3, 1 | 128, 0, 3)
             last_hb = now
         if count and expected < count and now - asked_at > wait_for.get(expected, 2.0):
-            v.mav.mission_request_int_send(255, 190, expected)
+            request(expected)
             asked_at = now
+            asked_again.add(expected)
         m = v.recv_match(blocking=True, timeout=0.05)
         if m is None:
             continue
         t = m.get_type()
         if t == "MISSION_COUNT":
             mission, expected, count = [], 0, m.count
-            v.mav.mission_request_int_send(255, 190, 0)
+            asked_again |= dropped
+            if counts is not None:
+                counts.append(m.count)
+            request(0)
             asked_at = time.monotonic()
         elif t == "MISSION_ITEM_INT" and m.seq == expected:
-            if m.seq in lose and m.seq not in lost:
-                lost.add(m.seq)  # as if the radio dropped it
-                continue
+            if m.seq in lose and m.seq not in asked_again:
+                dropped.add(m.seq)  # as if the radio dropped it (every copy until asked
+                continue  # again or the transfer started over: lost once)
             mission.append(m)
             expected += 1
             if expected < count:
-                v.mav.mission_request_int_send(255, 190, expected)
+                request(expected)
                 asked_at = time.monotonic()
             else:
                 v.mav.mission_ack_send(255, 190, 0)
@@ -207,3 +222,20 @@ def test_a_last_item_lost_and_re_requested_late_is_uploaded_again():
         assert compare_items(items, back) == []
         assert len(got) == 1 and len(got[0]) == len(items)
         assert client.stats.sent > 2 * len(items)  # it really was uploaded twice
+
+
+def test_requests_the_link_duplicated_are_not_taken_for_re_requests():
+    """A link that delivers every request twice (the same packet): the copy is not the
+    vehicle's re-request timer, so when our last item is lost the final ACK is still waited
+    for over three of the vehicle's re-request periods (a ~0 s period would give it up at
+    once, cross the vehicle's re-request with a download and upload a second time)."""
+    items = map2_missions()[1].missions[0].items
+    last = len(items) - 1
+    counts: list[int] = []
+    with _scripted_vehicle(_slow_rerequester, {5, last}, wait_for={5: 0.3, last: 0.3},
+                           duplicated=True, counts=counts) as (link, got):
+        client = MissionClient(link)
+        back = client.upload_verified(items)
+        assert compare_items(items, back) == []
+        assert len(got) == 1 and len(got[0]) == len(items)
+        assert counts == [len(items)]  # one transfer: never given up, never sent again

@@ -63,6 +63,9 @@ def test_plan_and_upload_to_five_mavsdk_vehicles(tmp_path, faults):
             # parameters: the fence is not enabled, one warning line per vehicle, no failure
             _same_mission(fence_items(world), fleet.received(i, "fences")[-1])
         assert err.count("its fence is uploaded but not enabled") == 5, err
+        if faults is None:  # it says so (PARAM_ERROR): asked once, not three times
+            assert err.count("has no parameter FENCE_ACTION (PARAM_ERROR DOES_NOT_EXIST)"
+                             ) == 5, err
 
 
 def test_upload_file_through_20_percent_loss(tmp_path):

@@ -136,12 +136,13 @@ def test_a_download_window_falls_back_for_a_vehicle_that_answers_in_order():
 
 def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int], *,
                       wait_for: dict[int, float] | None = None, duplicated: bool = False,
-                      counts: list | None = None) -> None:
+                      counts: list | None = None, seen: list | None = None) -> None:
     """A vehicle that loses the items in `lose` once (every copy until it re-requests, or
     the transfer starts over) and re-requests only after 2 s of waiting (or wait_for[seq]
     s), the slow end of what vehicles do.
     `duplicated`: every request arrives twice, the same packet (a link that duplicates
-    datagrams). `counts` gets every MISSION_COUNT's count."""
+    datagrams). `counts` gets every MISSION_COUNT's count, `seen` every item's seq as it
+    came (the lost copies too)."""
     wait_for = wait_for or {}
     v = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                    source_component=1, dialect="ardupilotmega")
@@ -167,6 +168,8 @@ def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int
         if m is None:
             continue
         t = m.get_type()
+        if t == "MISSION_ITEM_INT" and seen is not None:
+            seen.append(m.seq)
         if t == "MISSION_COUNT":
             mission, expected, count = [], 0, m.count
             asked_again |= dropped
@@ -199,13 +202,17 @@ def _slow_rerequester(port: int, stop: threading.Event, got: list, lose: set[int
 def test_a_vehicle_that_re_requests_every_2_s_is_waited_for():
     items = map2_missions()[1].missions[0].items
     lose = {5, len(items) - 1}  # one mid-transfer, and the last item
-    with _scripted_vehicle(_slow_rerequester, lose) as (link, got):
+    seen: list[int] = []
+    with _scripted_vehicle(_slow_rerequester, lose, seen=seen) as (link, got):
         client = MissionClient(link)
         back = client.upload_verified(items)
         assert compare_items(items, back) == []
         assert len(got) == 1 and len(got[0]) == len(items)  # one transfer: never restarted
         # the two lost items were sent again once each, on the vehicle's re-request only
-        assert client.stats.resends == 2
+        # (counted where they arrived: the client's own count also has the verifying
+        # download's re-sent requests, which a busy machine makes: 12-17 at load 10)
+        assert sorted(seen) == sorted([*range(len(items)), *lose])
+        assert client.stats.resends >= 2
 
 
 def test_a_last_item_lost_and_re_requested_late_is_uploaded_again():

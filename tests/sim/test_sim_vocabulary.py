@@ -27,7 +27,7 @@ def nav_seqs(items):
 
 def test_qgc_survey_uploads_and_flies(sim_factory):
     items = plan_items(PLAN)
-    sim = sim_factory("--speedup", "40", vehicles=1)
+    sim = sim_factory("--speedup", "100", vehicles=1)
     conn = sim.conns[0]
     hello(conn)
     assert upload(conn, items) == mavlink.MAV_MISSION_ACCEPTED
@@ -78,7 +78,7 @@ def test_mavsdk_mission_raw_imports_and_flies_the_survey(sim_factory, mavsdk_gro
     from mavsdk.plugins.mission_raw import MissionRaw
 
     m, port = mavsdk_ground
-    sim = sim_factory("--speedup", "40", "--out-ports", str(port), vehicles=1,
+    sim = sim_factory("--speedup", "100", "--out-ports", str(port), vehicles=1,
                       explicit_ports=False, conns=[])
     system = m.first_autopilot(10.0)
     assert system is not None

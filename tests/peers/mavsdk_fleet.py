@@ -74,14 +74,16 @@ def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: 
         yield Fleet(urls=[f"udpin:127.0.0.1:{p}" for p in ports], outs=outs, proxy=proxy)
     finally:
         held.release()
-        for p in procs:
-            with contextlib.suppress(OSError):
-                p.stdin.close()
+        for p in procs:  # SIGTERM, not stdin's end: MAVSDK's orderly shutdown takes ~0.6 s
+            p.terminate()  # for five, and what they received is on disk already
         for p in procs:
             try:
                 p.wait(5)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+            for f in (p.stdin, p.stdout):
+                with contextlib.suppress(OSError):
+                    f.close()
         if proxy is not None:
             proxy.close()

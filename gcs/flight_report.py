@@ -167,7 +167,11 @@ def analyse(flight: Flight, missions: MissionSet, plan: Plan, world: World,
     usable = [(vid, tr) for vid, tr in tracks.items() if len(tr[0]) > 1]
     if len(usable) > 1:
         sep = min_separation([tr for _, tr in usable], ids=[vid for vid, _ in usable])
-        series = separation_series([tr for _, tr in usable], dt=0.05)
+        ts, d = separation_series([tr for _, tr in usable], dt=0.05)
+        # the exact closest approach too: between two samples 0.05 s apart a brief contact
+        # would be missing from the series (and from the recording's violation markers)
+        k = int(np.searchsorted(ts, max(sep.t, 0.0)))
+        series = np.insert(ts, k, max(sep.t, 0.0)), np.insert(d, k, sep.distance)
     else:
         sep, series = Separation(distance=np.inf, t=0.0, i=0, j=0), None
     return FlightReport(

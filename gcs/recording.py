@@ -113,10 +113,12 @@ def plan_end(plan: Plan) -> float:
 
 
 def time_end(plan: Plan, report=None) -> float:
-    """[s] where the timeline ends: the last arrival (planned, or flown) plus a little."""
+    """[s] where the timeline ends: the last arrival (planned, or flown) or the flown
+    separation's violation if later, plus a little."""
     end = plan_end(plan)
     if report is not None:
-        end = max([end] + [v.flight_time for v in report.vehicles if v.flight_time is not None])
+        end = max([end] + [v.flight_time for v in report.vehicles if v.flight_time is not None]
+                  + ([report.separation.t] if not report.separated else []))
     return end + max(1.0, END_PAD * end)
 
 

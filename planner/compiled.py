@@ -98,17 +98,19 @@ _ndarray, _SCALARS = _numpy_types()
 
 
 def source_hash() -> str:
-    """Names the ahead-of-time module: the sources it is compiled from, Python, numba, the CPU."""
+    """Names the ahead-of-time module: the sources it is compiled from, Python, numpy, numba,
+    the CPU."""
     h = hashlib.sha256()
     for rel in SOURCES:
         h.update((ROOT / rel).read_bytes())
     h.update(f"{sys.version}|{sys.platform}|{platform.machine()}|{_cpu()}".encode())
-    for dist in ("numba", "llvmlite"):
+    for dist, version in (("numba", "_version.py"), ("llvmlite", "_version.py"),
+                          ("numpy", "version.py")):  # numpy: the module's C API
         spec = importlib.util.find_spec(dist)
         if spec is None or spec.origin is None:
             return ""  # not installed: no ahead-of-time module either
         with contextlib.suppress(OSError):
-            h.update(Path(spec.origin).with_name("_version.py").read_bytes())
+            h.update(Path(spec.origin).with_name(version).read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -380,7 +382,29 @@ def _options_of(py_func) -> dict:
     return {}
 
 
-if __name__ == "__main__":  # the build process: the kernel modules register with planner.compiled
-    from planner import compiled
+def main(argv: list[str]) -> int:
+    """`python -m planner.compiled`: build the module for these sources unless it is built (the
+    install's step, setup.py); 1 if it cannot be. `python -m planner.compiled KEY`: the build
+    process itself."""
+    from planner import compiled  # the kernel modules register with this module, not __main__
 
-    compiled._compile(sys.argv[1])
+    if argv:
+        compiled._compile(argv[0])
+        return 0
+    why = compiled.can_build() or ("" if compiled.source_hash() else "numba is not installed")
+    if why:
+        print(f"the planner's kernels are not compiled ahead of time: {why}", file=sys.stderr)
+        return 1
+    key = compiled.source_hash()
+    t0 = time.perf_counter()
+    if compiled._open_module(key) is None and compiled._build(key) is None:
+        print(f"the planner's ahead-of-time build failed: {compiled._paths(key)[2]}",
+              file=sys.stderr)
+        return 1
+    print(f"planner kernels compiled ahead of time in {time.perf_counter() - t0:.1f} s:"
+          f" {compiled._paths(key)[0]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

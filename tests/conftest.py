@@ -2,10 +2,11 @@
 every test module.
 
 Run in parallel (pytest-xdist, `-n` in pyproject's addopts), the planner's numba kernels are
-compiled once, by a background process started before the workers (about 35 s of one core on a
-fresh clone, two seconds from numba's cache; none once the ahead-of-time module is built, which
-holds every type the planner calls them with): a test that may plan waits for it before it starts,
-and while nothing is cached yet the tests that never plan (tests/sim, tests/missions) run
+compiled once, by a background process started before the workers, unless the ahead-of-time
+module for these sources is built (by `pip install`, setup.py; it holds every type the planner
+calls them with): about 35 s of one core where nothing is compiled yet (a tree whose kernels
+changed since the install), two seconds from numba's cache. A test that may plan waits for
+it before it starts, and while nothing is cached yet the tests that never plan (tests/sim, tests/missions) run
 first, instead of each worker compiling the same kernels at once. In the same way the one
 picture test's ~8 s of headless Chromium (tests/peers/recording_picture.py) renders in the
 background, started once the workers have collected, and that test runs last.

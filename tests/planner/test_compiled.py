@@ -1,6 +1,7 @@
 """The kernels compiled ahead of time (planner/compiled.py): what names the module, the type
 check that picks a compiled function, the switch to numba's JIT, and the same numbers both ways."""
 
+import os
 import re
 import subprocess
 import sys
@@ -79,3 +80,18 @@ def test_ahead_of_time_kernels_without_numba_and_numbas_jit_for_other_types():
     p = subprocess.run([sys.executable, "-c", CHECK], cwd=ROOT, capture_output=True, text=True,
                        env={**__import__("os").environ, compiled.ENV: ""})
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-3000:]
+
+
+def test_the_install_step_builds_once_and_says_why_it_cannot():
+    """`python -m planner.compiled`, setup.py's step at `pip install`: with the module built
+    (as here, by the install) it only says where it is; without a C compiler it says so and
+    exits 1, and the install goes on with numba's JIT."""
+    run = dict(cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    if compiled.built():
+        p = subprocess.run([sys.executable, "-m", "planner.compiled"], **run)
+        assert p.returncode == 0, p.stderr
+        assert compiled.source_hash() in p.stdout
+    env = {k: v for k, v in os.environ.items() if k != "PATH"}
+    p = subprocess.run([sys.executable, "-m", "planner.compiled"], env=dict(env, PATH=""), **run)
+    assert p.returncode == 1
+    assert "not compiled ahead of time: no C compiler" in p.stderr

@@ -19,6 +19,7 @@ from missions.mavlink import POSITION_FRAMES, Cmd, Frame
 from planner.plan import write_atomic
 
 DEFAULT_CRUISE = 5.0  # [m/s] a .plan's cruiseSpeed when the mission sets none
+HOME_WAIT = 0.5  # [s] how long to wait for the HOME_POSITION asked for (a home row)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _home(link: VehicleLink, items: list[MissionItem]) -> MissionItem:
     """A home row for a mission that has none: HOME_POSITION, else the first position."""
     link.command_long(Cmd.REQUEST_MESSAGE, 242)  # HOME_POSITION
-    m = link.recv_type("HOME_POSITION", 0.5)
+    m = link.recv_type("HOME_POSITION", HOME_WAIT)
     if m is not None:
         return MissionItem(seq=0, command=Cmd.NAV_WAYPOINT, frame=Frame.GLOBAL_INT,
                            x=m.latitude, y=m.longitude, z=m.altitude / 1000.0)

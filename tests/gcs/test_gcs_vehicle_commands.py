@@ -29,8 +29,8 @@ def _vehicle(kind, tmp_path):
         extra = ["--autopilot", "px4"] if kind == "sim-px4" else []
         with listening_sim("map2", 1, *extra) as urls:  # the vehicle's own port (udpout)
             yield urls[0], "PX4" if extra else "ArduPilot"
-    else:
-        with mavsdk_fleet(1, tmp_path) as fleet:
+    else:  # MAVSDK's HEARTBEAT comes once a second, and each command waits for one
+        with mavsdk_fleet(1, tmp_path, heartbeat_period=0.05) as fleet:
             yield fleet.urls[0], "generic"
 
 
@@ -42,10 +42,15 @@ def _status_row(out):
 
 @pytest.mark.parametrize("kind", ["sim", "sim-px4", "mavsdk"])
 def test_status_upload_download_clear(tmp_path, kind, monkeypatch):
-    # MAVSDK's vehicle streams no position: `status` listens its full LISTEN (1 s) for one
-    # each time; 0.3 s is ~30 of our simulator's position reports at 10x (the test asserts
-    # neither the position nor the wait)
-    monkeypatch.setattr("gcs.cmd_status.LISTEN", 0.3)
+    # 0.3 s is ~30 of our simulator's position reports at 10x (it stops at the first);
+    # MAVSDK's vehicle sends no position nor HOME_POSITION, asked or not (no ACK either):
+    # `status` listens its full LISTEN (1 s) for them each time and `download` its full
+    # HOME_WAIT (0.5 s), then goes on without (the test asserts neither the position nor
+    # the waits)
+    mavsdk = kind == "mavsdk"
+    monkeypatch.setattr("gcs.cmd_status.LISTEN", 0.05 if mavsdk else 0.3)
+    if mavsdk:
+        monkeypatch.setattr("gcs.cmd_download.HOME_WAIT", 0.05)
     items = map2_missions()[1].missions[0].items
     src = tmp_path / "m.waypoints"
     src.write_text(to_waypoints(items))
@@ -82,11 +87,12 @@ def test_commands_name_what_is_wrong(tmp_path):
     assert code == 1 and "no HEARTBEAT" in err and "--timeout" in err
 
 
-def test_status_over_udpout_to_a_listening_vehicle(tmp_path):
+def test_status_over_udpout_to_a_listening_vehicle(tmp_path, monkeypatch):
     """A vehicle that listens (MAVSDK on udpin) hears our HEARTBEAT first, then answers."""
+    monkeypatch.setattr("gcs.cmd_status.LISTEN", 0.05)  # for a position MAVSDK never sends
     held = HeldPorts(1)
     port = held.release()[0]  # MAVSDK's vehicle binds it
-    with mavsdk_fleet(1, tmp_path, listen_ports=[port]):
+    with mavsdk_fleet(1, tmp_path, listen_ports=[port], heartbeat_period=0.05):
         code, out, err = _run("status", "--connect", f"udpout:127.0.0.1:{port}",
                               "--timeout", "5")
     assert code == 0, err

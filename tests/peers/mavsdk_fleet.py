@@ -47,11 +47,14 @@ class Fleet:
 
 @contextlib.contextmanager
 def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: int = 1,
-                 refuse_arm: bool = False, listen_ports: list[int] | None = None
-                 ) -> Iterator[Fleet]:
+                 refuse_arm: bool = False, listen_ports: list[int] | None = None,
+                 heartbeat_period: float | None = None) -> Iterator[Fleet]:
     """n MAVSDK vehicles (system ids 1..n) that send to udpin ports of ours (held until the
     vehicles are ready, released as the test gets them), or, with `listen_ports`, listen
-    there themselves (udpin) for a ground station to speak first."""
+    there themselves (udpin) for a ground station to speak first. `heartbeat_period`: each
+    also repeats MAVSDK's HEARTBEAT that often (MAVSDK's own: once a second), for tests where
+    a ground station connects many times and the wait for the first HEARTBEAT is not the
+    subject."""
     held = HeldPorts(0 if listen_ports else n)
     ports = listen_ports or held.ports
     proxy = LossyProxy(ports, faults, seed=seed) if faults is not None else None
@@ -66,6 +69,8 @@ def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: 
                     "--out", str(outs[i])]
             if refuse_arm:
                 argv.append("--refuse-arm")
+            if heartbeat_period:
+                argv += ["--heartbeat-period", f"{heartbeat_period:g}"]
             procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                           stderr=subprocess.DEVNULL, text=True))
         for p in procs:

@@ -5,7 +5,11 @@ MissionRawServer hands to the same callback, in a list of their own), replaced a
 a test can compare what the vehicle got with what was planned.
 
     python tests/peers/mavsdk_vehicle.py --sysid 1 --connect udpout://127.0.0.1:14550 \
-        --out got.json [--refuse-arm]
+        --out got.json [--refuse-arm] [--heartbeat-period S]
+
+MAVSDK sends its HEARTBEAT once a second, and a ground station that connects waits for one:
+with --heartbeat-period, MAVSDK's own latest HEARTBEAT (read back from a second, loopback
+connection of its own, so the same fields) is also sent through MAVSDK every S seconds.
 
 Runs until stdin closes or it is killed; prints "ready" once its plugins are up.
 """
@@ -15,11 +19,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import socket
+import struct
 import sys
 import threading
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action_server import ActionServer
+from mavsdk.plugins.mavlink_direct_server import MavlinkDirectServer, MavlinkMessage
 from mavsdk.plugins.mission_raw_server import MissionRawServer
 
 FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3",
@@ -32,6 +39,8 @@ def main() -> int:
     ap.add_argument("--connect", required=True, help="MAVSDK connection URL")
     ap.add_argument("--out", required=True, help="JSON file of the missions received")
     ap.add_argument("--refuse-arm", action="store_true", help="refuse to arm")
+    ap.add_argument("--heartbeat-period", type=float, metavar="S",
+                    help="also send MAVSDK's latest HEARTBEAT every S seconds")
     args = ap.parse_args()
 
     config = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
@@ -60,10 +69,58 @@ def main() -> int:
     action.set_armable(not args.refuse_arm, False)
     action.set_disarmable(True, True)
     action.set_allow_takeoff(True)
+    stop = threading.Event()
+    if args.heartbeat_period:
+        echo = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        echo.bind(("127.0.0.1", 0))
+        sdk.add_any_connection(f"udpout://127.0.0.1:{echo.getsockname()[1]}")
+        started = threading.Event()
+        beats = threading.Thread(target=_repeat_heartbeats, daemon=True, args=(
+            MavlinkDirectServer(component), echo, args.sysid, args.heartbeat_period, started,
+            stop))
+        beats.start()
+        started.wait(5.0)
     print("ready", flush=True)
     sys.stdin.read()  # until the test closes our stdin
+    stop.set()
+    if args.heartbeat_period:
+        beats.join()
     sdk.destroy()
     return 0
+
+
+HEARTBEAT_FIELDS = ("custom_mode", "type", "autopilot", "base_mode", "system_status",
+                    "mavlink_version")
+
+
+def _heartbeat(frame: bytes, sysid: int) -> dict | None:
+    """The fields of a MAVLink 2 HEARTBEAT frame from (sysid, component 1), else None."""
+    if len(frame) < 11 or frame[0] != 0xFD or frame[5:7] != bytes([sysid, 1]) \
+            or frame[7:10] != b"\0\0\0":
+        return None
+    payload = frame[10:10 + frame[1]].ljust(9, b"\0")  # MAVLink 2 cuts trailing zeros
+    return dict(zip(HEARTBEAT_FIELDS, struct.unpack("<IBBBBB", payload[:9]), strict=True))
+
+
+def _repeat_heartbeats(direct: MavlinkDirectServer, echo: socket.socket, sysid: int,
+                       period: float, started: threading.Event, stop: threading.Event) -> None:
+    """MAVSDK's latest HEARTBEAT as it reached `echo` (MAVSDK's own and these), sent again
+    through MAVSDK every `period` s until `stop`; `started` once the first is known."""
+    fields = None
+    echo.settimeout(5.0)  # MAVSDK's first HEARTBEAT comes with the connection
+    while not stop.is_set():
+        try:
+            while True:  # everything waiting: the latest counts
+                fields = _heartbeat(echo.recv(65536), sysid) or fields
+                echo.setblocking(False)
+        except OSError:  # nothing (more) waiting
+            pass
+        if fields is not None:
+            direct.send_message(MavlinkMessage(message_name="HEARTBEAT",
+                                               fields_json=json.dumps(fields)))
+            started.set()
+        stop.wait(period)
+    echo.close()
 
 
 if __name__ == "__main__":

@@ -41,7 +41,11 @@ def test_five_vehicles_upload_concurrently_and_verify(missions, faults):
     with memory_sim("map2", seed=7, faults=faults) as links:
         for lk in links:
             lk.wait_heartbeat(10)
-        clients = [MissionClient(lk) for lk in links]
+        # on the lossy link each lost reply costs a re-send timer: capped at 0.3 s (a count,
+        # a list) and 0.1 s (an item) instead of the spec's 1.5 and 0.25 s (the measured
+        # round trip brings them lower still once known)
+        timeouts = Timeouts(timeout=0.3, item_timeout=0.1) if faults.active else Timeouts()
+        clients = [MissionClient(lk, timeouts) for lk in links]
         t0 = time.monotonic()
         out = upload_all(clients, [m.items for m in missions.missions])
         elapsed = time.monotonic() - t0
@@ -78,13 +82,13 @@ def test_clear_then_download_gives_only_home_and_errors_name_vehicle_and_item(mi
 def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete():
     with listening_sim("map2", 4) as urls:
         out, err = io.StringIO(), io.StringIO()
-        argv = ["plan-and-upload", "--map", "map2", "--quiet", "--no-rrd", "--timeout", "2"]
+        argv = ["plan-and-upload", "--map", "map2", "--quiet", "--no-rrd", "--timeout", "1"]
         for url in [*urls, "udpin:127.0.0.1:0"]:  # nobody sends to vehicle 5's port
             argv += ["--connect", url]
         code = main(argv, Env(stdout=out, stderr=err))
     assert code == 1
     errors = err.getvalue()
-    assert "vehicle 5: no HEARTBEAT" in errors and "within 2 s" in errors
+    assert "vehicle 5: no HEARTBEAT" in errors and "within 1 s" in errors
     assert "failed vehicles: 5" in errors
     assert "vehicle 1" not in errors.replace("vehicles: 5", "")  # the four others completed
     # (no bound on the wall time: planning alone takes 2 s to minutes, with a cold numba cache)
@@ -93,8 +97,8 @@ def test_unreachable_vehicle_fails_clearly_within_timeout_while_others_complete(
 def test_upload_to_a_silent_vehicle_times_out_with_advice():
     link = VehicleLink("udpin:127.0.0.1:0", sysid=1)  # nobody sends to it
     try:
-        with pytest.raises(LinkError, match="no HEARTBEAT .* within 0.5 s"):
-            link.wait_heartbeat(0.5)
+        with pytest.raises(LinkError, match="no HEARTBEAT .* within 0.2 s"):
+            link.wait_heartbeat(0.2)
     finally:
         link.close()
 
@@ -120,7 +124,7 @@ def test_signing_both_ends_works_and_an_unsigned_gcs_is_refused(tmp_path, key_fi
         assert "uploaded and verified" in out.getvalue()
         # without the key: the vehicle drops everything we send
         out, err = io.StringIO(), io.StringIO()
-        fast = ["--reply-timeout", "0.3", "--transfer-timeout", "0.9"]
+        fast = ["--reply-timeout", "0.3", "--transfer-timeout", "0.5"]
         assert main([*base, *fast], Env(stdout=out, stderr=err)) == 1
         assert "vehicle 1: mission upload failed" in err.getvalue()
         assert "TIMEOUT" in err.getvalue() and "--signing-key" in err.getvalue()
@@ -128,7 +132,8 @@ def test_signing_both_ends_works_and_an_unsigned_gcs_is_refused(tmp_path, key_fi
         wrong = tmp_path / "wrong.key"
         wrong.write_text("not the key")
         out, err = io.StringIO(), io.StringIO()
-        code = main([*base, *fast, "--timeout", "1", "--signing-key", str(wrong)],
+        # (0.5 s: five of the vehicle's HEARTBEATs at 10x, each failing our check)
+        code = main([*base, *fast, "--timeout", "0.5", "--signing-key", str(wrong)],
                     Env(stdout=out, stderr=err))
         assert code == 1 and "bad signature" in err.getvalue()
 

@@ -69,6 +69,6 @@ def test_check_passes_over_udpout_and_fails_cleanly(tmp_path):
         finally:
             sim.stop()
     assert r.returncode == 0, r.stdout + r.stderr
-    r = run_check("--connect", "udpin:127.0.0.1:0", "--timeout", "1")  # nobody sends there
+    r = run_check("--connect", "udpin:127.0.0.1:0", "--timeout", "0.3")  # nobody sends there
     assert r.returncode == 1
     assert r.stdout.startswith("[FAIL] connect: no vehicle HEARTBEAT")

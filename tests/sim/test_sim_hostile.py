@@ -97,8 +97,11 @@ def test_fault_channel_is_seeded_and_honest():
 
 
 def test_lossy_link_upload_still_exact(sim_factory):
+    # 5x: the link's faults and the protocol's timers are wall-clock at any speedup; the
+    # position count below is sim time (2 s of it in 0.4 s)
     sim = sim_factory("--loss", "0.2", "--duplicate", "0.2", "--reorder", "0.2",
-                      "--latency", "20", "--seed", "11", "--rate", "50", vehicles=1)
+                      "--latency", "20", "--seed", "11", "--rate", "50", "--speedup", "5",
+                      vehicles=1)
     conn = sim.conns[0]
     hello(conn, timeout=10)
     items = sample_items(15)

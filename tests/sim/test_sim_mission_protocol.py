@@ -9,7 +9,8 @@ import missions
 
 
 def test_upload_download_roundtrip_and_home_replacement(sim_factory):
-    conn = sim_factory(vehicles=1).conns[0]
+    # 10x: MISSION_CURRENT (1 Hz of sim time) within 0.1 s
+    conn = sim_factory("--speedup", "10", vehicles=1).conns[0]
     hello(conn)
     items = sample_items(8)
     items[0]["x"] += 12345  # a wrong home: the vehicle reports its own on download

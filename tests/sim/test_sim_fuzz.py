@@ -107,11 +107,11 @@ def arena(tmp_path):
 
 def test_fuzz_every_vehicle_survives(sim_factory, arena):
     world = missions.load_map(str(arena))
-    sim = sim_factory("--speedup", "10", vehicles=3, map_name=str(arena))
+    sim = sim_factory("--speedup", "20", vehicles=3, map_name=str(arena))
     c = sim.conns
     listen = sim.listen_ports()
     assert sorted(listen) == [1, 2, 3]
-    # vehicles 2 and 3 fly 8 units (80 m at 2 m/s = 40 s sim, 4 s wall) while all three are
+    # vehicles 2 and 3 fly 8 units (80 m at 2 m/s = 40 s sim, 2 s wall) while all three are
     # fuzzed
     for vid in (2, 3):
         fly(c[vid - 1], mission_for(world, vid, [(9, world.vehicles[vid - 1].start[1], 2)],
@@ -193,7 +193,7 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     exception anywhere (0 handler and encode errors), heartbeats at 1 Hz of sim time, and the
     mission takes exactly as long as without the attack (80 m at 2 m/s = 40 s)."""
     world = missions.load_map(str(arena))
-    sim = sim_factory("--speedup", "10", vehicles=1, map_name=str(arena))
+    sim = sim_factory("--speedup", "20", vehicles=1, map_name=str(arena))  # 2 s wall
     conn = sim.conns[0]
     frames = hostile_frames(N_HOSTILE, 1, seed=7)  # made first: the attack must begin while
     fly(conn, mission_for(world, 1, [(9, 3, 2)], speed=2.0))  # the 40 s mission flies

@@ -79,7 +79,12 @@ def main() -> int:
             MavlinkDirectServer(component), echo, args.sysid, args.heartbeat_period, started,
             stop))
         beats.start()
-        started.wait(5.0)
+        if not started.wait(5.0):  # MAVSDK sends one at once: the repeating is broken
+            print("mavsdk_vehicle: no HEARTBEAT of MAVSDK's own to repeat", file=sys.stderr)
+            stop.set()
+            beats.join()
+            sdk.destroy()
+            return 1
     print("ready", flush=True)
     sys.stdin.read()  # until the test closes our stdin
     stop.set()

@@ -105,10 +105,11 @@ def test_lossy_link_upload_still_exact(sim_factory):
     conn = sim.conns[0]
     hello(conn, timeout=10)
     items = sample_items(15)
-    # re-sent after 0.15 s of silence: above the link's worst round trip (2 x (20 ms latency
-    # + 30 ms reorder hold)), so a retry means a loss, or a duplicate for the vehicle to bear
-    assert upload(conn, items, timeout=20, retry=0.15) == mavlink.MAV_MISSION_ACCEPTED
-    got = download(conn, timeout=10, retry=0.15)
+    # re-sent after 0.1 s of silence: above the link's round trip (2 x 20 ms latency) and
+    # below its worst (a reordered datagram is held 30-60 ms more each way), so a retry
+    # means a loss, or a duplicate for the vehicle to bear
+    assert upload(conn, items, timeout=20, retry=0.1) == mavlink.MAV_MISSION_ACCEPTED
+    got = download(conn, timeout=10, retry=0.1)
     assert [(m.seq, m.command, m.x, m.y) for m in got[1:]] == \
         [(i["seq"], i["command"], i["x"], i["y"]) for i in items[1:]]
     # and the loss is visible to the ground station: about 1/5 of positions missing, counted

@@ -21,6 +21,9 @@ from sim.faults import FaultConfig
 
 pytest.importorskip("mavsdk")
 
+HEARTBEAT = 0.1  # [s] the vehicles' HEARTBEAT repeated (MAVSDK's own: 1 s): the ground
+# station's wait for the first one after binding its ports is not the subject here
+
 
 def _same_mission(want, got):
     """Item by item: commands, frames and params exactly, positions to 2e-7 deg and 1 mm (the
@@ -44,7 +47,7 @@ def _run(argv):
                          ids=["direct", "lossy-5%"])
 def test_plan_and_upload_to_five_mavsdk_vehicles(tmp_path, faults):
     plan_file = tmp_path / "plan.json"
-    with mavsdk_fleet(5, tmp_path, faults=faults, seed=3) as fleet:
+    with mavsdk_fleet(5, tmp_path, faults=faults, seed=3, heartbeat_period=HEARTBEAT) as fleet:
         argv = ["plan-and-upload", "--map", "map2", "--no-rrd", "--out", str(plan_file)]
         for url in fleet.urls:
             argv += ["--connect", url]
@@ -78,7 +81,7 @@ def test_upload_file_through_20_percent_loss(tmp_path):
 
     plan.write_text(json.dumps(to_qgc_plan(items, cruise_speed=5.0)))
     faults = FaultConfig(loss=0.2, duplicate=0.1, reorder=0.1)
-    with mavsdk_fleet(1, tmp_path, faults=faults, seed=5) as fleet:
+    with mavsdk_fleet(1, tmp_path, faults=faults, seed=5, heartbeat_period=HEARTBEAT) as fleet:
         code, out, err = _run(["upload", str(plan), "--connect", fleet.urls[0]])
         assert code == 0, err
         assert "vehicle 1: uploaded and verified 11 items" in out and "generic" in out
@@ -88,7 +91,7 @@ def test_upload_file_through_20_percent_loss(tmp_path):
 
 
 def test_fly_refused_by_a_vehicle_names_the_result(tmp_path):
-    with mavsdk_fleet(5, tmp_path, refuse_arm=True) as fleet:
+    with mavsdk_fleet(5, tmp_path, refuse_arm=True, heartbeat_period=HEARTBEAT) as fleet:
         argv = ["plan-and-upload", "--map", "map2", "--no-rrd", "--fly"]
         for url in fleet.urls:
             argv += ["--connect", url]

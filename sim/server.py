@@ -38,6 +38,14 @@ INPUT_SLICE = 0.004  # [s wall] longest one vehicle's input is handled before th
 BURST_TYPES = {"COMMAND_LONG", "COMMAND_INT", "SET_MODE"}
 LOG_FLUSH = 1.0  # [s wall] the flight log is flushed this often (readable while running)
 MAX_LAG = 0.5  # [s wall] behind by more than this: stop catching up (run flat out)
+# Behind at rest (no vehicle moved in the last step: all standing or holding still), the loop
+# takes at most REST_SHARE of a core instead of running flat out: steps late by more than one
+# step spend a credit that grows by REST_SHARE per wall second (at most REST_BURST); without
+# credit it holds (input still handled at once) and the sim time held back is not caught up.
+# A simulator that keeps up is never held; flights (anything moving) are never held.
+REST_SHARE = 0.1  # of a core, behind at rest
+REST_BURST = 0.05  # [s CPU] most credit (catching up after a pause costs none of the share)
+REST_QUANTUM = 0.002  # [s CPU] credit a hold waits for (a hold lasts >= QUANTUM / SHARE)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,6 +119,7 @@ class Server:
         self._burst_max = 0  # most commands any one vehicle got in it
         self._burst_of: dict[int, int] = {}  # vehicle index -> commands in it
         self._errors = 0
+        self.moved = True  # a vehicle moved in the last step (False: the world is at rest)
         self.closed = False
 
     # --- events and log ----------------------------------------------------------------
@@ -234,12 +243,14 @@ class Server:
             log.warning("%s", e)
 
     def _collisions(self) -> None:
+        self.moved = False
         if self.scenario is None and not any(v.flew for v in self.vehicles):
             return  # nothing moved
         p0 = np.array([v.prev for v in self.vehicles])
         p1 = np.array([v.pos for v in self.vehicles])
         moving = np.any(p0 != p1, axis=1)
-        if not moving.any() and self.scenario is None:
+        self.moved = bool(moving.any())
+        if not self.moved and self.scenario is None:
             return
         first: dict[int, tuple[float, str, str]] = {}
 
@@ -272,6 +283,7 @@ class Server:
         speedup = self.config.speedup
         wall0 = time.monotonic()
         busy, window0 = 0.0, wall0
+        credit, credited, hold = REST_BURST, wall0, 0.0  # at rest: [s CPU], [s wall], [s wall]
         for v in self.vehicles:
             v.telemetry.tick(0.0)
         self._log_positions()
@@ -281,15 +293,25 @@ class Server:
                     break
                 due = wall0 + (self.steps + 1) * self.dt / speedup
                 now = time.monotonic()
-                if now < due:  # input until the step is due, never past it
-                    self.poll(min(due - now, 0.05), due)
+                credit = min(REST_BURST, credit + (now - credited) * REST_SHARE)
+                credited = now
+                if now < due or now < hold:  # input until the step is due, never past it
+                    until = max(due, hold)
+                    self.poll(min(until - now, 0.05), until)
                     continue
                 if now - due > MAX_LAG:
                     wall0 += now - due  # cannot keep up: run flat out from here
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 self._drain_burst()
                 self.step()
                 busy += time.perf_counter() - t0
+                if not self.moved and now - due > self.dt / speedup:  # behind at rest
+                    credit -= time.thread_time() - c0
+                    if credit < 0.0:  # over its share: hold, and owe nothing for it
+                        end = time.monotonic()
+                        hold = end + (REST_QUANTUM - credit) / REST_SHARE
+                        nxt = wall0 + (self.steps + 1) * self.dt / speedup
+                        wall0 += max(0.0, hold - max(nxt, end))
                 if now - window0 >= 1.0:
                     load = int(1000 * busy / (now - window0))
                     for v in self.vehicles:

@@ -26,7 +26,7 @@ from sim_harness import (
 
 import missions
 
-SPEEDUP = "40"
+SPEEDUP = "100"  # one vehicle flying: it keeps up at ~100x (and runs flat out where not)
 
 
 @pytest.fixture

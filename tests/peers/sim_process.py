@@ -1,21 +1,21 @@
-"""The real `sim serve` process for ground-station tests, with no port chosen in advance: each
-vehicle binds its own (port 0) and the simulator reports it ("vehicle N listens on HOST:PORT");
-the ground station then talks to it with `udpout:` and the vehicle answers whoever spoke. The
-vehicles' fixed outputs (--out-ports) go to sockets held here for the whole run."""
+"""`sim serve` for ground-station tests, with no port chosen in advance: each vehicle binds its
+own (port 0) and the simulator reports it ("vehicle N listens on HOST:PORT"); the ground
+station then talks to it with `udpout:` and the vehicle answers whoever spoke. The vehicles'
+fixed outputs (--out-ports) go to sockets held here for the whole run. Served by a thread of
+the test (tests/peers/sim_thread.py: the real command over real loopback UDP, without the
+~0.4 s of CPU a `python -m sim` process costs); the tests that use it are about the ground
+station, not the simulator's process."""
 
 from __future__ import annotations
 
 import contextlib
 import re
 import socket
-import subprocess
-import sys
 import tempfile
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+from sim_thread import ServeThread
 
 
 @contextlib.contextmanager
@@ -29,26 +29,14 @@ def listening_sim(map_name: str, vehicles: int, *extra: str, speedup: float = 10
             s = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
             s.bind(("127.0.0.1", 0))
             sinks.append(s)
-        log = stack.enter_context(tempfile.TemporaryFile("w+"))
-        argv = [sys.executable, "-m", "sim", "serve", "--map", map_name, "--vehicles",
-                str(vehicles), "--speedup", f"{speedup:g}", "--out-ports",
-                ",".join(str(s.getsockname()[1]) for s in sinks), *extra]
-        proc = subprocess.Popen(argv, cwd=REPO, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.PIPE, stderr=log, text=True)
+        log = Path(stack.enter_context(tempfile.TemporaryDirectory())) / "sim.log"
+        argv = ["serve", "--map", map_name, "--vehicles", str(vehicles), "--speedup",
+                f"{speedup:g}", "--out-ports", ",".join(str(s.getsockname()[1]) for s in sinks),
+                *extra]
+        sim = ServeThread(argv, log).start(timeout)
         try:
-            deadline = time.monotonic() + timeout
-            for line in proc.stdout:
-                if line.strip() == "ready" or time.monotonic() > deadline:
-                    break
-            log.seek(0)
-            ports = dict(re.findall(r"vehicle (\d+) listens on [\d.]+:(\d+)", log.read()))
+            ports = dict(re.findall(r"vehicle (\d+) listens on [\d.]+:(\d+)", log.read_text()))
             assert len(ports) == vehicles, f"the simulator did not get ready: {ports}"
             yield [f"udpout:127.0.0.1:{ports[str(i + 1)]}" for i in range(vehicles)]
         finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            proc.stdout.close()
+            sim.stop()

@@ -7,9 +7,9 @@ from __future__ import annotations
 import io
 
 from gcs_simproc import map2_missions
+from sim_process import listening_sim
 
 from gcs.cli import Env, main
-from gcs.embedded_sim import EmbeddedSim
 from gcs.link import VehicleLink
 from gcs.mission_protocol import MissionClient
 from missions.mavlink import Cmd
@@ -17,16 +17,16 @@ from missions.mavlink import Cmd
 
 def test_px4_vehicle_stores_the_mission_without_home():
     items = map2_missions()[1].missions[0].items
-    link = VehicleLink("udpin:127.0.0.1:0", sysid=1)  # its port, bound, for the simulator
-    try:
-        with EmbeddedSim("map2", [link.local_port], speedup=10, extra=["--autopilot", "px4"]):
+    with listening_sim("map2", 1, "--autopilot", "px4") as urls:  # sim serve in a thread
+        link = VehicleLink(urls[0], sysid=1)
+        try:
             link.wait_heartbeat(10)
             assert link.dialect.name == "PX4"
             client = MissionClient(link)
             client.upload_verified(link.dialect.mission(items))
             got = client.download()
-    finally:
-        link.close()
+        finally:
+            link.close()
     assert len(got) == len(items) - 1
     assert got[0].command == Cmd.NAV_TAKEOFF and got[0].seq == 0
     assert [it.command for it in got] == [it.command for it in items[1:]]

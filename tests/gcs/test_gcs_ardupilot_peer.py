@@ -17,7 +17,7 @@ from gcs_simproc import map2_missions  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.link import VehicleLink  # noqa: E402
-from gcs.mission_protocol import MissionClient, compare_items  # noqa: E402
+from gcs.mission_protocol import MissionClient, Timeouts, compare_items  # noqa: E402
 
 
 def _ardupilot_like(url: str, stop: threading.Event, got: list, *,
@@ -128,7 +128,10 @@ def test_a_download_window_falls_back_for_a_vehicle_that_answers_in_order():
 
     with _scripted_vehicle(in_order) as (link, got):
         assert link.dialect.download_window > 1 and not link.in_order_only
-        back = MissionClient(link).upload_verified(items)
+        # the window's requests beyond the item it went back to are ignored until the
+        # download starts over: after item_requests re-sends of each (default 20, 1 s at the
+        # 0.05 s floor of a loopback round trip), not the subject here
+        back = MissionClient(link, Timeouts(item_requests=8)).upload_verified(items)
         assert compare_items(items, back) == []
         assert len(got) == 1  # uploaded once: only the download started over
         assert link.in_order_only

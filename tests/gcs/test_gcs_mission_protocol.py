@@ -45,14 +45,23 @@ def test_five_vehicles_upload_concurrently_and_verify(missions, faults):
         # a list) and 0.1 s (an item) instead of the spec's 1.5 and 0.25 s (the measured
         # round trip brings them lower still once known)
         timeouts = Timeouts(timeout=0.3, item_timeout=0.1) if faults.active else Timeouts()
-        clients = [MissionClient(lk, timeouts) for lk in links]
-        t0 = time.monotonic()
+        events = []  # ("start" | "end", vehicle), in the order they happen
+
+        class Client(MissionClient):
+            def upload_verified(self, items):
+                events.append(("start", self.vehicle))
+                try:
+                    return super().upload_verified(items)
+                finally:
+                    events.append(("end", self.vehicle))
+
+        clients = [Client(lk, timeouts) for lk in links]
         out = upload_all(clients, [m.items for m in missions.missions])
-        elapsed = time.monotonic() - t0
         assert all(o.ok for o in out), [str(o.error) for o in out if not o.ok]
-        # concurrently: the five transfers overlapped (one after the other, their durations
-        # would add up to the elapsed time)
-        assert sum(o.stats.duration for o in out) > 1.5 * elapsed
+        # concurrently: every transfer began before the first one ended (one after the other,
+        # each would begin after the one before ended); an order of events, not a wall time
+        first_end = [kind for kind, _ in events].index("end")
+        assert sorted(v for _, v in events[:first_end]) == [f"vehicle {i}" for i in range(1, 6)]
         # read back once more, independently of upload_verified (one thread per vehicle)
         with ThreadPoolExecutor(len(clients)) as pool:
             back = list(pool.map(MissionClient.download, clients))

@@ -19,7 +19,7 @@ import numpy as np
 from gcs.dialect import Command
 from gcs.flight_progress import Progress
 from gcs.flight_telemetry import Flight, VehicleFlight, observe
-from gcs.link import VehicleLink, wait_readable
+from gcs.link import VehicleLink, burst, wait_readable
 from gcs.mission_build import VehicleMission
 from missions import World
 from missions.mavlink import Cmd, Result
@@ -61,8 +61,8 @@ def ack_all(links: list[VehicleLink], command_for: Callable[[VehicleLink], Comma
     next_send = 0.0
     while pending and time.monotonic() < deadline:
         if time.monotonic() >= next_send:  # one tight burst: a simulator takes it in one step
-            for sid, lk in pending.items():
-                lk.command_long(cmds[sid].command, *cmds[sid].params)
+            burst(list(pending.values()),
+                  lambda lk: lk.command_long(cmds[lk.sysid].command, *cmds[lk.sysid].params))
             next_send = time.monotonic() + 0.5
         wait_readable(list(pending.values()), 0.05)
         for sid, lk in list(pending.items()):

@@ -71,13 +71,37 @@ def parse_url(url: str) -> tuple[str, str, int]:
 
 
 class _Out:
-    """The file object pymavlink's encoder writes packed frames into."""
+    """The file object pymavlink's encoder writes packed frames into (held back in `held`
+    while a burst is packed)."""
 
     def __init__(self, link: VehicleLink):
         self.link = link
+        self.held: list[bytes] | None = None
 
     def write(self, buf: bytes) -> None:
-        self.link._write(bytes(buf))
+        if self.held is not None:
+            self.held.append(bytes(buf))
+        else:
+            self.link._write(bytes(buf))
+
+
+def burst(links: list[VehicleLink], send: Callable[[VehicleLink], None]) -> None:
+    """`send(link)` for every link, packed (encoded, signed) for all of them first and then
+    written one right after another: the frames of a synchronised start leave within
+    microseconds, so a busy machine rarely spreads them over the vehicles' steps."""
+    outs = [lk.mav.file for lk in links]
+    for lk, out in zip(links, outs):
+        out.held = []
+        try:
+            send(lk)
+        except BaseException:
+            for o in outs:
+                o.held = None
+            raise
+    for lk, out in zip(links, outs):
+        frames, out.held = out.held or [], None
+        for buf in frames:
+            lk._write(buf)
 
 
 class VehicleLink:

@@ -24,6 +24,16 @@ from scenarios import scenario_toml  # noqa: E402
 from worlds import make_world, to_toml  # noqa: E402
 
 SPEEDUP = 10  # the gcs reacts in wall time: flight time = wall time x the speedup
+# map2-lost: vehicle 3 falls silent at t=28.0 s and vehicle 2, behind it, comes within the
+# separation of its column (where it comes down) at t=29.6 s. With the default --lost-timeout
+# (1 s of flight) the gcs learns of the loss at t=29.0-29.1 and has 0.5 s of flight to hold
+# vehicle 2: 50 ms of wall time at speedup 10, which a loaded machine does not grant (the
+# assessment alone took 52 ms at load 14; held at 0.479 from the column, vehicle 2 breached
+# the separation, and its re-plans, which may then close in by 0.02, were refused by the
+# gcs's check against vehicle 3's last position three times: held for good, "the flight did
+# not go as planned (vehicles 2)"). Learnt after 0.3 s of silence it has 1.2 s of flight
+# (120 ms of wall); the loss and the re-plan around the column are the same.
+EXTRA = {"map2-lost": ("--lost-timeout", "0.3")}
 REPLAN = re.compile(r"re-plan (\d+) at t=([\d.]+) s: (.*); re-planned ([\d, ]+); verified in"
                     r" ([\d.]+) s \(event to verified missions; planning [\d.]+ s\)")
 
@@ -43,13 +53,12 @@ def _rows(out: str) -> dict[int, str]:
             if len(r) > 2 and r[0].isdigit() and r[1] in ("yes", "NO", "CRASH", "LOST")}
 
 
-@pytest.fixture(scope="module", params=["map2-popup", "map2-moving-sphere", "map2-lost"])
-def map2_flight(request, tmp_path_factory):
-    return request.param, *_fly(tmp_path_factory.mktemp(request.param), "map2", request.param)
-
-
-def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(map2_flight):
-    name, code, out, err, _ = map2_flight
+@pytest.mark.parametrize("name", ["map2-popup", "map2-moving-sphere", "map2-lost"])
+def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(name, tmp_path):
+    """One flight per scenario, and one test: the verdict and the flight log's check of the
+    same flight (two tests sharing a module-scoped flight made the three flights one 25-30 s
+    unit on one worker)."""
+    code, out, err, log = _fly(tmp_path, "map2", name, *EXTRA.get(name, ()))
     assert code == (1 if name == "map2-lost" else 0), out + err  # a lost vehicle: exit 1
     replans = REPLAN.findall(out)
     assert replans, out
@@ -63,10 +72,7 @@ def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(map2_f
     else:
         assert "obstacle" in replans[0][2]
     assert set(rows.values()) == {"yes"}, out
-
-
-def test_clearance_and_separation_hold_at_every_instant_of_the_flight_log(map2_flight):
-    name, code, out, err, log = map2_flight
+    # clearance and separation hold at every instant of the flight log
     world = load_map("map2")
     check = check_flight(log, world)
     assert not check.violations(world.radius, world.separation), out

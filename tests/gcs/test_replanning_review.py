@@ -6,6 +6,8 @@ before its re-plan resumes is not resumed; a slowed vehicle is re-planned at its
 a crash is a warning line."""
 
 import _thread
+import copy
+import functools
 import io
 import logging
 import re
@@ -32,11 +34,20 @@ from planner.checks import positions_at
 GUARD = 60.0  # [s wall] a flight that hangs is interrupted (the test fails) after this
 
 
-@pytest.fixture(scope="module")
-def map2():
+@functools.cache
+def _map2():
     world = load_map("map2")
     plan = plan_routes(world, seed=0)
     return world, plan, build_missions(world, plan)
+
+
+@pytest.fixture
+def map2():
+    """map2's plan and missions, planned once per process (not a module-scoped fixture: that
+    made the module's flights one 28 s unit on one worker, tests/conftest.py); the missions
+    copied for each test (a flight re-dates its missions' times in place)."""
+    world, plan, ms = _map2()
+    return world, plan, copy.deepcopy(ms)
 
 
 def _upload(links, ms):
@@ -207,13 +218,29 @@ def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fire
 
 def test_a_crash_is_a_warning_line_of_its_own(map2, tmp_path):
     """A sphere appears on vehicle 1 at t=20 s: it crashes (as it must); the gcs says so in a
-    warning line of its own (review finding 12)."""
+    warning line of its own (review finding 12). The flight is cut short (an operator's
+    Ctrl-C, raised on the main thread as in the tests above) once the gcs has said it: the
+    rest of the flight (30 s of it) is not what the test is about."""
     [at] = positions_at(np.array([20.0]), *map2[1].vehicles[0].track)
+
+    def watch(replanner, links):
+        def on_position(vid, t, xyz):
+            if not on_position.stopped and "vehicle 1 crashed at t=" in replanner.err.getvalue() \
+                    and threading.current_thread() is threading.main_thread():
+                on_position.stopped = True
+                raise KeyboardInterrupt  # the operator's Ctrl-C
+
+        on_position.stopped = False
+        watch.on_position = on_position
+        return on_position
+
     flight, _, out, err = _fly(map2, tmp_path, '[[events]]\nat = 20.0\nkind = "obstacle"\n'
                                'name = "wall"\ntype = "sphere"\nradius = 0.4\n'
-                               f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\n')
+                               f'center = [{at[0]:.3f}, {at[1]:.3f}, {at[2]:.3f}]\n',
+                               watch=watch)
     assert next(v for v in flight.vehicles if v.id == 1).crashed
     assert "gcs: WARNING: vehicle 1 crashed at t=" in err, out + err
+    assert watch.on_position.stopped and flight.aborted, out + err  # by the test
 
 
 def test_a_vehicle_that_would_fly_into_a_held_one_is_held_with_it_at_once(map2, tmp_path):

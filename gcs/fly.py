@@ -127,17 +127,20 @@ def follow(links: list[VehicleLink], flight: Flight, observer: Observer, *, dura
         wait_readable(active, 0.05)
         for lk in _drain(active, observer):
             last_news[lk.sysid] = time.monotonic()
+        planned = duration
         if replanner is not None:
             replanner.step()
-            duration = max(duration, replanner.duration)
+            # the missions as re-planned (inf while a re-plan is under way; not kept: once
+            # kept, a flight that had re-planned never timed out)
+            planned = max(duration, replanner.duration)
             if all(replanner.finished(v) for v in flight.vehicles) and replanner.idle:
                 break
         elif all(v.done for v in flight.vehicles):
             break
         now = flight.now
-        if now - flight.t0 > 1.5 * duration + 10.0:
+        if now - flight.t0 > 1.5 * planned + 10.0:
             flight.timed_out = True
-            log.warning("vehicles still flying %.0f s after the planned end", now - duration)
+            log.warning("vehicles still flying %.0f s after the planned end", now - planned)
             break
         if replanner is None:
             silent = [names[s] for s, t in last_news.items()

@@ -216,7 +216,11 @@ class Replanner:
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
-        self.resume: _Job | None = None  # verified, waiting for resume_at
+        # verified, waiting for resume_at, oldest first: a later re-plan may be verified
+        # while an earlier one still waits for some of its vehicles (it takes over only the
+        # vehicles it re-plans; one slot for both left the earlier one's others held for good,
+        # never resumed, and the flight never ended)
+        self.waiting: list[_Job] = []
         self.records: list[Replan] = []
         self.numbered = 0  # re-plans started
         self.on_record = None  # called with each Replan as it is made (a live view)
@@ -271,8 +275,8 @@ class Replanner:
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
         in one line), the planning process stopped."""
-        job = self.job or self.resume
-        if job is not None:
+        jobs = ([self.job] if self.job is not None else []) + self.waiting
+        for job in jobs:
             for c in job.clients:
                 c.cancel()
             self._say(f"re-plan {job.number} abandoned at the end of the flight: vehicles"
@@ -281,7 +285,7 @@ class Replanner:
                          " mission)" if job.missions and not job.done.is_set() else ""),
                       warning=True)
         if self.pool is not None:
-            if job is not None:  # a planning under way: not waited for at exit
+            if self.job is not None:  # a planning under way: not waited for at exit
                 for proc in list(getattr(self.pool, "_processes", {}).values()):
                     proc.terminate()
             self.pool.shutdown(wait=False, cancel_futures=True)
@@ -318,7 +322,12 @@ class Replanner:
 
     @property
     def idle(self) -> bool:
-        return self.job is None and self.resume is None and not self.pending
+        return self.job is None and not self.waiting and not self.pending
+
+    @property
+    def resume(self) -> _Job | None:
+        """The oldest re-plan verified and waiting to resume its vehicles (None: none)."""
+        return self.waiting[0] if self.waiting else None
 
     def finished(self, v: VehicleFlight) -> bool:
         return v.done or v.id in self.abandoned
@@ -387,8 +396,8 @@ class Replanner:
             self._guard()
         if self.job is not None and not self.job.started:
             self._launch(self.job)
-        if self.resume is not None:
-            self._resume(self.resume)
+        for job in list(self.waiting):
+            self._resume(job)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
         stream = self.err if warning else self.out
@@ -534,8 +543,7 @@ class Replanner:
 
     def _stands(self, vid: int) -> bool:
         """Lost, crashed, held for good, or held with no new mission to leave on yet."""
-        waiting = self.resume is not None and vid in self.resume.held \
-            and vid not in self.resume.resumed
+        waiting = any(vid in j.held and vid not in j.resumed for j in self.waiting)
         return vid in self.gone or vid in self.abandoned or vid in self.held and not waiting
 
     def _lose(self, v: VehicleFlight, text: str) -> None:
@@ -673,7 +681,7 @@ class Replanner:
         conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
                            gone=self._gone(), positions=self._positions(),
                            moving_margin=self.moving_margin)
-        waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
+        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
         hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
                 - set(self.job.held) - waiting - self.early)
         if not hold:
@@ -759,7 +767,9 @@ class Replanner:
             log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
                      number, blocked, need)
             need = tuple(sorted(set(need) | blocked))
-        if (waiting := self.resume) is not None and set(need) & set(waiting.held):
+        for waiting in self.waiting:
+            if not set(need) & set(waiting.held):
+                continue
             taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
             waiting.held = tuple(v for v in waiting.held if v not in taken)
             if taken:
@@ -972,7 +982,7 @@ class Replanner:
             v.complete, v.goal_time = False, None
             self.missions[vid] = m
         self.plan = job.result.plan
-        self.resume = job
+        self.waiting.append(job)
 
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
@@ -982,7 +992,7 @@ class Replanner:
         job.held = tuple(vid for vid in job.held if vid not in self.gone)
         self.held -= self.gone
         if not job.held:  # all taken over by a later re-plan (said then) or lost
-            self.resume = None
+            self.waiting.remove(job)
             return
         # sent early by the lag between the clock we see (a report's travel behind) and the
         # vehicles acting on a command (its travel): first half a command round trip, then
@@ -1010,7 +1020,7 @@ class Replanner:
             self.held -= set(due)
         if job.resumed < set(job.held):
             return
-        self.resume = None
+        self.waiting.remove(job)
         latency = job.verified_wall - job.event_wall
         leave = min(job.missions[vid].departure_delay for vid in job.held)
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
@@ -1024,7 +1034,9 @@ class Replanner:
                             line=line, plan=job.result.plan))
 
     def _record(self, r: Replan) -> None:
-        self.records.append(r)
+        """Kept in the order the re-plans were started (flown_plan applies them in turn): one
+        still waiting for a vehicle may be done after a later one."""
+        self.records.insert(sum(o.number <= r.number for o in self.records), r)
         if self.on_record is not None:
             self.on_record(r)
 

@@ -22,7 +22,9 @@ from memory_sim import memory_sim
 
 from gcs.dialect import CUSTOM
 from gcs.flight_report import analyse
-from gcs.fly import fly
+from gcs.flight_progress import Progress
+from gcs.flight_telemetry import Flight, VehicleFlight, observe
+from gcs.fly import fly, follow
 from gcs.mission_build import build_missions
 from gcs.mission_protocol import MissionClient, upload_all
 from gcs.replanning import Replanner
@@ -349,3 +351,43 @@ def test_missions_verified_after_their_departure_leave_later_together(map2, tmp_
     assert first.resume_at > late[0]
     report = analyse(flight, ms, replanner.flown_plan(), world)
     assert report.separated and all(v.reached_goal for v in report.vehicles), out + err
+
+
+def test_a_flight_that_has_re_planned_still_times_out_long_after_its_planned_end():
+    """gcs.fly.follow ends a flight still under way 1.5 x its planned end + 10 s after the
+    start (timed out), also once a re-plan has been under way: the replanner's end is unknown
+    (inf) meanwhile, and follow kept it, so such a flight never timed out (one test flew 6330
+    s of flight until killed). A stand-in replanner: a re-plan under way for its first steps,
+    then none; nobody ever finishes (it gives up itself after 60 s of flight, so that the
+    flight ends, not timed out, where follow would fly on for ever)."""
+    world = load_map("map2")
+
+    class Replanning:
+        idle = True
+        steps = 0
+
+        def step(self):
+            self.steps += 1
+
+        @property
+        def duration(self):
+            return np.inf if self.steps < 5 else 2.0  # [s flight]
+
+        @property
+        def last_heard(self):
+            return time.monotonic()
+
+        def is_busy(self, sysid):
+            return False
+
+        def finished(self, v):
+            return v.now > 60.0
+
+    with memory_sim("map2", vehicles=1, speedup=100) as links:
+        links[0].wait_heartbeat(5.0)
+        v = VehicleFlight(id=1, name="uav1", last_seq=1)
+        flight = Flight(vehicles=[v], t0=0.0)
+        follow(links, flight, lambda lk, m: observe(v, m, world.embedded(), lk), duration=2.0,
+               stall_timeout=5.0, progress=Progress(None), replanner=Replanning())
+    assert flight.timed_out
+    assert 1.5 * 2.0 + 10.0 < flight.now - flight.t0 < 60.0

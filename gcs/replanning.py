@@ -163,6 +163,7 @@ class _Job:
     handover: threading.Event = field(default_factory=threading.Event)  # links wanted
     go: threading.Event = field(default_factory=threading.Event)  # links handed over
     trace: dict[str, float] = field(default_factory=dict)  # [s monotonic] step -> when (log)
+    recheck_at: float = np.inf  # [s flight clock] `_overrun`: who would meet its held vehicles
 
 
 class Replanner:
@@ -394,6 +395,8 @@ class Replanner:
             self._react(causes)
         elif self.job is not None and len(self.pending) > self.guarded:
             self._guard()
+        if self.job is not None and self.clock >= self.job.recheck_at:
+            self._overrun(self.job)
         if self.job is not None and not self.job.started:
             self._launch(self.job)
         for job in list(self.waiting):
@@ -783,6 +786,29 @@ class Replanner:
                         marks={vid: len(self.vehicles[vid].t) for vid in need},
                         stop_by=time.monotonic() + STOP_WAIT)
         self.job.trace["held"] = time.monotonic()  # (acknowledged)
+        self.job.recheck_at = self.clock + self._latency_sim(len(need))
+
+    def _overrun(self, job: _Job) -> None:
+        """The re-plan takes longer than `_blocked` looked ahead when its vehicles were held
+        (the expected latency): whoever would now come near them standing where they are
+        before it can be done is held with them, at once, and re-planned when it is done (as
+        an event's vehicles are, `_guard`). Under load one attempt took 35 s of flight, and a
+        vehicle flying its old mission ran into one held for it; a retry took as long, and a
+        vehicle passed 0.36 from one that was then held for good."""
+        job.recheck_at = self.clock + self._latency_sim(len(job.held))
+        held = tuple(vid for vid in job.held if vid not in self.gone)
+        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
+        more = self._blocked(held) - self.busy - set(job.held) - waiting - self.early
+        if not more:
+            return
+        self.early |= more
+        text = (f"re-plan {job.number} takes longer than expected: vehicles {_ids(more)} would"
+                f" meet vehicles {_ids(held)} where they hold")
+        self._say(f"t={self.clock:.1f} s: {text}: they hold until it is done, then are"
+                  " re-planned")
+        self._hold(tuple(sorted(more)))
+        self._cause("late", text, tuple(sorted(more)))  # re-planned when the job is done
+        self.guarded = len(self.pending)  # (held already: nothing for `_guard` to do)
 
     def _launch(self, job: _Job) -> None:
         """Start the job's planning (in the helper thread) once its held vehicles report

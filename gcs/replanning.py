@@ -898,14 +898,41 @@ class Replanner:
         ids = list(self.vehicles)
         tracks = [_after(new[vid].track, job.now) if vid in new else self._track_of(vid, job.now)
                   for vid in ids]
+        required, gone = self.mission_set.required_separation, self._gone()
         for vid in sorted(new):
             sep = min_separation(tracks, ids=ids, only=ids.index(vid))
-            if sep.distance < self.mission_set.required_separation - 1e-9:
+            if sep.distance < required - 1e-9 and gone:
+                sep = self._escaping(vid, tracks, ids, gone, required) or replace(
+                    sep, distance=np.inf)
+            if sep.distance < required - 1e-9:
                 if (other := sep.i if sep.j == vid else sep.j) in self.early:
                     job.extra = (other,)  # held meanwhile where the new missions pass: with them
                 return (f"vehicles {sep.i} and {sep.j} come {sep.distance:.3f} apart at"
                         f" t={sep.t:.1f} s")
         return None
+
+    @staticmethod
+    def _escaping(vid: int, tracks, ids, gone, required: float):
+        """Vehicle `vid`'s new track against each other one's: the closest that fails (None:
+        none). From a vehicle that stands for good (lost, crashed, held for good: `gone`) it
+        starts nearer than the separation, it may only get away: no nearer than it starts,
+        but for ESCAPE_SLACK (the planner's rule, planner.replan). Checked against the
+        separation alone, a vehicle held too late, within the separation of a lost one, had
+        every re-plan refused and was held for good beside it (map2-lost under load)."""
+        from planner.replan import ESCAPE_SLACK
+
+        mine, worst = tracks[ids.index(vid)], None
+        for k, o in enumerate(ids):
+            if o == vid:
+                continue
+            s = min_separation([mine, tracks[k]], ids=[vid, o])
+            need = required
+            if o in gone:
+                start = float(np.linalg.norm(mine[1][0] - tracks[k][1][0]))
+                need = min(required, start - ESCAPE_SLACK)
+            if s.distance < need - 1e-9 and (worst is None or s.distance < worst.distance):
+                worst = s
+        return worst
 
     def _finish(self, job: _Job) -> None:
         held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)

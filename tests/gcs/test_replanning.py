@@ -61,7 +61,7 @@ def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(name, 
     code, out, err, log = _fly(tmp_path, "map2", name, *EXTRA.get(name, ()))
     assert code == (1 if name == "map2-lost" else 0), out + err  # a lost vehicle: exit 1
     replans = REPLAN.findall(out)
-    assert replans, out
+    assert replans, out + err
     for *_, ids, latency in replans:
         assert float(latency) > 0 and ids.strip()
     rows = _rows(out)
@@ -71,7 +71,7 @@ def test_every_remaining_vehicle_reaches_its_goal_after_a_reported_replan(name, 
         assert "gcs: error: vehicles 3 lost in flight (every other vehicle reached" in err
     else:
         assert "obstacle" in replans[0][2]
-    assert set(rows.values()) == {"yes"}, out
+    assert set(rows.values()) == {"yes"}, out + err
     # clearance and separation hold at every instant of the flight log
     world = load_map("map2")
     check = check_flight(log, world)

@@ -21,8 +21,8 @@ import pytest
 from memory_sim import memory_sim
 
 from gcs.dialect import CUSTOM
-from gcs.flight_report import analyse
 from gcs.flight_progress import Progress
+from gcs.flight_report import analyse
 from gcs.flight_telemetry import Flight, VehicleFlight, observe
 from gcs.fly import fly, follow
 from gcs.mission_build import build_missions

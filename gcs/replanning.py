@@ -163,6 +163,7 @@ class _Job:
     handover: threading.Event = field(default_factory=threading.Event)  # links wanted
     go: threading.Event = field(default_factory=threading.Event)  # links handed over
     trace: dict[str, float] = field(default_factory=dict)  # [s monotonic] step -> when (log)
+    recheck_at: float = np.inf  # [s flight clock] `_overrun`: who would meet its held vehicles
 
 
 class Replanner:
@@ -216,7 +217,11 @@ class Replanner:
         self.event_wall: float | None = None
         self.event_t = 0.0
         self.job: _Job | None = None
-        self.resume: _Job | None = None  # verified, waiting for resume_at
+        # verified, waiting for resume_at, oldest first: a later re-plan may be verified
+        # while an earlier one still waits for some of its vehicles (it takes over only the
+        # vehicles it re-plans; one slot for both left the earlier one's others held for good,
+        # never resumed, and the flight never ended)
+        self.waiting: list[_Job] = []
         self.records: list[Replan] = []
         self.numbered = 0  # re-plans started
         self.on_record = None  # called with each Replan as it is made (a live view)
@@ -271,8 +276,8 @@ class Replanner:
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
         in one line), the planning process stopped."""
-        job = self.job or self.resume
-        if job is not None:
+        jobs = ([self.job] if self.job is not None else []) + self.waiting
+        for job in jobs:
             for c in job.clients:
                 c.cancel()
             self._say(f"re-plan {job.number} abandoned at the end of the flight: vehicles"
@@ -281,7 +286,7 @@ class Replanner:
                          " mission)" if job.missions and not job.done.is_set() else ""),
                       warning=True)
         if self.pool is not None:
-            if job is not None:  # a planning under way: not waited for at exit
+            if self.job is not None:  # a planning under way: not waited for at exit
                 for proc in list(getattr(self.pool, "_processes", {}).values()):
                     proc.terminate()
             self.pool.shutdown(wait=False, cancel_futures=True)
@@ -318,7 +323,12 @@ class Replanner:
 
     @property
     def idle(self) -> bool:
-        return self.job is None and self.resume is None and not self.pending
+        return self.job is None and not self.waiting and not self.pending
+
+    @property
+    def resume(self) -> _Job | None:
+        """The oldest re-plan verified and waiting to resume its vehicles (None: none)."""
+        return self.waiting[0] if self.waiting else None
 
     def finished(self, v: VehicleFlight) -> bool:
         return v.done or v.id in self.abandoned
@@ -385,10 +395,12 @@ class Replanner:
             self._react(causes)
         elif self.job is not None and len(self.pending) > self.guarded:
             self._guard()
+        if self.job is not None and self.clock >= self.job.recheck_at:
+            self._overrun(self.job)
         if self.job is not None and not self.job.started:
             self._launch(self.job)
-        if self.resume is not None:
-            self._resume(self.resume)
+        for job in list(self.waiting):
+            self._resume(job)
 
     def _say(self, line: str, *, warning: bool = False) -> None:
         stream = self.err if warning else self.out
@@ -534,8 +546,7 @@ class Replanner:
 
     def _stands(self, vid: int) -> bool:
         """Lost, crashed, held for good, or held with no new mission to leave on yet."""
-        waiting = self.resume is not None and vid in self.resume.held \
-            and vid not in self.resume.resumed
+        waiting = any(vid in j.held and vid not in j.resumed for j in self.waiting)
         return vid in self.gone or vid in self.abandoned or vid in self.held and not waiting
 
     def _lose(self, v: VehicleFlight, text: str) -> None:
@@ -673,7 +684,7 @@ class Replanner:
         conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
                            gone=self._gone(), positions=self._positions(),
                            moving_margin=self.moving_margin)
-        waiting = set(self.resume.held) - self.resume.resumed if self.resume else set()
+        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
         hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
                 - set(self.job.held) - waiting - self.early)
         if not hold:
@@ -759,7 +770,9 @@ class Replanner:
             log.info("re-plan %d: vehicles %s would meet vehicles %s where they hold: held too",
                      number, blocked, need)
             need = tuple(sorted(set(need) | blocked))
-        if (waiting := self.resume) is not None and set(need) & set(waiting.held):
+        for waiting in self.waiting:
+            if not set(need) & set(waiting.held):
+                continue
             taken = set(need) & (set(waiting.held) - waiting.resumed)  # not yet resumed
             waiting.held = tuple(v for v in waiting.held if v not in taken)
             if taken:
@@ -773,6 +786,29 @@ class Replanner:
                         marks={vid: len(self.vehicles[vid].t) for vid in need},
                         stop_by=time.monotonic() + STOP_WAIT)
         self.job.trace["held"] = time.monotonic()  # (acknowledged)
+        self.job.recheck_at = self.clock + self._latency_sim(len(need))
+
+    def _overrun(self, job: _Job) -> None:
+        """The re-plan takes longer than `_blocked` looked ahead when its vehicles were held
+        (the expected latency): whoever would now come near them standing where they are
+        before it can be done is held with them, at once, and re-planned when it is done (as
+        an event's vehicles are, `_guard`). Under load one attempt took 35 s of flight, and a
+        vehicle flying its old mission ran into one held for it; a retry took as long, and a
+        vehicle passed 0.36 from one that was then held for good."""
+        job.recheck_at = self.clock + self._latency_sim(len(job.held))
+        held = tuple(vid for vid in job.held if vid not in self.gone)
+        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
+        more = self._blocked(held) - self.busy - set(job.held) - waiting - self.early
+        if not more:
+            return
+        self.early |= more
+        text = (f"re-plan {job.number} takes longer than expected: vehicles {_ids(more)} would"
+                f" meet vehicles {_ids(held)} where they hold")
+        self._say(f"t={self.clock:.1f} s: {text}: they hold until it is done, then are"
+                  " re-planned")
+        self._hold(tuple(sorted(more)))
+        self._cause("late", text, tuple(sorted(more)))  # re-planned when the job is done
+        self.guarded = len(self.pending)  # (held already: nothing for `_guard` to do)
 
     def _launch(self, job: _Job) -> None:
         """Start the job's planning (in the helper thread) once its held vehicles report
@@ -862,14 +898,41 @@ class Replanner:
         ids = list(self.vehicles)
         tracks = [_after(new[vid].track, job.now) if vid in new else self._track_of(vid, job.now)
                   for vid in ids]
+        required, gone = self.mission_set.required_separation, self._gone()
         for vid in sorted(new):
             sep = min_separation(tracks, ids=ids, only=ids.index(vid))
-            if sep.distance < self.mission_set.required_separation - 1e-9:
+            if sep.distance < required - 1e-9 and gone:
+                sep = self._escaping(vid, tracks, ids, gone, required) or replace(
+                    sep, distance=np.inf)
+            if sep.distance < required - 1e-9:
                 if (other := sep.i if sep.j == vid else sep.j) in self.early:
                     job.extra = (other,)  # held meanwhile where the new missions pass: with them
                 return (f"vehicles {sep.i} and {sep.j} come {sep.distance:.3f} apart at"
                         f" t={sep.t:.1f} s")
         return None
+
+    @staticmethod
+    def _escaping(vid: int, tracks, ids, gone, required: float):
+        """Vehicle `vid`'s new track against each other one's: the closest that fails (None:
+        none). From a vehicle that stands for good (lost, crashed, held for good: `gone`) it
+        starts nearer than the separation, it may only get away: no nearer than it starts,
+        but for ESCAPE_SLACK (the planner's rule, planner.replan). Checked against the
+        separation alone, a vehicle held too late, within the separation of a lost one, had
+        every re-plan refused and was held for good beside it (map2-lost under load)."""
+        from planner.replan import ESCAPE_SLACK
+
+        mine, worst = tracks[ids.index(vid)], None
+        for k, o in enumerate(ids):
+            if o == vid:
+                continue
+            s = min_separation([mine, tracks[k]], ids=[vid, o])
+            need = required
+            if o in gone:
+                start = float(np.linalg.norm(mine[1][0] - tracks[k][1][0]))
+                need = min(required, start - ESCAPE_SLACK)
+            if s.distance < need - 1e-9 and (worst is None or s.distance < worst.distance):
+                worst = s
+        return worst
 
     def _finish(self, job: _Job) -> None:
         held = _ids(set(job.held) - self.gone)  # (a lost vehicle does not hold)
@@ -972,7 +1035,7 @@ class Replanner:
             v.complete, v.goal_time = False, None
             self.missions[vid] = m
         self.plan = job.result.plan
-        self.resume = job
+        self.waiting.append(job)
 
     def _resume(self, job: _Job) -> None:
         """Switch the held vehicles whose new missions are due back to AUTO; when all are,
@@ -982,7 +1045,7 @@ class Replanner:
         job.held = tuple(vid for vid in job.held if vid not in self.gone)
         self.held -= self.gone
         if not job.held:  # all taken over by a later re-plan (said then) or lost
-            self.resume = None
+            self.waiting.remove(job)
             return
         # sent early by the lag between the clock we see (a report's travel behind) and the
         # vehicles acting on a command (its travel): first half a command round trip, then
@@ -1010,7 +1073,7 @@ class Replanner:
             self.held -= set(due)
         if job.resumed < set(job.held):
             return
-        self.resume = None
+        self.waiting.remove(job)
         latency = job.verified_wall - job.event_wall
         leave = min(job.missions[vid].departure_delay for vid in job.held)
         line = (f"re-plan {job.number} at t={job.event_t:.1f} s: {'; '.join(job.causes)};"
@@ -1024,7 +1087,9 @@ class Replanner:
                             line=line, plan=job.result.plan))
 
     def _record(self, r: Replan) -> None:
-        self.records.append(r)
+        """Kept in the order the re-plans were started (flown_plan applies them in turn): one
+        still waiting for a vehicle may be done after a later one."""
+        self.records.insert(sum(o.number <= r.number for o in self.records), r)
         if self.on_record is not None:
             self.on_record(r)
 

@@ -667,8 +667,8 @@ def loaded() -> bool:
 def warm_calls() -> list[tuple[str, tuple]]:
     """(kernel, arguments) on tiny inputs, in the types an adaptive-seeded plan calls each
     kernel with: what load() calls (numba's JIT: loaded from its cache, not counted as
-    planning) and the types planner.compiled compiles ahead of time. grid_astar (the uniform
-    seed search only) is left to its first use."""
+    planning) and the types planner.compiled compiles ahead of time; grid_astar in the types
+    of the uniform seed search and the study's reference paths (planner.grid)."""
     d = 3
     obs = pack([Box(lo=np.ones(d), hi=np.full(d, 2.0))], d)
     a, b = np.zeros((2, d)), np.full((2, d), 3.0)
@@ -684,6 +684,7 @@ def warm_calls() -> list[tuple[str, tuple]]:
                          traffic)),
         ("salp_chain", (X, lb, 1.0, lb, ub, np.zeros((2, d)), np.zeros((2, d)), X)),
         ("local_moves", (lb, ub, np.zeros((2, d)), np.zeros(2, np.int64), 3, lb, ub, X[:2])),
+        ("grid_astar", (np.ones(8, np.bool_), np.full(d, 2, np.int64), 1.0, 0, 7)),
     ]
 
 

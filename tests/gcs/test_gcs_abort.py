@@ -9,7 +9,7 @@ import subprocess
 import sys
 import time
 
-from rerun.chunk import RrdReader
+from rerun_peer import RrdReader
 
 
 def test_ctrl_c_holds_the_vehicles_and_closes_the_recording(tmp_path):

@@ -9,8 +9,7 @@ import re
 import numpy as np
 import pytest
 import rerun_peer
-from rerun.chunk import RrdReader
-from rerun_peer import Receiver
+from rerun_peer import Receiver, RrdReader
 
 from gcs.cli import Env, main
 from gcs.recording import pale, vehicle_color

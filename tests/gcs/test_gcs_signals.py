@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from rerun.chunk import RrdReader
+from rerun_peer import RrdReader
 
 from gcs.cli import Env, main
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import rerun_peer
 from gcs_synthetic import make_plan, map2_slalom, vehicle_plan
-from rerun.chunk import RrdReader
+from rerun_peer import RrdReader
 
 from gcs.flight_report import analyse
 from gcs.flight_telemetry import Breach, Flight, VehicleFlight

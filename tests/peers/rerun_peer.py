@@ -9,10 +9,12 @@ import socket
 import subprocess
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pyarrow as pa
 from ports import HeldPorts
-from rerun.chunk import RrdReader
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 QUIET = 0.5  # [s] a received file that has not grown for this long is complete
 QUIET_WAIT = 10.0  # [s] at most
@@ -70,8 +72,18 @@ class Receiver:
             p.wait()
 
 
+def RrdReader(path: str):  # noqa: N802 - rerun's class, imported when a test reads a file
+    """rerun.chunk.RrdReader(path): rerun (1.2 s to import) is imported by the tests that read a
+    recording, not by every worker's collection."""
+    from rerun.chunk import RrdReader
+
+    return RrdReader(path)
+
+
 def _columns(rb: pa.RecordBatch) -> dict:
     """A batch's component columns (and its timelines, as floats / ints)."""
+    import pyarrow as pa
+
     out = {}
     for f in rb.schema:
         if "RowId" in f.name:

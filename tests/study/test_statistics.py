@@ -6,7 +6,6 @@ own Eq. 15-16 and anomalies recomputed."""
 import csv
 import math
 
-import matplotlib
 import numpy as np
 import pytest
 
@@ -26,7 +25,6 @@ from study.tables import (
     table_paper_check,
 )
 
-matplotlib.use("Agg")
 ALGS = ["ssa", "gwo", "pso"]
 
 

@@ -34,7 +34,11 @@ LOOK_S = 1.0  # [s] between pictures
 WINDOW = (1600, 1000)  # [px]
 CHROMIUM_FLAGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # no GPU here
                   "--ignore-gpu-blocklist",
-                  "--js-flags=--liftoff-only")  # the viewer's wasm not re-compiled optimised: -30 % CPU
+                  "--js-flags=--liftoff-only",  # the viewer's wasm not re-compiled optimised: -30 % CPU
+                  # the page composited in software: only the viewer's WebGL goes through
+                  # SwiftShader, whose JIT'd shaders are ~80 % of the gpu-process's CPU; the
+                  # page's frames composited on it besides cost ~40 % of that process
+                  "--disable-gpu-compositing")
 
 
 def available() -> bool:

@@ -19,7 +19,15 @@ from gcs.cli import Env, ExitStatus
 from gcs.cmd_export import TOLERANCE, warn_unsafe
 from gcs.cmd_plan import add_planning_arguments, failures, make_plan
 from gcs.embedded_sim import EmbeddedSim, SimError
-from gcs.fence import ACTIONS, DEFAULT_ACTION, FenceAction, upload_fences
+from gcs.fence import (
+    ACTIONS,
+    DEFAULT_ACTION,
+    FenceAction,
+    FenceOutcome,
+    alt_max,
+    fence_items,
+    upload_fence,
+)
 from gcs.flight_report import FlightReport, analyse, breach_lines
 from gcs.flight_report import format_table as flight_table
 from gcs.flight_telemetry import Flight
@@ -180,9 +188,10 @@ class VehicleUpload:
 @dataclass(frozen=True, kw_only=True)
 class Uploads:
     vehicles: list[VehicleUpload]  # map order
-    seconds: float = 0.0  # [s wall] the concurrent upload
+    seconds: float = 0.0  # [s wall] the concurrent upload, until the last mission verified
     fenced: int = 0  # vehicles whose fence is verified and enabled
-    fence_seconds: float = 0.0  # [s wall] the concurrent fence upload, after the missions'
+    fence_seconds: float = 0.0  # [s wall] the longest vehicle's fence (each right after its
+    # own mission)
     warnings: tuple[str, ...] = ()  # vehicles that fly without a fence, and why
 
     @property
@@ -496,30 +505,40 @@ def _planned(args, env: Env) -> Planned | ExitStatus:
 
 def _upload(vehicles: _Vehicles, planned: Planned, settings: Settings,
             ids: list[int]) -> Uploads:
-    """Upload every reachable vehicle's mission concurrently, verified by download; then the
-    fence of each that has its mission (gcs.fence)."""
+    """Upload every reachable vehicle's mission concurrently, verified by download; each
+    vehicle's fence (gcs.fence) as soon as its own mission is verified, without waiting for
+    the others' missions (a slow vehicle holds no other; a vehicle whose mission failed gets
+    no fence)."""
     missions = {m.id: m for m in planned.missions.missions}
     live = [vid for vid in ids if vid in vehicles.links]
+    world = planned.world
     t0 = time.monotonic()
     vehicles.clients = [MissionClient(vehicles.links[vid], settings.timeouts) for vid in live]
+    then = None
+    if settings.fence is not None:
+        items = fence_items(world)
+
+        def then(i: int, client: MissionClient) -> tuple[FenceOutcome, float]:
+            start = time.monotonic()
+            fence = upload_fence(client, live[i], items, action=settings.fence,
+                                 ceiling=alt_max(world, live[i]))
+            return fence, time.monotonic() - start
+
     outcomes = _interruptible(
         upload_all, vehicles.clients,
-        [vehicles.links[vid].dialect.mission(missions[vid].items) for vid in live],
+        [vehicles.links[vid].dialect.mission(missions[vid].items) for vid in live], then,
         started=vehicles.helpers)
     done = [VehicleUpload(id=vid, ok=o.ok, items=o.items, error=None if o.ok else str(o.error))
             for vid, o in zip(live, outcomes)]
-    seconds = time.monotonic() - t0
+    seconds = max((o.finished for o in outcomes), default=t0) - t0
     if settings.fence is None:
         return Uploads(vehicles=done, seconds=seconds)
-    fence_ids = [u.id for u in done if u.ok]
-    fences = {f.id: f for f in _interruptible(
-        lambda: upload_fences([c for c, u in zip(vehicles.clients, done) if u.ok], fence_ids,
-                              planned.world, action=settings.fence), started=vehicles.helpers)}
+    fences = {vid: o.then[0] for vid, o in zip(live, outcomes) if o.ok}
     return Uploads(
         vehicles=[VehicleUpload(id=u.id, ok=False, items=u.items, error=fences[u.id].error)
                   if u.id in fences and fences[u.id].error else u for u in done],
         seconds=seconds, fenced=sum(f.ok for f in fences.values()),
-        fence_seconds=time.monotonic() - t0 - seconds,
+        fence_seconds=max((o.then[1] for o in outcomes if o.ok), default=0.0),
         warnings=tuple(f.warning for f in fences.values() if f.warning))
 
 

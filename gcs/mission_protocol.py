@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -479,24 +480,32 @@ class UploadOutcome:
     error: MissionError | None = None
     items: int = 0
     stats: TransferStats | None = None
+    finished: float = 0.0  # [s, time.monotonic()] the mission verified, or failed
+    then: object = None  # what upload_all's `then` returned for this vehicle (ok only)
 
 
 def upload_all(
-    clients: list[MissionClient], missions: list[list[MissionItem]]
+    clients: list[MissionClient], missions: list[list[MissionItem]],
+    then: Callable[[int, MissionClient], object] | None = None,
 ) -> list[UploadOutcome]:
     """Upload and verify every mission concurrently (one thread per vehicle); one vehicle's
-    failure does not stop the others."""
+    failure does not stop the others. `then(i, client)`, if given, runs in vehicle i's thread
+    as soon as its own mission is verified (not when it failed), without waiting for the
+    others' (e.g. its fence); its value is the outcome's `then`."""
 
-    def one(client: MissionClient, items: list[MissionItem]) -> UploadOutcome:
+    def one(i: int, client: MissionClient, items: list[MissionItem]) -> UploadOutcome:
         try:
             client.upload_verified(items)
-            return UploadOutcome(vehicle=client.vehicle, ok=True, items=len(items),
-                                 stats=client.stats)
         except MissionError as e:
             return UploadOutcome(vehicle=client.vehicle, ok=False, error=e, items=len(items),
-                                 stats=client.stats)
+                                 stats=client.stats, finished=time.monotonic())
+        out = UploadOutcome(vehicle=client.vehicle, ok=True, items=len(items),
+                            stats=client.stats, finished=time.monotonic())
+        if then is not None:
+            out.then = then(i, client)
+        return out
 
     if not clients:
         return []
     with ThreadPoolExecutor(max_workers=len(clients)) as pool:
-        return list(pool.map(one, clients, missions))
+        return list(pool.map(one, range(len(clients)), clients, missions))

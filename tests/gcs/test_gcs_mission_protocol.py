@@ -4,6 +4,7 @@ clear; result codes turned into messages; cancel), and end to end over real UDP 
 real simulator process (an unreachable vehicle, MAVLink 2 signing, an exported QGC plan)."""
 
 import io
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,7 +26,7 @@ from gcs.mission_protocol import (
     compare_items,
     upload_all,
 )
-from missions.mavlink import Cmd
+from missions.mavlink import Cmd, MissionType
 from sim.faults import FaultConfig
 
 
@@ -69,6 +70,52 @@ def test_five_vehicles_upload_concurrently_and_verify(missions, faults):
             assert compare_items(m.items, got) == []
         if faults.active:
             assert sum(o.stats.resends for o in out) > 0
+
+
+def test_each_vehicle_gets_its_fence_as_soon_as_its_own_mission_is_verified(monkeypatch):
+    """plan-and-upload's upload (gcs.cmd_plan_and_upload._upload): a vehicle's fence does not
+    wait for the other vehicles' missions. Vehicle 1's mission upload is held until vehicle
+    2's fence upload has begun (waiting for the missions first, it never would: the hold
+    would run out); every vehicle's fence begins only after its own mission is verified."""
+    from gcs.cmd_plan_and_upload import Planned, Settings, _upload, _Vehicles
+    from gcs.fence import FenceAction
+
+    world, ms = map2_missions()
+    events = []  # (what, vehicle id), in the order they happen
+    lock = threading.Lock()
+    fence_of_2 = threading.Event()
+    held = []  # did vehicle 1's hold end because vehicle 2's fence began?
+    plain = MissionClient.upload_verified
+
+    def upload_verified(self, items, mission_type=MissionType.MISSION):
+        vid, what = self.link.sysid, MissionType(mission_type).name.lower()
+        with lock:
+            events.append((f"{what} start", vid))
+        if mission_type == MissionType.FENCE and vid == 2:
+            fence_of_2.set()
+        if mission_type == MissionType.MISSION and vid == 1:
+            held.append(fence_of_2.wait(30))  # only a failure waits this long
+        got = plain(self, items, mission_type)
+        with lock:
+            events.append((f"{what} verified", vid))
+        return got
+
+    monkeypatch.setattr(MissionClient, "upload_verified", upload_verified)
+    with memory_sim("map2") as links:
+        vehicles = _Vehicles()
+        vehicles.links = {lk.sysid: lk for lk in links}
+        for lk in links:
+            lk.wait_heartbeat(10)
+        settings = Settings(timeouts=Timeouts(), key=None, sim_extra=[], urls=[],
+                            fence=FenceAction.BRAKE)
+        ids = [m.id for m in ms.missions]
+        out = _upload(vehicles, Planned(world=world, plan=None, missions=ms), settings, ids)
+    assert held == [True], events
+    assert out.verified == 5 and out.fenced == 5 and not out.warnings, out
+    assert events.index(("fence start", 2)) < events.index(("mission verified", 1)), events
+    for vid in ids:  # a fence only once the vehicle's own mission is verified
+        assert events.index(("mission verified", vid)) < events.index(("fence start", vid))
+        assert ("fence verified", vid) in events
 
 
 def test_clear_then_download_gives_only_home_and_errors_name_vehicle_and_item(missions):

@@ -202,16 +202,20 @@ def test_a_vehicle_lost_while_its_replan_waits_to_resume_is_not_resumed(map2, tm
 
 
 def test_a_slowed_vehicle_is_replanned_at_its_speed_once_whichever_detector_fires(map2, tmp_path):
-    """Vehicle 1 flies at 0.04 x its speed from t=45 s (5.5 s before its goal: the rest takes
-    two minutes of flight so): it falls 0.05 behind its plan before three slow reports come, and
+    """Vehicle 1 flies at 0.2 x its speed from t=45 s (5.5 s before its goal: the rest takes
+    27.5 s of flight so): it falls 0.05 behind its plan before three slow reports come, and
     is re-planned at the speed it shows, once; it reaches its goal (review finding 3: it was
-    re-planned at the mission's speed again and again). (From t=48 s, 2.5 s before its goal,
+    re-planned at the mission's speed again and again: at this speed it falls behind such a
+    mission within a fraction of a second, so 27 s of flight would show it many times).
+    (At 0.04 x, as before, the rest took two minutes of flight, two thirds of the test's CPU,
+    for nothing more: it falls behind its plan at 0.96 x the mission's speed there, 0.8 x
+    here, and is as slow as SLOW_SHARE says either way.) (From t=48 s, 2.5 s before its goal,
     the gcs had 80 ms of wall time at speedup 40 to see it slow before the mission's planned
     end: once under load it did not, and then stopped judging it 1 s after that end; it now
     judges a vehicle until it is done.)"""
     world, _, ms = map2
     flight, replanner, out, err = _fly(map2, tmp_path, '[[events]]\nat = 45.0\nkind = "slow"\n'
-                                       'vehicle = 1\nfactor = 0.04\n')
+                                       'vehicle = 1\nfactor = 0.2\n')
     mine = [r for r in replanner.records if 1 in r.held]
     assert len(mine) == 1 and mine[0].ok and "vehicle 1 slowed to" in mine[0].cause, out + err
     report = analyse(flight, ms, replanner.flown_plan(), world)

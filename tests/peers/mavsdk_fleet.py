@@ -1,5 +1,5 @@
-"""Start MAVSDK vehicle processes (tests/peers/mavsdk_vehicle.py), optionally behind the
-seeded lossy proxy, and read back what each received."""
+"""Start MAVSDK vehicles (tests/peers/mavsdk_vehicle.py, all in one process), optionally behind
+the seeded lossy proxy, and read back what each received."""
 
 from __future__ import annotations
 
@@ -62,17 +62,19 @@ def mavsdk_fleet(n: int, tmp: Path, *, faults: FaultConfig | None = None, seed: 
     outs = [tmp / f"mavsdk{i + 1}.json" for i in range(n)]
     procs = []
     try:
+        # every vehicle in one process (each its own Mavsdk instance): one Python start-up and
+        # MAVSDK import (~0.2 s of CPU) for the fleet instead of one per vehicle
+        argv = [sys.executable, str(VEHICLE)]
         for i, port in enumerate(targets):
             url = (f"udpin://127.0.0.1:{port}" if listen_ports else
                    f"udpout://127.0.0.1:{port}")
-            argv = [sys.executable, str(VEHICLE), "--sysid", str(i + 1), "--connect", url,
-                    "--out", str(outs[i])]
-            if refuse_arm:
-                argv.append("--refuse-arm")
-            if heartbeat_period:
-                argv += ["--heartbeat-period", f"{heartbeat_period:g}"]
-            procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                          stderr=subprocess.DEVNULL, text=True))
+            argv += ["--sysid", str(i + 1), "--connect", url, "--out", str(outs[i])]
+        if refuse_arm:
+            argv.append("--refuse-arm")
+        if heartbeat_period:
+            argv += ["--heartbeat-period", f"{heartbeat_period:g}"]
+        procs.append(subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      stderr=subprocess.DEVNULL, text=True))
         for p in procs:
             assert p.stdout.readline().strip() == "ready"
         held.release()  # the test's ground station binds them next

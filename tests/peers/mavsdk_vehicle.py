@@ -1,17 +1,20 @@
 """A vehicle we did not write: MAVSDK's own vehicle side (MissionRawServer, ActionServer) as
-an AUTOPILOT component, one process per vehicle. Every mission it receives is written to
+an AUTOPILOT component, one vehicle or several per process. Every mission it receives is written to
 --out as JSON (a list of missions, each a list of MISSION_ITEM_INT field dicts; fences, which
 MissionRawServer hands to the same callback, in a list of their own), replaced atomically, so
-a test can compare what the vehicle got with what was planned.
+a test can compare what the vehicle got with what was planned. Several vehicles in one
+process: --sysid, --connect and --out once per vehicle (each its own Mavsdk instance, so its
+own system id, connection and plugins; one Python start-up, ~0.2 s of CPU, for them all).
 
     python tests/peers/mavsdk_vehicle.py --sysid 1 --connect udpout://127.0.0.1:14550 \
-        --out got.json [--refuse-arm] [--heartbeat-period S]
+        --out got.json [--sysid 2 --connect ... --out ...] [--refuse-arm] \
+        [--heartbeat-period S]
 
 MAVSDK sends its HEARTBEAT once a second, and a ground station that connects waits for one:
 with --heartbeat-period, MAVSDK's own latest HEARTBEAT (read back from a second, loopback
 connection of its own, so the same fields) is also sent through MAVSDK every S seconds.
 
-Runs until stdin closes or it is killed; prints "ready" once its plugins are up.
+Runs until stdin closes or it is killed; prints "ready" once every vehicle's plugins are up.
 """
 
 from __future__ import annotations
@@ -35,18 +38,51 @@ FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sysid", type=int, required=True)
-    ap.add_argument("--connect", required=True, help="MAVSDK connection URL")
-    ap.add_argument("--out", required=True, help="JSON file of the missions received")
+    ap.add_argument("--sysid", type=int, action="append", required=True,
+                    help="the vehicle's system id (repeated: one per vehicle)")
+    ap.add_argument("--connect", action="append", required=True,
+                    help="MAVSDK connection URL (one per --sysid)")
+    ap.add_argument("--out", action="append", required=True,
+                    help="JSON file of the missions received (one per --sysid)")
     ap.add_argument("--refuse-arm", action="store_true", help="refuse to arm")
     ap.add_argument("--heartbeat-period", type=float, metavar="S",
                     help="also send MAVSDK's latest HEARTBEAT every S seconds")
     args = ap.parse_args()
+    if not len(args.sysid) == len(args.connect) == len(args.out):
+        ap.error("give one --connect and one --out per --sysid")
 
+    stop = threading.Event()
+    vehicles = [_vehicle(sysid, url, out, refuse_arm=args.refuse_arm,
+                         heartbeat_period=args.heartbeat_period, stop=stop)
+                for sysid, url, out in zip(args.sysid, args.connect, args.out)]
+    failed = False
+    for sysid, (_, beats, started) in zip(args.sysid, vehicles):  # every vehicle started
+        # MAVSDK sends a HEARTBEAT at once: none means the repeating is broken
+        if beats is not None and not started.wait(5.0):
+            print(f"mavsdk_vehicle: vehicle {sysid}: no HEARTBEAT of MAVSDK's own to repeat",
+                  file=sys.stderr)
+            failed = True
+            break
+    if not failed:
+        print("ready", flush=True)
+        sys.stdin.read()  # until the test closes our stdin
+    stop.set()
+    for sdk, beats, _ in vehicles:
+        if beats is not None:
+            beats.join()
+        sdk.destroy()
+    return 1 if failed else 0
+
+
+def _vehicle(sysid: int, url: str, out: str, *, refuse_arm: bool,
+             heartbeat_period: float | None, stop: threading.Event):
+    """One vehicle (its own Mavsdk instance: its own system id, connection and plugins) in
+    this process; with the thread that repeats its HEARTBEAT and the event it sets once it
+    has one to repeat (both None without `heartbeat_period`)."""
     config = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
-    config.system_id = args.sysid
+    config.system_id = sysid
     sdk = Mavsdk(config)
-    sdk.add_any_connection(args.connect)
+    sdk.add_any_connection(url)
     component = sdk.server_component()
     received: dict[str, list[list[dict]]] = {"missions": [], "fences": []}
     lock = threading.Lock()
@@ -58,40 +94,32 @@ def main() -> int:
                 return
             fence = items[0]["mission_type"] == 1  # MAV_MISSION_TYPE_FENCE
             received["fences" if fence else "missions"].append(items)
-            tmp = args.out + ".tmp"
+            tmp = out + ".tmp"
             with open(tmp, "w") as f:
                 json.dump({"results": [str(result)], **received}, f)
-            os.replace(tmp, args.out)
+            os.replace(tmp, out)
 
     mission = MissionRawServer(component)
     mission.subscribe_incoming_mission(on_mission)
     action = ActionServer(component)
-    action.set_armable(not args.refuse_arm, False)
+    action.set_armable(not refuse_arm, False)
     action.set_disarmable(True, True)
     action.set_allow_takeoff(True)
-    stop = threading.Event()
-    if args.heartbeat_period:
-        echo = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        echo.bind(("127.0.0.1", 0))
-        sdk.add_any_connection(f"udpout://127.0.0.1:{echo.getsockname()[1]}")
-        started = threading.Event()
-        beats = threading.Thread(target=_repeat_heartbeats, daemon=True, args=(
-            MavlinkDirectServer(component), echo, args.sysid, args.heartbeat_period, started,
-            stop))
-        beats.start()
-        if not started.wait(5.0):  # MAVSDK sends one at once: the repeating is broken
-            print("mavsdk_vehicle: no HEARTBEAT of MAVSDK's own to repeat", file=sys.stderr)
-            stop.set()
-            beats.join()
-            sdk.destroy()
-            return 1
-    print("ready", flush=True)
-    sys.stdin.read()  # until the test closes our stdin
-    stop.set()
-    if args.heartbeat_period:
-        beats.join()
-    sdk.destroy()
-    return 0
+    # the plugins live as long as the vehicle (the process)
+    _keep.append((component, mission, action, on_mission))
+    if not heartbeat_period:
+        return sdk, None, None
+    echo = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    echo.bind(("127.0.0.1", 0))
+    sdk.add_any_connection(f"udpout://127.0.0.1:{echo.getsockname()[1]}")
+    started = threading.Event()
+    beats = threading.Thread(target=_repeat_heartbeats, daemon=True, args=(
+        MavlinkDirectServer(component), echo, sysid, heartbeat_period, started, stop))
+    beats.start()
+    return sdk, beats, started
+
+
+_keep: list = []
 
 
 HEARTBEAT_FIELDS = ("custom_mode", "type", "autopilot", "base_mode", "system_status",

@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import logging
 import math
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -219,13 +218,3 @@ def _kept_2d(sent: list[MissionItem], got: list[MissionItem]) -> bool:
         a.command == b.command and same_f32(a.param1, b.param1) and abs(a.x - b.x) <= 1
         and abs(a.y - b.y) <= 1 for a, b in zip(sent, got))
 
-
-def upload_fences(clients: list[MissionClient], ids: list[int], world: World, *,
-                  action: FenceAction) -> list[FenceOutcome]:
-    """Every vehicle's fence concurrently (one thread per vehicle), as `upload_fence`."""
-    items = fence_items(world)
-    if not clients:
-        return []
-    with ThreadPoolExecutor(max_workers=len(clients)) as pool:
-        return list(pool.map(lambda c, vid: upload_fence(
-            c, vid, items, action=action, ceiling=alt_max(world, vid)), clients, ids))

@@ -236,10 +236,15 @@ def serve(args: argparse.Namespace, out: TextIO,
     return ExitStatus.OK
 
 
+_collector = {"off": False}  # the program (main with no argv) turned the collector off
+
+
 def _collector_on() -> None:
     """The program's collector, off since its imports (main), on again: what start-up built
-    lives to the end, so it is frozen first (later collections skip it)."""
-    if not gc.isenabled():
+    lives to the end, so it is frozen first (later collections skip it). A caller's own
+    process (main(argv), serve in a thread) keeps its collector as it is."""
+    if _collector["off"]:
+        _collector["off"] = False
         gc.freeze()
         gc.enable()
 
@@ -253,6 +258,7 @@ def main(argv: list[str] | None = None, out: TextIO | None = None,
     CPU a `sim serve`, a fifth of its start-up)."""
     if argv is None:
         gc.disable()
+        _collector["off"] = True
         try:
             return _main(argv, out, err)
         finally:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import gc
 import os
 import signal
 import uuid
@@ -234,9 +235,17 @@ def blueprint(world: World | None = None, plan: Plan | None = None, *, flight: b
 
 def preload() -> None:
     """Import rerun now (~0.4 s), so that writing the recording after Ctrl-C or SIGTERM is
-    not slowed by it."""
-    import rerun  # noqa: F401
-    import rerun.blueprint  # noqa: F401
+    not slowed by it. With no garbage collection meanwhile: its imports build objects that
+    live to the end (the collections during them cost ~35 ms of CPU); the collector is
+    left as it was."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        import rerun  # noqa: F401
+        import rerun.blueprint  # noqa: F401
+    finally:
+        if was:
+            gc.enable()
 
 
 @contextlib.contextmanager

@@ -134,3 +134,31 @@ def test_rerun_serve_serves_the_web_viewer_until_ctrl_c(tmp_path):
     assert p.returncode == 0, err
     with socket.socket() as s:  # the web viewer stopped with the command
         assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_preloading_rerun_collects_no_garbage_and_leaves_the_collector_as_it_was(monkeypatch):
+    """gcs.recording.preload imports rerun with the collector off (its objects live to the
+    end), then puts it back as it was: on in a program, off where a caller has it off."""
+    import builtins
+    import gc
+
+    from gcs import recording
+
+    seen = []
+    real = builtins.__import__
+
+    def spy(name, *args, **kw):
+        if name.startswith("rerun"):
+            seen.append(gc.isenabled())
+        return real(name, *args, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", spy)
+    assert gc.isenabled()
+    recording.preload()
+    assert gc.isenabled() and seen and not any(seen)
+    gc.disable()
+    try:
+        recording.preload()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()

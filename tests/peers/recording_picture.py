@@ -36,8 +36,9 @@ CHROMIUM_FLAGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader",  # n
                   "--ignore-gpu-blocklist",
                   "--js-flags=--liftoff-only",  # the viewer's wasm not re-compiled optimised: -30 % CPU
                   # the page composited in software: only the viewer's WebGL goes through
-                  # SwiftShader, whose JIT'd shaders are ~80 % of the gpu-process's CPU; the
-                  # page's frames composited on it besides cost ~40 % of that process
+                  # SwiftShader (its JIT'd shaders: 80-90 % of the gpu-process's CPU, the
+                  # largest part of Chromium's); at load 6-18 Chromium 10.9 -> 8.3 s of CPU
+                  # a render, at load 3 no change (9.5 / 9.3 s)
                   "--disable-gpu-compositing")
 
 

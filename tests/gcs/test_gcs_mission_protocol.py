@@ -59,10 +59,15 @@ def test_five_vehicles_upload_concurrently_and_verify(missions, faults):
         clients = [Client(lk, timeouts) for lk in links]
         out = upload_all(clients, [m.items for m in missions.missions])
         assert all(o.ok for o in out), [str(o.error) for o in out if not o.ok]
-        # concurrently: every transfer began before the first one ended (one after the other,
-        # each would begin after the one before ended); an order of events, not a wall time
-        first_end = [kind for kind, _ in events].index("end")
-        assert sorted(v for _, v in events[:first_end]) == [f"vehicle {i}" for i in range(1, 6)]
+        # concurrently: transfers overlapped, one began before another ended (one after the
+        # other, at most one would be under way at any moment); an order of events, not a wall
+        # time. (Not all five at once: a clean transfer can end before a busy machine starts
+        # the fifth thread.)
+        under_way = [sum(+1 if kind == "start" else -1 for kind, _ in events[:k + 1])
+                     for k in range(len(events))]
+        assert max(under_way) >= 2, events
+        assert sorted(v for kind, v in events if kind == "end") == \
+            [f"vehicle {i}" for i in range(1, 6)]
         # read back once more, independently of upload_verified (one thread per vehicle)
         with ThreadPoolExecutor(len(clients)) as pool:
             back = list(pool.map(MissionClient.download, clients))

@@ -202,6 +202,7 @@ class Replanner:
         self.gone: set[int] = set()
         self.held: set[int] = set()  # held by us, not yet resumed
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
+        self.closed = False  # the flight is over: a re-plan under way is abandoned (close)
         self.busy: set[int] = set()  # links read by the helper thread
         self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
         self.recent: dict[int, deque] = {}  # [map units/s] speeds last reported
@@ -276,6 +277,7 @@ class Replanner:
     def close(self) -> None:
         """After the flight: a re-plan still under way is abandoned (its vehicles hold: said
         in one line), the planning process stopped."""
+        self.closed = True
         jobs = ([self.job] if self.job is not None else []) + self.waiting
         for job in jobs:
             for c in job.clients:
@@ -832,7 +834,8 @@ class Replanner:
         try:
             self._plan_and_upload(job)
         except Exception as e:  # noqa: BLE001 - reported in one line, the vehicles held
-            log.exception("re-plan %d failed", job.number)
+            if not self.closed:  # (else abandoned, and said so: its planning process stopped)
+                log.exception("re-plan %d failed", job.number)
             job.problem = f"the re-plan failed: {e}"
         finally:
             for vid in job.held:

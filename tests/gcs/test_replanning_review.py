@@ -149,7 +149,10 @@ def test_an_event_during_a_replan_holds_the_vehicles_it_endangers_at_once(map2, 
                 replanner.obstacles.append(east)  # learnt at its time, now re-plan 1 is begun
             if not on_position.seen:
                 on_position.done = on_position.done or bool(replanner.records)
-                if 4 in replanner.held and on_position.held is None:
+                # held, commanded (vehicle 4 may be in `held` before that: marked to re-plan
+                # for leaving late, under load)
+                if on_position.held is None and any(
+                        what == "held for a re-plan" for _, what in replanner.vehicles[4].events):
                     on_position.held = t
                 on_position.seen = ((on_position.held is not None
                                      and t > on_position.held + 2.0)  # its hold heard

@@ -284,6 +284,7 @@ class Server:
         wall0 = time.monotonic()
         busy, window0 = 0.0, wall0
         credit, credited, hold = REST_BURST, wall0, 0.0  # at rest: [s CPU], [s wall], [s wall]
+        held = False  # the last step was held back (the next is on time only by that)
         for v in self.vehicles:
             v.telemetry.tick(0.0)
         self._log_positions()
@@ -305,9 +306,10 @@ class Server:
                 self._drain_burst()
                 self.step()
                 busy += time.perf_counter() - t0
-                if not self.moved and now - due > self.dt / speedup:  # behind at rest
+                if not self.moved and (held or now - due > self.dt / speedup):  # behind at rest
                     credit -= time.thread_time() - c0
-                    if credit < 0.0:  # over its share: hold, and owe nothing for it
+                    held = credit < 0.0
+                    if held:  # over its share: hold, and owe nothing for it
                         end = time.monotonic()
                         hold = end + (REST_QUANTUM - credit) / REST_SHARE
                         nxt = wall0 + (self.steps + 1) * self.dt / speedup

@@ -328,6 +328,11 @@ class Replanner:
         return self.job is None and not self.waiting and not self.pending
 
     @property
+    def waiting_vehicles(self) -> set[int]:
+        """The vehicles held by a verified re-plan, waiting to resume on their new missions."""
+        return {vid for j in self.waiting for vid in set(j.held) - j.resumed}
+
+    @property
     def resume(self) -> _Job | None:
         """The oldest re-plan verified and waiting to resume its vehicles (None: none)."""
         return self.waiting[0] if self.waiting else None
@@ -548,8 +553,8 @@ class Replanner:
 
     def _stands(self, vid: int) -> bool:
         """Lost, crashed, held for good, or held with no new mission to leave on yet."""
-        waiting = any(vid in j.held and vid not in j.resumed for j in self.waiting)
-        return vid in self.gone or vid in self.abandoned or vid in self.held and not waiting
+        return vid in self.gone or vid in self.abandoned or (
+            vid in self.held and vid not in self.waiting_vehicles)
 
     def _lose(self, v: VehicleFlight, text: str) -> None:
         log.info("t=%.1f s: %s", self.clock, text)
@@ -686,12 +691,12 @@ class Replanner:
         conflicts = assess(self.world, self.plan, now=self.clock, hazards=self.hazards(),
                            gone=self._gone(), positions=self._positions(),
                            moving_margin=self.moving_margin)
-        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
         hold = (({c.vehicle for c in conflicts} | late) - self.gone - self.abandoned - self.busy
-                - set(self.job.held) - waiting - self.early)
+                - set(self.job.held) - self.waiting_vehicles - self.early)
         if not hold:
             return
-        hold |= self._blocked(hold) - self.busy - set(self.job.held) - waiting - self.early
+        hold |= (self._blocked(hold) - self.busy - set(self.job.held) - self.waiting_vehicles
+                 - self.early)
         self.early |= hold
         self._say(f"t={self.clock:.1f} s: {'; '.join(text for _, text, _ in causes)}: vehicles"
                   f" {_ids(hold)} hold until re-plan {self.job.number} is done, then are"
@@ -799,8 +804,8 @@ class Replanner:
         vehicle passed 0.36 from one that was then held for good."""
         job.recheck_at = self.clock + self._latency_sim(len(job.held))
         held = tuple(vid for vid in job.held if vid not in self.gone)
-        waiting = {vid for j in self.waiting for vid in set(j.held) - j.resumed}
-        more = self._blocked(held) - self.busy - set(job.held) - waiting - self.early
+        more = (self._blocked(held) - self.busy - set(job.held) - self.waiting_vehicles
+                - self.early)
         if not more:
             return
         self.early |= more

@@ -238,16 +238,19 @@ class AdaptiveGraph:
         near, d = self._joins(p, obstacles)
         if len(near):
             return p, near, d
-        dim = len(p)
-        dirs = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
-        dirs = dirs[np.any(dirs != 0, axis=1)]
-        dirs /= np.linalg.norm(dirs, axis=1)[:, None]
         for eps in NUDGE:
-            for q in p + eps * dirs:
+            for q in p + eps * directions(len(p)):
                 near, d = self._joins(q, obstacles)
                 if len(near):
                     return q, near, d + eps
         return p, near, d
+
+
+def directions(dim: int) -> np.ndarray:
+    """The 3**dim - 1 unit vectors towards a cube's faces, edges and corners (8 in 2D)."""
+    dirs = np.array(np.meshgrid(*[[-1.0, 0.0, 1.0]] * dim, indexing="ij")).reshape(dim, -1).T
+    dirs = dirs[np.any(dirs != 0, axis=1)]
+    return dirs / np.linalg.norm(dirs, axis=1)[:, None]
 
 
 def _gaps(obs: PackedObstacles, inner: list, fly_lo: np.ndarray, fly_hi: np.ndarray,

@@ -358,3 +358,47 @@ def test_a_vehicle_passing_a_lost_one_nearer_than_the_separation_is_replanned_aw
     on_axis = np.c_[np.full((len(pts), 2), lost[:2]), np.clip(pts[:, 2], 0.0, lost[2])]
     d = np.linalg.norm(pts - on_axis, axis=1)
     assert d.min() >= d[0] - 0.02 and d[-1] >= world.separation  # (ESCAPE_SLACK)
+
+
+@pytest.mark.parametrize("held, clear", [
+    ((15.24, 3.93, 2.0), 0.1),  # under obstacle 3 (its face at z = 2.1) at the radius exactly
+    ((15.0, 3.93, 2.0), 0.02 ** 0.5),  # on the edge of the box grown by the radius
+    ((15.03, 3.93, 2.03), 0.0098 ** 0.5),  # inside the grown box past its edge, within the radius
+    ((15.24, 3.93, 2.005), 0.095),  # within the radius below the face
+])
+def test_a_vehicle_held_on_or_inside_the_grown_obstacle_it_passes_is_replanned_away(map2, held,
+                                                                                    clear):
+    """Vehicle 4's route passes under obstacle 3 at the radius and rounds its edge (a fresh
+    clone's suite, map2-moving-sphere under load: held at (15.00, 3.93, 2.00), "no passage
+    found: the best route runs into an obstacle" three times, held for good). Held on the
+    boxes grown by the radius that the optimizer plans with, or just inside them (rounded
+    telemetry, a mission leg cutting the rounded edge), every route from there started with
+    a hit. It is re-planned from there, and by FCL it never comes nearer to an obstacle than
+    it starts until it is beyond the radius, and stays beyond it from then on."""
+    world, plan = map2
+    now = 10.0
+    pos = where(plan, now)
+    pos[4] = np.array(held)
+    r = replan(world, plan, now=now, resume_at=now + 3.0, positions=pos, replan_ids=[4],
+               hazards=Hazards())
+    assert r.ok, r.failures
+    v4 = next(v for v in r.plan.vehicles if v.id == 4)
+    assert_resumes(v4, pos[4], v4.goal, now, now + 3.0)
+    d = ObstacleSet(world.obstacles).point_clearances(densify(rest(v4.track, now)[1], 0.02))
+    assert d[0] == pytest.approx(clear, abs=1e-9)
+    out = int(np.argmax(d >= world.radius - 1e-9))
+    assert d.max() >= world.radius and np.all(d[:out] >= clear - 1e-9), d[:out + 1]
+    assert np.all(d[out:] >= world.radius - 1e-9)
+    s = closest_pair(r.plan.vehicles, now)
+    assert s.distance >= world.separation - 1e-9, s
+
+
+def test_a_vehicle_held_inside_an_obstacle_has_no_way_out(map2):
+    """On the box's face itself (0 from it) no way out is planned: it holds, and says why."""
+    world, plan = map2
+    pos = where(plan, 10.0)
+    pos[4] = np.array([15.5, 3.93, 2.1])
+    r = replan(world, plan, now=10.0, resume_at=13.0, positions=pos, replan_ids=[4],
+               hazards=Hazards())
+    assert not r.ok and r.failures[4].startswith("no safe re-plan") \
+        and r.failures[4].endswith("it holds at (15.50, 3.93, 2.10)"), r.failures

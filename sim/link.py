@@ -151,6 +151,16 @@ class Link:
     def close(self) -> None:
         self.sock.close()
 
+    def unread(self) -> int:
+        """[bytes, the kernel's accounting] sent on a connected in-memory socket and not yet
+        read by the peer (SIOCOUTQ); 0 on UDP, whose peer's backlog is not known here."""
+        if not self.connected:
+            return 0
+        import fcntl
+        import termios
+
+        return struct.unpack("i", fcntl.ioctl(self.sock, termios.TIOCOUTQ, b"\0\0\0\0"))[0]
+
     # --- receive -----------------------------------------------------------------------
     def receive(self, now: float) -> Iterator[list[Any]]:
         """Drain the socket: for each datagram that is due now, the decoded, accepted

@@ -46,6 +46,8 @@ MAX_LAG = 0.5  # [s wall] behind by more than this: stop catching up (run flat o
 REST_SHARE = 0.1  # of a core, behind at rest
 REST_BURST = 0.05  # [s CPU] most credit (catching up after a pause costs none of the share)
 REST_QUANTUM = 0.002  # [s CPU] credit a hold waits for (a hold lasts >= QUANTUM / SHARE)
+PACE_BACKLOG = 24 * 768  # [bytes] unread by a paced reader that hold the next step (~24 datagrams)
+PACE_STALL = 0.2  # [s wall] a reader behind this long, reading nothing below that, holds no more
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,6 +69,7 @@ class ServeConfig:
     sockets: tuple | None = None  # one connected datagram socket per vehicle (an in-memory
     # ground station in this process) instead of UDP sockets bound on `host`
     scenario: Scenario | None = None  # timed events (sim.scenario), checked against `world`
+    paced: bool = False  # with `sockets`: wait for the ground station to read (Server._behind)
 
     def __post_init__(self):
         if self.rate * self.dt > 1.0 + 1e-9:
@@ -89,6 +92,9 @@ class Server:
         self.obstacle_contacts = ObstacleContacts(self.obstacles)
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
+        self._stalled: set[int] = set()  # links _behind no longer waits for
+        self._behind_since: float | None = None  # [s wall] since when a step waits (paced)
+        self.paced_wait = 0.0  # [s wall] steps waited for the ground station in all (paced)
         self.selector = selectors.DefaultSelector()
         self.signing = SigningState(config.signing_state) \
             if config.signing_key is not None and config.signing_state else None
@@ -300,6 +306,12 @@ class Server:
                     until = max(due, hold)
                     self.poll(min(until - now, 0.05), until)
                     continue
+                if self.config.paced and self._behind(now):
+                    self.poll(0.001)
+                    waited = time.monotonic() - now
+                    wall0 += waited  # the time held is not caught up
+                    self.paced_wait += waited
+                    continue
                 if now - due > MAX_LAG:
                     wall0 += now - due  # cannot keep up: run flat out from here
                 t0, c0 = time.perf_counter(), time.thread_time()
@@ -324,10 +336,35 @@ class Server:
         finally:
             self.close()
 
+    def _behind(self, now: float) -> bool:
+        """`paced`: is an in-process ground station behind, with more than PACE_BACKLOG of
+        a link unread? Then the next step waits for it (the simulated world waits for a
+        starved reader rather than run on without it: the flight, in sim time, is the same on
+        a busy machine, as SITL's lockstep waits for its physics). A link behind for
+        PACE_STALL with nothing read below that (a reader busy elsewhere, or gone) holds no
+        more until it is read down."""
+        unread = [link.unread() for link in self.links]
+        for i, q in enumerate(unread):
+            if q <= PACE_BACKLOG:
+                self._stalled.discard(i)
+        behind = [i for i, q in enumerate(unread) if q > PACE_BACKLOG and i not in self._stalled]
+        if not behind:
+            self._behind_since = None
+            return False
+        if self._behind_since is None:
+            self._behind_since = now
+        elif now - self._behind_since > PACE_STALL:
+            self._stalled.update(behind)
+            self._behind_since = None
+            return False
+        return True
+
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
+        if self.paced_wait:
+            log.info("waited %.2f s for the ground station to read (paced)", self.paced_wait)
         self.flightlog.close()
         if self.signing is not None:
             self._store_signing()

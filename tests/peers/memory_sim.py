@@ -32,7 +32,7 @@ def memory_sim(map_name: str, vehicles: int | None = None, *, speedup: float = 1
                                 speedup=speedup, faults=faults or FaultConfig(), seed=seed,
                                 log_path=log_path,
                                 scenario=load_scenario(scenario, world) if scenario else None,
-                                sockets=tuple(vehicle for _, vehicle in pairs)))
+                                sockets=tuple(vehicle for _, vehicle in pairs), paced=True))
     stop = stop or threading.Event()
     thread = threading.Thread(target=server.run, args=(stop.is_set,), name="memory-sim",
                               daemon=True)

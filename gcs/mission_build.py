@@ -77,6 +77,13 @@ class VehicleMission:
     length: float  # [map units] of the mission polyline
     first_waypoint: int  # seq of the first NAV_WAYPOINT
     added_for_clearance: int = 0  # sub-points added where a chord cut a corner
+    start_clearance: float = np.inf  # [map units] of its first point (a resumed mission's hold point)
+
+    def clear(self, radius: float) -> bool:
+        """Clear of every obstacle as flown: at least `radius` from them all along; one that
+        starts nearer (resumed from a hold point within the radius: rounded telemetry) may
+        only get away, no nearer than it starts (the planner's rule, planner.replan)."""
+        return self.clearance >= min(radius, self.start_clearance - 1e-9)
 
     @property
     def track(self) -> tuple[np.ndarray, np.ndarray]:
@@ -369,6 +376,7 @@ def build_resumed_mission(
         clearance=r.clearance,
         length=float(np.linalg.norm(np.diff(r.points, axis=0), axis=1).sum()),
         first_waypoint=2, added_for_clearance=r.added,
+        start_clearance=obstacles.point_clearance(r.points[0])[0],
     )
 
 

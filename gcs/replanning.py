@@ -896,12 +896,12 @@ class Replanner:
 
     def _check(self, job: _Job, new: dict[int, VehicleMission]) -> str | None:
         """The new missions as they will be flown: clear of obstacles and the known static
-        hazards, and separated from every other vehicle's mission (and a lost vehicle's last
-        position) from now on. (Moving obstacles are the planner's check, on the
+        hazards (VehicleMission.clear), and separated from every other vehicle's mission
+        (and a lost vehicle's last position) from now on. (Moving obstacles are the planner's check, on the
         trajectories the missions follow within the tolerance.)"""
         radius = clearance_radius(self.w3)
         for vid, m in sorted(new.items()):
-            if m.clearance < radius:
+            if not m.clear(radius):
                 return f"vehicle {vid} passes {m.clearance:.3f} from an obstacle"
         ids = list(self.vehicles)
         tracks = [_after(new[vid].track, job.now) if vid in new else self._track_of(vid, job.now)

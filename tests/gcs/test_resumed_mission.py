@@ -7,6 +7,7 @@ mission's speed (its DO_CHANGE_SPEED runs again on resume) to the new goal."""
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from gcs_simproc import map2_missions
 from gcs_synthetic import vehicle_plan
 from memory_sim import memory_sim
@@ -15,10 +16,14 @@ from gcs.dialect import Command
 from gcs.flight_telemetry import Flight, VehicleFlight, observe
 from gcs.fly import ack_all, start
 from gcs.link import wait_readable
-from gcs.mission_build import build_resumed_mission
+from gcs.mission_build import build_resumed_mission, clearance_radius
 from gcs.mission_protocol import MissionClient, upload_all
+from gcs.replanning import _resumed_missions
+from missions import load_map
 from missions.mavlink import Cmd
+from planner import plan_routes
 from planner.checks import positions_at
+from planner.replan import Hazards, replan
 
 
 def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at():
@@ -96,3 +101,25 @@ def test_a_held_vehicle_flies_its_new_mission_from_the_hold_point_at_resume_at()
     assert vf[1].complete and not vf[1].crashed
     assert np.linalg.norm(xyz[-1] - goal) < 0.02
     assert len(vf[2].t) > flown_before  # the other vehicle's telemetry went on meanwhile
+
+
+def test_a_mission_resumed_from_within_the_radius_may_only_get_away():
+    """Vehicle 4 held 0.0995 below obstacle 3 (radius 0.1), where its route passes at the
+    radius and its telemetry rounded it nearer: the re-plan's resumed mission starts there and
+    comes no nearer, so the gcs takes it (VehicleMission.clear, the planner's rule); a mission
+    that came nearer than it starts is refused, and one from outside the radius needs it all
+    along, as before."""
+    world = load_map("map2")
+    plan = plan_routes(world, seed=0)
+    pos = {v.id: positions_at(np.array([10.0]), *v.track)[0] for v in plan.vehicles}
+    pos[4] = np.array([15.24, 3.93, 2.0005])
+    r = replan(world, plan, now=10.0, resume_at=13.0, positions=pos, replan_ids=[4],
+               hazards=Hazards())
+    assert r.ok, r.failures
+    m = _resumed_missions(world, r.plan, [4], resume_at=13.0, speeds={}, tolerance=0.02,
+                          static=())[4]
+    radius = clearance_radius(world.embedded())
+    assert m.start_clearance == pytest.approx(0.0995, abs=1e-4)
+    assert m.start_clearance - 1e-9 <= m.clearance < radius and m.clear(radius)
+    assert not replace(m, clearance=m.start_clearance - 1e-3).clear(radius)
+    assert not replace(m, start_clearance=np.inf).clear(radius)

@@ -56,6 +56,7 @@ DETOUR_TOLERANCE = 0.03  # a longer detour to give way makes a later departure w
 SEED_SHORTCUT_TEAM = 20
 SEED_SHORTCUT_GAP = 0.01
 HOLD_REACH = 4  # [margin separations] goals held clear (_Planner.goals_to_hold) near a seed path
+WAY_OUT = (0.01, 0.03, 0.1, 0.3, 1.0, 1.5)  # [vehicle radii] how far _way_out looks, nearest first
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -228,6 +229,57 @@ def _smooth(route: np.ndarray, speed: float, clearance: _Clearance, radius: floa
     return xyz, least, False, repairs
 
 
+def _way_out(p: np.ndarray, grown: ObstacleArrays, exact: ObstacleSet, radius: float
+             ) -> tuple[np.ndarray, float] | None:
+    """For a start or goal p inside the kernels' grown obstacles: the nearest point found
+    within WAY_OUT radii outside them and inside the flyable box, the straight leg to which
+    comes no nearer to an obstacle (FCL, exact) than p does or the radius (the one whose leg
+    keeps the most clearance), with that clearance. None: no such point (p in an obstacle:
+    nothing to get out of)."""
+    need = min(exact.point_clearance(p)[0], radius) - 1e-9
+    if need <= 0:
+        return None
+    for reach in WAY_OUT:
+        q = p + reach * radius * grid.directions(len(p))
+        q = q[~grown.contains(q) & np.all((q >= grown.lo) & (q <= grown.hi), axis=1)]
+        clear = [exact.path_clearance(np.vstack([p, e]), step=SAMPLE_SPACING / 2, exact=True)
+                 for e in q]
+        if len(q) and max(clear) >= need:
+            return q[int(np.argmax(clear))], max(clear)
+    return None
+
+
+def ways_out(world: World) -> tuple[World, dict[int, tuple], dict[int, tuple]]:
+    """The world the optimizer plans in: each start and goal on or inside the obstacles as
+    the kernels grow them (closed, boxes grown to boxes: conservative at edges), from or to
+    which every route would start or end with a hit (a vehicle held where its route passed an
+    obstacle at the radius or rounded a grown box's edge; a start beside a box's edge), moved
+    to its way out (_way_out); and by id the moved starts and goals: (where it is, the
+    clearance of its leg). _Planner puts those legs on the tracks."""
+    grown = ObstacleArrays(world, world.radius, bounded=True)
+    ends = np.array([p for v in world.vehicles for p in (v.start, v.goal)], float)
+    inside = grown.contains(ends.reshape(-1, world.dim))
+    if not inside.any():
+        return world, {}, {}
+    exact = ObstacleSet(world.obstacles)
+    starts: dict[int, tuple] = {}
+    goals: dict[int, tuple] = {}
+    vehicles = []
+    for k, v in enumerate(world.vehicles):
+        for j, (end, moved) in enumerate((("start", starts), ("goal", goals))):
+            p = ends[2 * k + j]
+            if inside[2 * k + j] and (out := _way_out(p, grown, exact, world.radius)) is not None:
+                moved[v.id] = (p, out[1])
+                v = replace(v, **{end: tuple(float(c) for c in out[0])})
+        vehicles.append(v)
+    return replace(world, vehicles=tuple(vehicles)), starts, goals
+
+
+def _leg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The straight leg a -> b sampled at most SAMPLE_SPACING apart, both ends included."""
+    return np.linspace(a, b, max(1, int(np.ceil(np.linalg.norm(b - a) / SAMPLE_SPACING))) + 1)
+
+
 def _priority(world: World) -> list[int]:
     """Vehicles whose start is closest to another vehicle's goal leave first."""
     starts = np.array([v.start for v in world.vehicles], float)
@@ -250,6 +302,8 @@ class _Planner:
     departure delay and priority order)."""
 
     def __init__(self, world: World, settings: Settings, sep: float):
+        # starts and goals on or inside the grown obstacles: planned from and to their ways out
+        world, self.moved_starts, self.moved_goals = ways_out(world)
         self.world, self.settings, self.sep = world, settings, sep
         margin_sep = sep * SEPARATION_MARGIN
         self.sampled = _Sampled(min(MAX_TRAFFIC_DT, margin_sep * (1 - 1 / SEPARATION_MARGIN)
@@ -266,6 +320,30 @@ class _Planner:
         self.held_goals: list[tuple] = []
         if settings.algorithm == "hssa":
             self.seeds = self.seed_paths(world.vehicles)
+
+    def start(self, idx: int) -> np.ndarray:
+        """Where vehicle idx starts (its world start, unless that is its way out: ways_out)."""
+        v = self.world.vehicles[idx]
+        return self.moved_starts[v.id][0] if v.id in self.moved_starts else np.asarray(v.start, float)
+
+    def goal(self, idx: int) -> np.ndarray:
+        """Vehicle idx's goal (its world goal, unless that is its way in: ways_out)."""
+        v = self.world.vehicles[idx]
+        return self.moved_goals[v.id][0] if v.id in self.moved_goals else np.asarray(v.goal, float)
+
+    def _true_ends(self, idx: int, xyz: np.ndarray, route: np.ndarray, clearance: float):
+        """(xyz, route, clearance) with the legs from a moved start to its way out and from a
+        moved goal's way in to it (ways_out) put on: the vehicle flies them straight."""
+        vid = self.world.vehicles[idx].id
+        if vid in self.moved_starts:
+            p, leg = self.moved_starts[vid]
+            xyz, route, clearance = (np.vstack([_leg(p, xyz[0])[:-1], xyz]),
+                                     np.vstack([p, route]), min(clearance, leg))
+        if vid in self.moved_goals:
+            g, leg = self.moved_goals[vid]
+            xyz, route, clearance = (np.vstack([xyz, _leg(xyz[-1], g)[1:]]),
+                                     np.vstack([route, g]), min(clearance, leg))
+        return xyz, route, clearance
 
     def seed_paths(self, vehicles) -> list[np.ndarray | None]:
         """The hybrid's deterministic any-angle paths (None: cut off); the grid search
@@ -416,10 +494,12 @@ class _Planner:
         xyz, clearance, free, repairs = _smooth(
             route[keep], settings.cruise_speed, self.clearance, world.radius
         )
+        xyz, route, clearance = self._true_ends(idx, xyz, route, clearance)
         t, xyz_t = timed_track(xyz, settings.cruise_speed, delay)
         terms = problem.terms(best[None])
         return VehiclePlan(
-            id=v.id, start=v.start, goal=v.goal, waypoints=route, t=t, xyz=xyz_t,
+            id=v.id, start=tuple(map(float, self.start(idx))), goal=tuple(map(float, self.goal(idx))),
+            waypoints=route, t=t, xyz=xyz_t,
             departure_delay=delay, cost=problem.breakdown(best),
             length=float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum()),
             turning_points=int(terms["divergence"][0]), clearance=clearance,

@@ -24,11 +24,10 @@ Separation between vehicles: the exact closest approach from `now` on (checks.mi
 The re-planning itself is the team planner's (multi._Planner): a copy of the world whose
 vehicles start where the re-planned ones are and whose obstacles include the static hazards,
 one vehicle after another against the others' tracks; departure delay = resume_at gives the
-hold. A vehicle held on or just inside the obstacles as the optimizer grows them (boxes grown
-to boxes, closed: one held where its route passed an obstacle at the radius, or rounded a
-grown box's edge) is planned from its way out (`_way_out`, a point just outside them), with
-the straight leg there in front; one held within the radius (it drifted nearer) may only get
-away: no nearer than it starts until it is beyond the radius (`_gets_away`).
+hold. A vehicle held on or just inside the obstacles as the optimizer grows them (one held
+where its route passed an obstacle at the radius, or rounded a grown box's edge) is planned
+from its way out (multi's `ways_out`); one held within the radius (it drifted nearer) may
+only get away: no nearer than it starts until it is beyond the radius (`_gets_away`).
 """
 
 from __future__ import annotations
@@ -52,7 +51,6 @@ from .multi import (
     DELAYS,
     DETOUR_TOLERANCE,
     MAX_TRAFFIC_DT,
-    SAMPLE_SPACING,
     SEPARATION_MARGIN,
     Progress,
     Settings,
@@ -63,12 +61,10 @@ from .multi import (
 )
 from .plan import CostBreakdown, Plan, VehiclePlan
 from .problem import ObstacleArrays, Traffic
-from .quintic import timed_track
 
 CHECK_STEP = 0.02  # [map units] spacing of the track points checked against shapes and columns
 COLUMN_STEP = 0.4  # [separations] spacing of the traffic rows that stand for a lost vehicle's column
 ESCAPE_SLACK = 0.02  # [map units] see _Scene.conflict (a lost vehicle's column)
-WAY_OUT = (0.01, 0.03, 0.1, 0.3, 1.0, 1.5)  # [vehicle radii] how far _way_out looks, nearest first
 MAX_PLANS = 2  # times one vehicle is re-planned in one call (again if it conflicts after the first)
 
 
@@ -310,14 +306,11 @@ class _Replanner(_Planner):
     on only, the re-planned vehicles not planned yet hold at their positions until resume_at
     (and a moment after), lost vehicles' columns are rows of constant positions, moving
     obstacles are rows at their bounding balls' centres asking for more clearance. `old`:
-    each vehicle's planned positions from now on (its seed, where still clear). `escapes`:
-    the vehicles whose world start is their way out (_way_out): where each is, and the
-    clearance of its leg from there."""
+    each vehicle's planned positions from now on (its seed, where still clear)."""
 
     def __init__(self, world: World, settings: Settings, sep: float, scene: _Scene,
-                 resume_at: float, old: dict[int, np.ndarray], escapes: dict[int, np.ndarray]):
+                 resume_at: float, old: dict[int, np.ndarray]):
         self.scene, self.resume_at, self.base, self.old = scene, resume_at, settings, old
-        self.escapes = escapes  # id -> (where it is, the leg's clearance): see _replanner
         super().__init__(world, settings, sep)
         slack = sep * (SEPARATION_MARGIN - 1)
         # a pair closes in by at most (its two speeds) * dt between samples, half of it to the
@@ -354,22 +347,13 @@ class _Replanner(_Planner):
             seeds = [p if p is not None else next(found) for p in seeds]
         return seeds
 
-    def start(self, idx: int) -> np.ndarray:
-        """Where vehicle idx is (its world start, unless that is its way out)."""
-        v = self.world.vehicles[idx]
-        return self.escapes[v.id][0] if v.id in self.escapes else np.asarray(v.start, float)
-
     def plan_at(self, idx: int, speed: float, rng, tracks, pending, delay: float):
-        """plan_one at this vehicle's own cruise speed, from where it is: a track planned
-        from its way out (escapes) gets the straight leg there put in front."""
+        """plan_one at this vehicle's own cruise speed."""
         self.settings = replace(self.base, cruise_speed=speed)
         try:
-            vp, unconstrained = self.plan_one(idx, rng, tracks, pending, delay)
+            return self.plan_one(idx, rng, tracks, pending, delay)
         finally:
             self.settings = self.base
-        if vp.id in self.escapes:
-            vp = _led_from(vp, *self.escapes[vp.id], speed)
-        return vp, unconstrained
 
     def traffic(self, tracks, pending, horizon: float) -> Traffic | None:
         dt, now = self.sampled.dt, self.scene.now
@@ -549,45 +533,10 @@ def replan(world: World, plan: Plan, *, now: float, resume_at: float, positions:
                      failures=failures, planning_time=out.planning_time)
 
 
-def _way_out(p: np.ndarray, grown: ObstacleArrays, exact: ObstacleSet, radius: float
-             ) -> tuple[np.ndarray, float] | None:
-    """Where to plan from for a vehicle at p inside the kernels' grown obstacles (closed, and
-    boxes grown to boxes: conservative at edges), as one held where its route passed an
-    obstacle at the radius or rounded a grown box's edge is (every route from it would start
-    with a hit): the nearest point found within WAY_OUT radii outside them and inside the
-    flyable box, to which the straight leg comes no nearer to an obstacle (FCL, exact) than p
-    does or the radius; the one whose leg keeps the most clearance, with that clearance.
-    None: p is outside them, or no such point (p in an obstacle: nothing to get out of)."""
-    if not grown.contains(p[None])[0]:
-        return None
-    need = min(exact.point_clearance(p)[0], radius) - 1e-9
-    if need <= 0:
-        return None
-    for reach in WAY_OUT:
-        q = p + reach * radius * grid.directions(len(p))
-        q = q[~grown.contains(q) & np.all((q >= grown.lo) & (q <= grown.hi), axis=1)]
-        clear = [exact.path_clearance(np.vstack([p, e]), step=CHECK_STEP, exact=True) for e in q]
-        if len(q) and max(clear) >= need:
-            return q[int(np.argmax(clear))], max(clear)
-    return None
-
-
-def _led_from(vp: VehiclePlan, p: np.ndarray, leg_clearance: float, speed: float) -> VehiclePlan:
-    """vp (planned from its way out, _way_out) from p: the straight leg p -> vp's first
-    point put in front of its trajectory and route, flown at `speed` after the same delay."""
-    dense = vp.xyz[1:] if vp.departure_delay > 0 else vp.xyz
-    leg = float(np.linalg.norm(dense[0] - p))
-    lead = np.linspace(p, dense[0], max(2, int(np.ceil(leg / SAMPLE_SPACING)) + 1))[:-1]
-    t, xyz = timed_track(np.vstack([lead, dense]), speed, vp.departure_delay)
-    return replace(vp, start=tuple(float(c) for c in p), waypoints=np.vstack([p, vp.waypoints]),
-                   t=t, xyz=xyz, length=vp.length + leg,
-                   clearance=min(vp.clearance, leg_clearance))
-
-
 def _gets_away(obstacles: ObstacleSet, xyz: np.ndarray, radius: float) -> bool:
     """Does a track from within the radius of an obstacle (a vehicle held where it drifted
     nearer) only get away: no nearer than it starts until it is beyond the radius, and beyond
-    it from then on (every CHECK_STEP, FCL)? (replan's tracks from a way out, _way_out, do.)"""
+    it from then on (every CHECK_STEP, FCL)? (tracks from a way out, multi.ways_out, do.)"""
     c = obstacles.point_clearances(densify(xyz, CHECK_STEP))
     out = int(np.argmax(c >= radius - 1e-9)) if c.max() >= radius - 1e-9 else len(c)
     return bool(c[0] > 0 and np.all(c[:out] >= c[0] - 1e-9) and np.all(c[out:] >= radius - 1e-9))
@@ -604,20 +553,9 @@ def _replanner(world: World, scene: _Scene, ids, where, by_id, plan: Plan,
     vehicles = tuple(Vehicle(id=i, start=tuple(float(c) for c in where(i)), goal=by_id[i].goal)
                      for i in ids)
     sub = replace(world, obstacles=tuple(world.obstacles) + scene.static, vehicles=vehicles)
-    grown, exact, escapes = ObstacleArrays(sub, sub.radius, bounded=True), None, {}
-    inside = grown.contains(np.array([v.start for v in vehicles], float).reshape(len(ids), -1))
-    for k in np.flatnonzero(inside):
-        exact = exact or ObstacleSet(sub.obstacles)
-        p = np.asarray(vehicles[k].start, float)
-        out = _way_out(p, grown, exact, sub.radius)
-        if out is not None:
-            escapes[vehicles[k].id] = (p, out[1])
-            vehicles = vehicles[:k] + (replace(vehicles[k], start=tuple(float(c) for c in out[0])),) \
-                + vehicles[k + 1:]
-    sub = replace(sub, vehicles=vehicles)
     old = {i: scene.rest(by_id[i])[0][1] for i in ids}
     return _Replanner(sub, Settings(cruise_speed=plan.cruise_speed), plan.separation, scene,
-                      resume_at, old, escapes)
+                      resume_at, old)
 
 
 def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others, pending,

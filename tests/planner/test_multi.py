@@ -67,3 +67,31 @@ def test_every_algorithm_plans_through_the_same_planner(algorithm):
         assert len(v.convergence) == 10
         assert np.all(np.diff(v.convergence) <= 0)  # best so far never gets worse
         assert np.allclose(v.waypoints[0], v.start) and np.allclose(v.waypoints[-1], v.goal)
+
+
+@pytest.mark.parametrize("start, goal", [
+    ((15.0, 3.93, 2.0), (0.0, 3.0, 5.0)),  # a start on the edge of obstacle 3 grown by the radius
+    ((15.24, 3.93, 2.0), (0.0, 3.0, 5.0)),  # under its face at the radius exactly
+    ((19.0, 4.0, 5.0), (9.0, 2.0, 2.0)),  # a goal on the edge of obstacle 2 grown by the radius
+])
+def test_a_start_or_goal_beside_a_box_edge_is_planned_from_and_to_where_it_is(start, goal):
+    """The optimizer grows boxes by the radius into boxes (conservative at edges, closed): a
+    start or goal on them, though at least the radius from every obstacle, made every route
+    start or end with a hit ("no passage found: the best route runs into an obstacle"). It is
+    planned from and to its way out, with the straight legs on the track: by FCL, at least the
+    radius from every obstacle all along, from the start to the goal."""
+    from dataclasses import replace
+
+    world = load_map("map2")
+    world = replace(world, vehicles=tuple(replace(v, start=start, goal=goal) if v.id == 4 else v
+                                          for v in world.vehicles))
+    plan = plan_routes(world, seed=0)
+    assert plan.ok, [v.failure for v in plan.vehicles]
+    v4 = next(v for v in plan.vehicles if v.id == 4)
+    assert np.allclose(v4.xyz[0], start) and np.allclose(v4.xyz[-1], goal)
+    assert np.allclose(v4.waypoints[0], start) and np.allclose(v4.waypoints[-1], goal)
+    assert np.linalg.norm(np.diff(v4.xyz, axis=0), axis=1).max() <= 0.05 + 1e-9
+    exact = ObstacleSet(world.obstacles)
+    assert exact.path_clearance(v4.xyz, step=0.01, exact=True) >= world.radius - 1e-9
+    assert v4.clearance >= world.radius - 1e-9
+    assert min_separation([v.track for v in plan.vehicles]).distance >= world.separation - 1e-9

@@ -95,3 +95,47 @@ def test_a_start_or_goal_beside_a_box_edge_is_planned_from_and_to_where_it_is(st
     assert exact.path_clearance(v4.xyz, step=0.01, exact=True) >= world.radius - 1e-9
     assert v4.clearance >= world.radius - 1e-9
     assert min_separation([v.track for v in plan.vehicles]).distance >= world.separation - 1e-9
+
+
+@pytest.mark.parametrize("size, clutter, seed", [(16, 12, s) for s in range(3)]
+                         + [(30, 60, 0), (10, 20, 0)])
+def test_random_worlds_with_starts_and_goals_beside_box_edges_plan_clear(size, clutter, seed):
+    """Seeded cluttered worlds (benchmarks/worlds.py) whose vehicles start or end on an edge
+    of a box grown by the radius (two coordinates at the box's face plus or minus the radius,
+    at least the radius from every obstacle): every vehicle is planned, and by FCL every
+    track keeps the radius from every obstacle from its start to its goal."""
+    import sys
+    from dataclasses import replace
+    from pathlib import Path
+
+    from missions import Box
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from worlds import make_world
+
+    world = make_world("boxes", size=size, obstacles=clutter, vehicles=4, seed=seed)
+    rng = np.random.default_rng(seed)
+    exact, r = ObstacleSet(world.obstacles), world.radius
+    boxes = [o for o in world.obstacles if isinstance(o, Box)]
+    taken = [np.asarray(p, float) for v in world.vehicles for p in (v.start, v.goal)]
+
+    def beside() -> tuple:
+        while True:
+            b = boxes[rng.integers(len(boxes))]
+            p = rng.uniform(b.lo, b.hi)
+            for a in rng.choice(3, 2, replace=False):
+                p[a] = b.lo[a] - r if rng.random() < 0.5 else b.hi[a] + r
+            if (np.all(p >= world.lo + r) and np.all(p <= world.hi - r)
+                    and exact.point_clearance(p)[0] >= r
+                    and min(np.linalg.norm(p - q) for q in taken) >= 2 * world.separation):
+                taken.append(p)
+                return tuple(p)
+
+    vehicles = tuple(replace(v, start=beside()) if k % 2 == 0 else replace(v, goal=beside())
+                     for k, v in enumerate(world.vehicles))
+    world = replace(world, vehicles=vehicles)
+    plan = plan_routes(world, seed=0)
+    assert plan.ok, [v.failure for v in plan.vehicles]
+    for v, w in zip(plan.vehicles, world.vehicles):
+        assert np.allclose(v.xyz[0], w.start) and np.allclose(v.xyz[-1], w.goal)
+        assert exact.path_clearance(v.xyz, step=0.01, exact=True) >= r - 1e-9, v.id

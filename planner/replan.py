@@ -566,13 +566,13 @@ def _plan_vehicle(planner: _Replanner, idx: int, speed: float, seed: int, others
     it waits: a later departure must pay for itself in a shorter route, not only be shorter
     as in multi's deconfliction before take-off). Returns (plan, "") or (None, why not)."""
     v = planner.world.vehicles[idx]
-    scene = planner.scene
-    if np.linalg.norm(np.subtract(v.start, v.goal)) < 1e-6:  # arrived: it can only stay
-        vp = _held(v.id, np.asarray(v.start), v.goal, scene.now)
+    scene, start, goal = planner.scene, planner.start(idx), planner.goal(idx)
+    if np.linalg.norm(start - goal) < 1e-6:  # arrived: it can only stay
+        vp = _held(v.id, start, tuple(goal), scene.now)
         c = _check(scene, vp, others, until)
         return (vp, "") if c is None else (None, f"at its goal, {c.cause}")
     if scene.static_set is not None:  # a pop-up on top of it or of its goal: nothing to plan
-        for whose, p in (("it is", planner.start(idx)), ("its goal is", v.goal)):
+        for whose, p in (("it is", start), ("its goal is", goal)):
             d, k = scene.static_set.point_clearance(p)
             if d < scene.radius:
                 return None, (f"{whose} {'inside' if d <= 0 else 'within its radius of'} obstacle"

@@ -28,6 +28,10 @@ from .packed import groups, pack
 from .shapes import Ball, Box, Convex, outward
 
 _REQUEST = fcl.DistanceRequest()  # unsigned: -1 on overlap
+# fcl.distance returns the query's distance; it copies it into its result, with the nearest
+# points and both objects, only if below the result's minimum: this result at -inf is never
+# written, and that copy, about two thirds of a point's query, is not made (nothing reads it)
+_UNRECORDED = fcl.DistanceResult(-np.inf)
 
 
 def fcl_object(o) -> fcl.CollisionObject:
@@ -75,7 +79,7 @@ def _mesh(o: Convex) -> tuple[np.ndarray, np.ndarray]:
 
 def _lift(p) -> np.ndarray:
     p = np.asarray(p, float)
-    return np.r_[p, 0.0] if p.size == 2 else p
+    return np.array((p[0], p[1], 0.0)) if p.size == 2 else p  # (np.r_: ten times the time)
 
 
 _SINGLE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -113,7 +117,7 @@ class ObstacleSet:
         if bound <= 0:
             return float(bound)
         self._probe.setTranslation(_lift(p))
-        return float(fcl.distance(self._probe, self._surfaces[k], _REQUEST, fcl.DistanceResult()))
+        return float(fcl.distance(self._probe, self._surfaces[k], _REQUEST, _UNRECORDED))
 
     def distance(self, p, k: int) -> float:
         """Signed distance from point p to obstacle k (negative depth inside)."""

@@ -34,14 +34,20 @@ def lift(p) -> np.ndarray:
     """2D points into geometry's prisms (z in [-1, 1]), off their mid-plane, where
     fcl.Convex misreads distances (see the last test)."""
     p = np.asarray(p, float)
-    return np.r_[p, 0.5] if p.size == 2 else p
+    return np.array((p[0], p[1], 0.5)) if p.size == 2 else p
+
+
+# one probe, moved to each point (a new FCL object per query costs more than the query), and
+# a result at -inf, which fcl.distance never writes: it returns the distance
+PROBE = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform())
+REQUEST, UNRECORDED = fcl.DistanceRequest(), fcl.DistanceResult(-np.inf)
 
 
 def fcl_distance(obj, p) -> float:
     """FCL's distance from point p, -1 inside (its signed distance, libccd's EPA, is off by
     up to 4e-4 inside a ball and can abort near a surface)."""
-    probe = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform(lift(p)))
-    return fcl.distance(probe, obj, fcl.DistanceRequest(), fcl.DistanceResult())
+    PROBE.setTranslation(lift(p))
+    return fcl.distance(PROBE, obj, REQUEST, UNRECORDED)
 
 
 def capsule(a, b, r: float) -> fcl.CollisionObject:

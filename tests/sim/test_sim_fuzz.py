@@ -206,15 +206,24 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     commands, acks = 0, 0
 
     def drain():
+        """Count the vehicle's heartbeats, keep its position stamps, see its mission complete.
+        Its datagrams (one frame each) are read whole and only those three kinds decoded:
+        pymavlink decoding all ~20 000 (its replies to the attack) was half this test's CPU."""
         nonlocal beats, complete, acks
-        while (m := conn.recv_match(blocking=False)) is not None:
-            kind = m.get_type()
-            if kind == "HEARTBEAT":
+        while True:
+            try:
+                d = conn.port.recv(4096)
+            except BlockingIOError:
+                break
+            kind = msg_id(d)
+            if kind == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 beats += 1
-            elif kind == "GLOBAL_POSITION_INT":
-                stamps.append(m.time_boot_ms)
-            elif kind == "STATUSTEXT" and m.text == "Mission complete":
-                complete = True
+            elif kind in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_STATUSTEXT):
+                m = conn.mav.decode(bytearray(d))
+                if kind == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+                    stamps.append(m.time_boot_ms)
+                elif m.text == "Mission complete":
+                    complete = True
         while True:
             try:
                 d = sock.recv(4096)
@@ -223,8 +232,8 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
             acks += msg_id(d) == 77  # COMMAND_ACK
 
     try:
-        drain()
-        beats, stamps = 0, []
+        while conn.recv_match(blocking=False) is not None:  # what came before (and pymavlink's
+            pass  # buffer: drain reads the socket)
         for k, f in enumerate(frames):
             if k % PROBE_EVERY == 0:
                 sock.sendto(PROBE, ("127.0.0.1", port))

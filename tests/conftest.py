@@ -20,7 +20,8 @@ Order: tests start longest first, by their durations in tests/durations.json (re
 `python -m pytest --store-durations`), so that the workers finish together rather than one
 running a long test alone at the end. Tests not in that file count as longest: a new slow test
 must not be the last to start. The tests of a module that share a module-scoped fixture are one
-unit (an xdist_group, `--dist loadgroup`), so the fixture is built once, not once per worker."""
+unit (an xdist_group, `--dist loadgroup`), so the fixture is built once, not once per worker;
+so are all the tests of a directory in ONE_UNIT, which share what a process caches."""
 
 import compileall
 import contextlib
@@ -48,6 +49,10 @@ WARM = "SALPGCS_TEST_KERNELS_WARM"  # the file the background compile creates wh
 COLD = "SALPGCS_TEST_KERNELS_COLD"  # "1": no kernels cached when the run started
 PLANNING = ("gcs", "geometry", "planner", "study")  # test directories that may compile kernels
 ORDER = ("sim", "missions")  # first while the kernels compile: they never plan
+# test directories that are one unit: their tests share what a process computes once (tests/study:
+# the shortest-path references of maps 1-4, the imports of scipy.stats and matplotlib; spread
+# over three workers each paid them, ~1.5 s of CPU a worker)
+ONE_UNIT = ("study",)
 PICTURE_TEST = "test_the_recording_renders_to_a_picture_that_is_not_blank"  # last
 SOURCES = ("geometry", "missions", "planner", "study", "gcs", "sim", "tests")  # compiled once
 REWRITTEN = re.compile(r"(^|/)(test_[^/]*|conftest)\.py$")  # pytest compiles these its own way
@@ -160,7 +165,11 @@ def pytest_collection_modifyitems(items):
     known = json.loads(DURATIONS.read_text()) if DURATIONS.exists() else {}
     units: dict[str, list] = {}
     for item in items:
-        if _shares_a_fixture(item) and not _is_picture(item):  # (it runs last, alone)
+        if _group(item) in ONE_UNIT and not _is_picture(item):
+            where = f"tests/{_group(item)}"
+            item.add_marker(pytest.mark.xdist_group(where))
+            units.setdefault(where, []).append(item)
+        elif _shares_a_fixture(item) and not _is_picture(item):  # (it runs last, alone)
             module = item.nodeid.split("::")[0]
             item.add_marker(pytest.mark.xdist_group(module))
             units.setdefault(module, []).append(item)

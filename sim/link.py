@@ -11,6 +11,7 @@ for a ground station in the same process): it then sends everything there.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import logging
 import os
 import socket
@@ -36,17 +37,69 @@ _HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink 2: magic, len, flags x2, seq, s
 _CRC = struct.Struct("<H")
 
 
-def _pack_unsigned(msg, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False):
-    """pymavlink's MAVLink_message._pack for an unsigned MAVLink 2 frame: trailing zero
-    bytes of the payload stripped (one kept), header, CRC with crc_extra. The same bytes at
-    a third of the cost (no header object, no version string parsed per message)."""
-    if force_mavlink1 or mav.signing.sign_outgoing:
-        return mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1)
+def _crc16(buf: bytes) -> int:
+    """MAVLink's CRC-16/MCRF4XX (pymavlink's x25crc; fastcrc's function when installed)."""
+    if mavlink.mcrf4xx is not None:
+        return mavlink.mcrf4xx(buf, 0xFFFF)
+    return mavlink.x25crc(buf).crc
+
+
+def _frame(mav, msg_id: int, crc_extra: int, payload: bytes) -> bytes:
+    """An unsigned MAVLink 2 frame as pymavlink's MAVLink_message._pack makes it: trailing
+    zero bytes of the payload stripped (one kept), header, CRC with crc_extra."""
     payload = payload.rstrip(b"\0") or payload[:1]
-    msg_id = msg._header.msgId  # not msg.id: a field of some messages (BATTERY_STATUS)
     frame = _HEADER.pack(mavlink.PROTOCOL_MARKER_V2, len(payload), 0, 0, mav.seq,
                          mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16) + payload
-    return frame + _CRC.pack(mavlink.x25crc(frame[1:] + bytes((crc_extra,))).crc)
+    return frame + _CRC.pack(_crc16(frame[1:] + bytes((crc_extra,))))
+
+
+def _pack_unsigned(msg, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False):
+    """pymavlink's MAVLink_message._pack for an unsigned MAVLink 2 frame (_frame): the same
+    bytes at a third of the cost (no header object, no version string parsed per message)."""
+    if force_mavlink1 or mav.signing.sign_outgoing:
+        return mavlink.MAVLink_message._pack(msg, mav, crc_extra, payload, force_mavlink1)
+    return _frame(mav, msg._header.msgId, crc_extra, payload)  # not msg.id: a field of some
+
+
+class _Packer:
+    """One message type's payload in one struct.pack: its fields in wire order, the
+    defaults of its extension fields; only for types without numeric arrays (pymavlink's
+    pack spreads those over several values; they go through pymavlink)."""
+
+    def __init__(self, cls):
+        params = inspect.signature(cls.__init__).parameters.values()
+        self.defaults = {p.name: p.default for p in params if p.default is not p.empty}
+        self.order = tuple(cls.ordered_fieldnames)
+        self.n = len(self.order)
+        self.struct = cls.unpacker
+        self.msg_id = cls.id  # the class attribute (an instance may have a field "id")
+        self.crc_extra = cls.crc_extra
+
+    @staticmethod
+    def of(name: str) -> _Packer | None:
+        p = _PACKERS.get(name, False)
+        if p is False:
+            cls = getattr(mavlink, f"MAVLink_{name}_message", None)
+            flat = cls is not None and \
+                len(cls.unpacker.unpack(bytes(cls.unpacker.size))) == len(cls.ordered_fieldnames)
+            p = _PACKERS[name] = _Packer(cls) if flat else None
+        return p
+
+    def payload(self, fields: dict[str, Any]) -> bytes | None:
+        """The packed payload; None if the fields are not exactly the type's (pymavlink then
+        says what is wrong). A value out of its field's range raises struct.error."""
+        if len(fields) != self.n:
+            fields = {**self.defaults, **fields}
+            if len(fields) != self.n:
+                return None
+        try:
+            values = [fields[k] for k in self.order]
+        except KeyError:
+            return None
+        return self.struct.pack(*values)
+
+
+_PACKERS: dict[str, _Packer | None] = {}
 
 
 @dataclass(kw_only=True)
@@ -223,10 +276,20 @@ class Link:
             s = self.mav.signing  # or a ground station joining later rejects us as stale
             s.timestamp = max(s.timestamp, signing_timestamp())
         try:
-            msg = getattr(self.mav, name + "_encode")(**fields)
-            if not self.signed:
-                msg._pack = partial(_pack_unsigned, msg)
-            self.mav.send(msg)
+            packer = None if self.signed else _Packer.of(name)
+            payload = packer.payload(fields) if packer is not None else None
+            if payload is None:  # signed, numeric arrays, or fields pymavlink must judge
+                msg = getattr(self.mav, name + "_encode")(**fields)
+                if not self.signed:
+                    msg._pack = partial(_pack_unsigned, msg)
+                self.mav.send(msg)
+                return
+            mav = self.mav  # what MAVLink.send does with the frame it packs
+            buf = _frame(mav, packer.msg_id, packer.crc_extra, payload)
+            self._queue_out(buf)
+            mav.seq = (mav.seq + 1) % 256
+            mav.total_packets_sent += 1
+            mav.total_bytes_sent += len(buf)
         except (struct.error, OverflowError, ValueError, TypeError) as e:
             self.stats.encode_errors += 1  # never let one bad field stop the vehicle
             if self.stats.encode_errors <= 10 or self.stats.encode_errors % 1000 == 0:

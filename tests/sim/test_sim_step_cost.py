@@ -96,3 +96,82 @@ def test_obstacle_contacts_with_the_clearance_check_find_exactly_what_the_full_c
         pos = p1
     assert found > 10
     assert skipped > 200
+
+
+def test_link_packs_every_message_the_simulator_sends_as_pymavlink_and_refuses_the_same():
+    """Messages packed in one struct.pack (extension fields left to their defaults, char
+    fields, zeros), those with numeric arrays (pymavlink's), and bad fields: what pymavlink
+    refuses is counted as an encode error and sent as nothing, the sequence not advanced."""
+    import socket
+
+    from sim.faults import FaultConfig, FaultyChannel
+    from sim.link import Link, mavlink
+
+    ours, peer = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    peer.setblocking(False)
+    link = Link(sysid=3, host="127.0.0.1", out_addr=("127.0.0.1", 0), sock=ours,
+                tx=FaultyChannel(FaultConfig(), np.random.default_rng(0)),
+                rx=FaultyChannel(FaultConfig(), np.random.default_rng(1)))
+
+    class Frames(list):
+        def write(self, b):
+            self.append(bytes(b))
+
+    ref = mavlink.MAVLink(Frames(), srcSystem=3, srcComponent=1)
+    messages = [
+        ("sys_status", dict(onboard_control_sensors_present=0x3fff, onboard_control_sensors_enabled=7,
+                            onboard_control_sensors_health=5, load=120, voltage_battery=16800,
+                            current_battery=1500, battery_remaining=99, drop_rate_comm=0,
+                            errors_comm=1, errors_count1=2, errors_count2=0, errors_count3=0,
+                            errors_count4=4)),
+        ("mission_current", dict(seq=3, total=12, mission_state=3, mission_mode=1)),
+        ("gps_raw_int", dict(time_usec=123456789, fix_type=3, lat=1, lon=-2, alt=3, eph=100,
+                             epv=100, vel=250, cog=35999, satellites_visible=10)),
+        ("vfr_hud", dict(airspeed=2.5, groundspeed=2.5, heading=359, throttle=50, alt=512.25,
+                         climb=-0.5)),
+        ("local_position_ned", dict(time_boot_ms=20, x=1.5, y=-2.25, z=-0.0, vx=0.0, vy=0.0,
+                                    vz=1e-9)),
+        ("system_time", dict(time_unix_usec=2**60, time_boot_ms=2**32 - 1)),
+        ("param_value", dict(param_id=b"WPNAV_SPEED", param_value=500.0, param_type=9,
+                             param_count=40, param_index=7)),
+        ("statustext", dict(severity=2, text=b"x" * 60)),  # cut to 50 as pymavlink cuts
+        ("mission_item_int", dict(target_system=255, target_component=190, seq=4, frame=6,
+                                  command=16, current=0, autocontinue=1, param1=0.0,
+                                  param2=0.0, param3=0.0, param4=float("nan"), x=-473977418,
+                                  y=85455939, z=12.5, mission_type=0)),
+        ("home_position", dict(latitude=1, longitude=2, altitude=3, x=0.5, y=0.25, z=0.0,
+                               q=[1.0, 0.0, 0.0, 0.0], approach_x=0.0, approach_y=0.0,
+                               approach_z=0.0, time_usec=5)),
+        ("extended_sys_state", dict(vtol_state=0, landed_state=0)),  # all zeros: one byte
+    ]
+    bad = [
+        ("extended_sys_state", dict(vtol_state=0, landed_state=256)),  # out of range
+        ("extended_sys_state", dict(vtol_state=0)),  # missing
+        ("extended_sys_state", dict(vtol_state=0, landed_state=1, flying=1)),  # unknown
+        ("extended_sys_state", dict(vtol_state=0, flying=1)),  # both
+        ("statustext", dict(severity=2, text="not bytes")),
+        ("global_position_int", dict(time_boot_ms=0, lat=0.5, lon=0, alt=0, relative_alt=0,
+                                     vx=0, vy=0, vz=0, hdg=0)),  # a float for an int
+    ]
+    got, errors = [], 0
+    for name, fields in messages * 30:
+        link.send(name, **fields)
+        getattr(ref, name + "_send")(**fields)
+        got.append(peer.recv(65535))
+    for name, fields in bad:
+        link.send(name, **fields)
+        try:
+            getattr(ref, name + "_send")(**fields)
+        except Exception:  # noqa: BLE001 - what the link counts
+            errors += 1
+    assert errors == len(bad)
+    assert link.stats.encode_errors == len(bad)
+    try:
+        extra = peer.recv(65535)
+    except BlockingIOError:
+        extra = None
+    assert extra is None
+    assert got == ref.file
+    assert link.mav.seq == ref.seq and link.mav.total_bytes_sent == ref.total_bytes_sent
+    link.close()
+    peer.close()

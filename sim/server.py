@@ -250,8 +250,8 @@ class Server:
 
     def _collisions(self) -> None:
         self.moved = False
-        if self.scenario is None and not any(v.flew for v in self.vehicles):
-            return  # nothing moved
+        if self.scenario is None and all(v.still or not v.flew for v in self.vehicles):
+            return  # nothing moved (hovering, standing: p0 == p1 below)
         p0 = np.array([v.prev for v in self.vehicles])
         p1 = np.array([v.pos for v in self.vehicles])
         moving = np.any(p0 != p1, axis=1)

@@ -16,6 +16,7 @@ import numpy as np
 from missions import World, to_geodetic
 
 from .fence import FenceState
+from .physics import heading_deg
 from .protocol import CopterMode, LandedState, MissionState
 
 if TYPE_CHECKING:
@@ -40,14 +41,15 @@ class VehicleState:
         start = np.array(world.vehicles[vid - 1].start, float)
         self.pos = start.copy()
         self.prev = start.copy()
-        self.vel = np.zeros(3)  # [map units/s]
+        self.velocity = (0.0, 0.0, 0.0)  # [map units/s] over the last step (python floats)
         self.origin = start.copy()  # LOCAL_POSITION_NED origin (EKF origin at boot)
         self.home = start.copy()
         self.mode = CopterMode.STABILIZE
         self.armed = False
         self.crashed = False
         self.landed_state = LandedState.ON_GROUND
-        self.heading = 0.0  # [deg]
+        self._heading = 0.0  # [deg]
+        self._heading_of: tuple[float, float] | None = None  # a velocity not turned into it
         self.time = 0.0  # [s sim] at the start of the current step
         self.dt = 0.02  # [s sim] physics step (set by the server)
         self.armed_time = 0.0  # [s sim] spent armed (the battery model)
@@ -57,6 +59,20 @@ class VehicleState:
         self.first = personality.first_item  # seq of the first flown item (0 or 1)
         self.fence = FenceState()  # the fence list's zones and the breaches (sim.fence)
         self._geodetic: dict[bytes, tuple[float, float, float]] = {}  # of pos and home
+
+    @property
+    def vel(self) -> np.ndarray:
+        """[map units/s] velocity over the last step."""
+        return np.array(self.velocity)
+
+    @property
+    def heading(self) -> float:
+        """[deg] compass heading of the last step that moved across (kept at rest): worked
+        out when asked (telemetry at its rate), not every step."""
+        if self._heading_of is not None:
+            self._heading = heading_deg(self._heading_of)  # across: not None
+            self._heading_of = None
+        return self._heading
 
     def geodetic(self, xyz=None) -> tuple[float, float, float]:
         if xyz is not None:

@@ -162,18 +162,20 @@ class Telemetry:
         v = self.v
         lat, lon, alt = v.geodetic()
         ilat, ilon = _ints(lat, lon)
-        vel = v.vel * v.scale * 100.0  # [cm/s] map frame (east, north, up)
+        s = v.scale
+        ve, vn, vu = (c * s * 100.0 for c in v.velocity)  # [cm/s] map frame (east, north, up)
         v.send("global_position_int", time_boot_ms=self._ms, lat=ilat, lon=ilon,
                alt=_i32(alt * 1000), relative_alt=_i32((alt - v.home_alt) * 1000),
-               vx=_i16(vel[1]), vy=_i16(vel[0]), vz=_i16(-vel[2]),
+               vx=_i16(vn), vy=_i16(ve), vz=_i16(-vu),
                hdg=round(v.heading * 100) % 36000)
 
     def local_position_ned(self) -> None:
         v = self.v
-        d = (v.pos - v.origin) * v.scale
-        vel = v.vel * v.scale
-        v.send("local_position_ned", time_boot_ms=self._ms, x=float(d[1]), y=float(d[0]),
-               z=float(-d[2]), vx=float(vel[1]), vy=float(vel[0]), vz=float(-vel[2]))
+        s = v.scale
+        de, dn, du = ((p - o) * s for p, o in zip(v.pos.tolist(), v.origin.tolist()))
+        ve, vn, vu = (c * s for c in v.velocity)
+        v.send("local_position_ned", time_boot_ms=self._ms, x=dn, y=de, z=-du, vx=vn, vy=ve,
+               vz=-vu)
 
     def attitude(self) -> None:
         yaw = math.radians(self.v.heading)
@@ -213,6 +215,12 @@ class Telemetry:
     def _current_ca(self) -> int:
         return ARMED_CURRENT_CA if self.v.armed else 0
 
+    @property
+    def _ground_speed(self) -> float:
+        """[m/s] (numpy's hypot: libm's, as math.hypot is not)"""
+        ve, vn, _ = self.v.velocity
+        return float(np.hypot(ve, vn)) * self.v.scale
+
     def battery_status(self) -> None:
         v = self.v
         used_mah = round(ARMED_CURRENT_CA * 10 * v.armed_time / 3600)  # [mAh]
@@ -225,18 +233,18 @@ class Telemetry:
         v = self.v
         lat, lon, alt = v.geodetic()
         ilat, ilon = _ints(lat, lon)
-        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        ground = self._ground_speed
         v.send("gps_raw_int", time_usec=int(v.time * 1e6), fix_type=3, lat=ilat, lon=ilon,
                alt=_i32(alt * 1000), eph=100, epv=100, vel=min(round(ground * 100), 65534),
                cog=round(v.heading * 100) % 36000, satellites_visible=10)
 
     def vfr_hud(self) -> None:
         v = self.v
-        ground = float(np.hypot(v.vel[0], v.vel[1])) * v.scale  # [m/s]
+        ground = self._ground_speed
         flying = v.armed and v.landed_state != LandedState.ON_GROUND
         v.send("vfr_hud", airspeed=ground, groundspeed=ground, heading=round(v.heading) % 360,
                throttle=50 if flying else 0, alt=float(v.geodetic()[2]),
-               climb=float(v.vel[2] * v.scale))
+               climb=v.velocity[2] * v.scale)
 
     def fence_status(self) -> None:
         """FENCE_STATUS while FENCE_ENABLE (ArduCopter sends it only then), and at once on a

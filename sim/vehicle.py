@@ -24,7 +24,7 @@ from .fence import FenceError, zones
 from .mission import NAV_COMMANDS, MissionItem, MissionProtocol
 from .params import Parameters
 from .personality import PX4, PX4_MIS_TAKEOFF_ALT, ArduPilot, ModeRequest
-from .physics import EPS, heading_deg, move_toward
+from .physics import EPS, across, move_toward
 from .protocol import (
     ABOVE_HOME_FRAMES,
     Cmd,
@@ -92,6 +92,7 @@ class Vehicle(VehicleState):
         self.telemetry = Telemetry(self, rate=rate)
         self.speed_factor = 1.0  # a slowed vehicle (sim.scenario) flies at this x commanded
         self.flew = False  # flown in the last step (else it did not move)
+        self.still = True  # the last step left it where it was (set by settle)
         self.refusals = 0  # commands and messages refused by sim.limits
         self._refusal_window, self._refusal_sent = 0.0, 0
 
@@ -188,6 +189,7 @@ class Vehicle(VehicleState):
     def step(self, dt: float) -> None:
         """Advance `dt` sim seconds: execute tasks (mission, RTL, land, takeoff)."""
         self.prev = self.pos.copy()
+        self.still = False
         if self.armed:
             self.armed_time += dt
         self.flew = self.armed and not self.crashed  # only flying moves a vehicle in a step
@@ -205,10 +207,12 @@ class Vehicle(VehicleState):
 
     def settle(self, dt: float) -> None:
         """Velocity and heading from this step's motion (again after a crash moved us)."""
-        self.vel = (self.pos - self.prev) / dt
-        h = heading_deg(self.vel)
-        if h is not None:
-            self.heading = h
+        p, q = self.pos.tolist(), self.prev.tolist()
+        self.still = p == q
+        vx, vy = (p[0] - q[0]) / dt, (p[1] - q[1]) / dt
+        self.velocity = (vx, vy, (p[2] - q[2]) / dt)
+        if across(vx, vy):  # the heading, worked out when asked (VehicleState.heading)
+            self._heading_of = (vx, vy)
 
     def _fly(self, dt: float) -> None:
         t_left = dt

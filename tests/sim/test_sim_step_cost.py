@@ -175,3 +175,46 @@ def test_link_packs_every_message_the_simulator_sends_as_pymavlink_and_refuses_t
     assert link.mav.seq == ref.seq and link.mav.total_bytes_sent == ref.total_bytes_sent
     link.close()
     peer.close()
+
+
+def test_motion_in_python_floats_gives_numpys_numbers():
+    """move_toward, a step's velocity and the heading (worked out when asked) as the numpy
+    expressions they replace, bit for bit, at scales from 1e-6 to 1e3."""
+    import missions
+    from sim.physics import move_toward
+    from sim.vehicle import Vehicle
+
+    def numpy_move(pos, target, speed, t_left):  # the numpy version replaced
+        delta = target - pos
+        dist = float(np.sqrt(delta @ delta))
+        if dist <= 1e-12:
+            return target.copy(), t_left, True
+        t_need = dist / speed
+        if t_need <= t_left:
+            return target.copy(), t_left - t_need, True
+        return pos + delta * (speed * t_left / dist), 0.0, False
+
+    world = missions.load_map("map2").embedded()
+    v = Vehicle(vid=1, world=world, send=lambda name, **f: None, event=lambda v, e: None,
+                rate=10)
+    rng = np.random.default_rng(21)
+    heading = 0.0
+    for k in range(20000):
+        scale = 10.0 ** rng.integers(-6, 4)
+        pos = rng.normal(0, 1, 3) * scale
+        target = pos + rng.normal(0, 1, 3) * scale * (k % 7 != 0)  # some already there
+        if k % 11 == 0:
+            target[:2] = pos[:2]  # straight up or down: no heading
+        speed, t_left = float(rng.uniform(0.1, 5)) * scale, float(rng.uniform(0, 0.02))
+        got, want = move_toward(pos, target, speed, t_left), numpy_move(pos, target, speed,
+                                                                         t_left)
+        assert got[0].tolist() == want[0].tolist() and got[1:] == want[1:], k
+        v.prev, v.pos = pos, got[0]
+        v.settle(0.02)
+        vel = (got[0] - pos) / 0.02
+        assert v.vel.tolist() == vel.tolist(), k
+        if vel[0] ** 2 + vel[1] ** 2 >= 1e-18:
+            heading = float(np.degrees(np.arctan2(vel[0], vel[1])) % 360.0)
+        if k % 3 == 0:  # asked now and then, as telemetry asks
+            assert v.heading == heading, k
+        assert v.still == (got[0].tolist() == pos.tolist())

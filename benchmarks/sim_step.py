@@ -7,7 +7,7 @@ Every tree given is measured in its own process, rounds interleaved (same load),
 flight logs compared: the same inputs at the same steps must give the same log.
 
     python benchmarks/sim_step.py [--trees /work/main,.] [--map map2] [--steps 3000]
-                                  [--rounds 3] [--modes fly,hover,stand]
+                                  [--rounds 3] [--modes fly,hover,stand] [--scenario NAME]
     python benchmarks/sim_step.py --profile fly|hover|stand [--steps 3000]  (cProfile, this tree)
 """
 
@@ -28,14 +28,18 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"
 
 
-def worker(map_name: str, mode: str, steps: int, log_path: str, profile=None) -> dict:
+def worker(map_name: str, mode: str, steps: int, log_path: str, profile=None,
+           scenario: str | None = None) -> dict:
     """Runs in a process whose PYTHONPATH is the tree measured."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     import missions
     from sim.server import ServeConfig, Server
 
-    world = missions.load_map(map_name).embedded()
+    from missions import load_scenario
+
+    base = missions.load_map(map_name)
+    world = base.embedded()
     n = len(world.vehicles)
     pairs = [socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM) for _ in range(n)]
     for pair in pairs:
@@ -44,6 +48,7 @@ def worker(map_name: str, mode: str, steps: int, log_path: str, profile=None) ->
             s.setblocking(False)
     server = Server(ServeConfig(world=world, vehicles=n, out_addrs=[("127.0.0.1", 0)] * n,
                                 speedup=1e9, log_path=log_path,
+                                scenario=load_scenario(scenario, base) if scenario else None,
                                 sockets=tuple(b for _, b in pairs)))
 
     class Out:
@@ -139,6 +144,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--modes", default="fly,hover,stand")
+    ap.add_argument("--scenario", default=None, help="a scenario played (e.g. map2-popup)")
     ap.add_argument("--profile", choices=("fly", "hover", "stand"),
                     help="cProfile one run of this tree, top functions by own time")
     ap.add_argument("--worker", nargs=3, metavar=("MODE", "STEPS", "LOG"), help=argparse.SUPPRESS)
@@ -146,7 +152,7 @@ def main() -> None:
     modes = args.modes.split(",")
     if args.worker:
         mode, steps, log = args.worker
-        print(json.dumps(worker(args.map, mode, int(steps), log)))
+        print(json.dumps(worker(args.map, mode, int(steps), log, scenario=args.scenario)))
         return
     if args.profile:
         import cProfile
@@ -154,7 +160,8 @@ def main() -> None:
 
         prof = cProfile.Profile()
         with tempfile.TemporaryDirectory() as d:
-            r = worker(args.map, args.profile, args.steps, os.path.join(d, "log.jsonl"), prof)
+            r = worker(args.map, args.profile, args.steps, os.path.join(d, "log.jsonl"), prof,
+                       args.scenario)
         print(json.dumps(r))
         st = pstats.Stats(prof).sort_stats("tottime")
         st.print_stats(25)
@@ -172,7 +179,8 @@ def main() -> None:
                     log = os.path.join(d, "log.jsonl")
                     out = subprocess.run(
                         [sys.executable, __file__, "--map", args.map, "--worker", mode,
-                         str(args.steps), log], check=True, capture_output=True, text=True,
+                         str(args.steps), log] + (["--scenario", args.scenario] if args.scenario
+                                                  else []), check=True, capture_output=True, text=True,
                         env={**os.environ, "PYTHONPATH": t}, cwd=t).stdout
                     r = json.loads(out.strip().splitlines()[-1])
                     res.setdefault((t, mode), []).append(r["steps_per_cpu_s"])
@@ -180,7 +188,7 @@ def main() -> None:
                     wires.setdefault((t, mode), set()).add(f"{r['wire']}/{r['frames']}")
                     logs.setdefault((t, mode), set()).add(
                         hashlib.sha256(Path(log).read_bytes()).hexdigest()[:12])
-    print(f"{args.map}, {args.steps} steps, {args.rounds} rounds: steps per CPU second, median"
+    print(f"{args.map}{', ' + args.scenario if args.scenario else ''}, {args.steps} steps, {args.rounds} rounds: steps per CPU second, median"
           " and best (the least disturbed run on a shared machine)")
     print(f"{'tree':<28} {'mode':<6} {'median':>7} {'ratio':>6} {'best':>7} {'ratio':>6}"
           f" {'flying':>6} log, wire bytes/frames")

@@ -222,6 +222,7 @@ class Server:
                 v.step(dt)
             except Exception:  # noqa: BLE001
                 self._error(i, "in the physics step")
+                v.still = v.pos.tolist() == v.prev.tolist()  # (settle's, for _collisions)
         self.steps += 1
         self.time = self.steps * dt
         self._collisions()
@@ -249,33 +250,34 @@ class Server:
             log.warning("%s", e)
 
     def _collisions(self) -> None:
-        self.moved = False
-        if self.scenario is None and all(v.still or not v.flew for v in self.vehicles):
-            return  # nothing moved (hovering, standing: p0 == p1 below)
-        p0 = np.array([v.prev for v in self.vehicles])
-        p1 = np.array([v.pos for v in self.vehicles])
-        moving = np.any(p0 != p1, axis=1)
-        self.moved = bool(moving.any())
+        vs = self.vehicles
+        still = [v.still for v in vs]  # p0 == p1 (sim.vehicle: settle)
+        self.moved = not all(still)
         if not self.moved and self.scenario is None:
-            return
+            return  # nothing moved (hovering, standing)
+        p0 = np.array([v.prev for v in vs])
+        p1 = np.array([v.pos for v in vs])
+        moving = ~np.array(still)
         first: dict[int, tuple[float, str, str]] = {}
 
         def note(k: int, t: float, text: str, event: str) -> None:
             if k not in first or t < first[k][0]:
                 first[k] = (t, text, event)
 
-        for k, j, t in self.obstacle_contacts(p0, p1, moving):
+        # with nothing moving, only a scenario's obstacles can meet a vehicle (the contact
+        # checks find nothing and, skipped, still continue from the last step's ends)
+        for k, j, t in self.obstacle_contacts(p0, p1, moving) if self.moved else ():
             note(k, t, f"Collision with obstacle {j + 1}", f"collision obstacle {j + 1}")
         if self.scenario is not None:  # its obstacles where they are, moving ones too
-            alive = np.array([not v.crashed for v in self.vehicles])
+            alive = np.array([not v.crashed for v in vs])
             for k, name, t in self.scenario.hits(self.time - self.dt, self.dt, p0, p1, alive):
                 note(k, t, f"Collision with obstacle {name}", f"collision obstacle {name}")
-        for i, j, t in self.contacts(p0, p1, moving):
+        for i, j, t in self.contacts(p0, p1, moving) if self.moved else ():
             note(i, t, f"Collision with vehicle {j + 1}", f"collision vehicle {j + 1}")
             note(j, t, f"Collision with vehicle {i + 1}", f"collision vehicle {i + 1}")
         floor = float(self.world.lo[2])
         below = moving & (p1[:, 2] < floor)
-        for k in np.flatnonzero(below) if below.any() else ():
+        for k in np.flatnonzero(below) if self.moved and below.any() else ():
             t = (p0[k, 2] - floor) / (p0[k, 2] - p1[k, 2]) if p0[k, 2] > floor else 0.0
             note(int(k), float(t), "Crash: hit the ground", "crash")
         for k, (t, text, event) in sorted(first.items()):  # earliest contact of each

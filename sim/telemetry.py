@@ -50,6 +50,7 @@ class Telemetry:
         }
         self.intervals = dict(self.defaults)
         self.due = dict.fromkeys(self.intervals, 0.0)
+        self._senders = {name: getattr(self, name.lower()) for name in self.intervals}
         self._next = 0.0  # earliest due time of any stream
         self.load = 0  # [permille] of the main loop, set by the server
         self.link = None  # sim.link.LinkStats, set by the server: comm error counters
@@ -57,13 +58,18 @@ class Telemetry:
     def tick(self, t: float) -> None:
         if t + 1e-9 < self._next:
             return
+        due, senders = self.due, self._senders
+        soonest = math.inf
         for name, interval in self.intervals.items():
-            if interval > 0 and t + 1e-9 >= self.due[name]:
-                getattr(self, name.lower())()
-                nxt = self.due[name] + interval
-                self.due[name] = nxt if nxt > t else t + interval
-        self._next = min((d for n, d in self.due.items() if self.intervals[n] > 0),
-                         default=float("inf"))
+            if interval > 0:
+                d = due[name]
+                if t + 1e-9 >= d:
+                    senders[name]()
+                    d += interval
+                    due[name] = d = d if d > t else t + interval
+                if d < soonest:
+                    soonest = d
+        self._next = soonest
 
     # --- requests ----------------------------------------------------------------------
     def check_request(self, cmd: int, p: list[float]) -> Result:

@@ -10,12 +10,14 @@ for a ground station in the same process): it then sends everything there.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import inspect
 import logging
 import os
 import socket
 import struct
+import termios
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -35,6 +37,7 @@ MAX_DATAGRAM = 65535
 MAX_BATCH = 512  # datagrams taken from one socket per poll
 _HEADER = struct.Struct("<BBBBBBBHB")  # MAVLink 2: magic, len, flags x2, seq, sys, comp, id
 _CRC = struct.Struct("<H")
+_INT = struct.Struct("i")
 
 
 def _crc16(buf: bytes) -> int:
@@ -209,10 +212,7 @@ class Link:
         read by the peer (SIOCOUTQ); 0 on UDP, whose peer's backlog is not known here."""
         if not self.connected:
             return 0
-        import fcntl
-        import termios
-
-        return struct.unpack("i", fcntl.ioctl(self.sock, termios.TIOCOUTQ, b"\0\0\0\0"))[0]
+        return _INT.unpack(fcntl.ioctl(self.sock, termios.TIOCOUTQ, b"\0\0\0\0"))[0]
 
     # --- receive -----------------------------------------------------------------------
     def receive(self, now: float) -> Iterator[list[Any]]:

@@ -28,15 +28,29 @@ Numbers are rounded to 6 decimals.
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 from pathlib import Path
 from typing import IO
+
+import numpy as np
 
 from geometry.shapes import Ball, Box, Obstacle
 
 
 def _r(x) -> float:
     return round(float(x), 6)
+
+
+def _number(x: float) -> str:
+    """A float as json.dumps writes it."""
+    return repr(x) if math.isfinite(x) else json.dumps(x)
+
+
+@functools.cache
+def _string(text: str) -> str:
+    return json.dumps(text)
 
 
 def shape_record(o: Obstacle) -> dict:
@@ -56,6 +70,12 @@ class FlightLog:
               event: str | None = None, **extra) -> None:
         """A vehicle's line (its position; an event when `event` is given)."""
         if self._f is None:
+            return
+        if event is None and not extra and type(vid) is int and type(armed) is bool:
+            # json.dumps's line, written out (a position line at the log rate, every vehicle)
+            x, y, z = (_number(round(c, 6)) for c in np.asarray(xyz, float).tolist())  # _r
+            self._f.write(f'{{"t":{_number(float(round(t, 6)))},"id":{vid},"xyz":[{x},{y},{z}],'
+                          f'"mode":{_string(mode)},"armed":{"true" if armed else "false"}}}\n')
             return
         rec = {"t": round(t, 6), "id": vid, "xyz": [_r(c) for c in xyz], "mode": mode,
                "armed": armed}

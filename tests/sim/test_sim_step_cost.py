@@ -218,3 +218,30 @@ def test_motion_in_python_floats_gives_numpys_numbers():
         if k % 3 == 0:  # asked now and then, as telemetry asks
             assert v.heading == heading, k
         assert v.still == (got[0].tolist() == pos.tolist())
+
+
+def test_flight_log_position_lines_are_json_dumps_lines(tmp_path):
+    """A position line written out by hand is json.dumps's line for the same record: odd
+    floats (NaN, infinities, -0.0, tiny, huge, exact ties), every mode name, armed or not."""
+    import json
+
+    from sim.flightlog import FlightLog, _r
+    from sim.protocol import CopterMode
+
+    rng = np.random.default_rng(21)
+    odd = [float("nan"), float("inf"), -float("inf"), -0.0, 0.0, 1e-7, 5e-7, 2.5e-6, 1e300,
+           -1e-300, 0.1 + 0.2, 1234567.0000005, 2.0000005]
+    log = FlightLog(tmp_path / "log.jsonl")
+    want = []
+    for k in range(3000):
+        xyz = rng.normal(0, 10.0 ** rng.integers(-8, 8), 3)
+        if k % 5 == 0:
+            xyz[rng.integers(3)] = odd[k % len(odd)]
+        t = float(rng.choice(odd)) if k % 7 == 0 else k * 0.02
+        mode = list(CopterMode)[k % len(CopterMode)].name
+        armed = bool(k % 2)
+        log.write(t=t, vid=k % 5 + 1, xyz=xyz, mode=mode, armed=armed)
+        want.append(json.dumps({"t": round(t, 6), "id": k % 5 + 1, "xyz": [_r(c) for c in xyz],
+                                "mode": mode, "armed": armed}, separators=(",", ":")))
+    log.close()
+    assert (tmp_path / "log.jsonl").read_text().splitlines() == want

@@ -34,9 +34,8 @@ def worker(map_name: str, mode: str, steps: int, log_path: str, profile=None,
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
     import missions
-    from sim.server import ServeConfig, Server
-
     from missions import load_scenario
+    from sim.server import ServeConfig, Server
 
     base = missions.load_map(map_name)
     world = base.embedded()
@@ -188,7 +187,8 @@ def main() -> None:
                     wires.setdefault((t, mode), set()).add(f"{r['wire']}/{r['frames']}")
                     logs.setdefault((t, mode), set()).add(
                         hashlib.sha256(Path(log).read_bytes()).hexdigest()[:12])
-    print(f"{args.map}{', ' + args.scenario if args.scenario else ''}, {args.steps} steps, {args.rounds} rounds: steps per CPU second, median"
+    where = args.map + (f", {args.scenario}" if args.scenario else "")
+    print(f"{where}, {args.steps} steps, {args.rounds} rounds: steps per CPU second, median"
           " and best (the least disturbed run on a shared machine)")
     print(f"{'tree':<28} {'mode':<6} {'median':>7} {'ratio':>6} {'best':>7} {'ratio':>6}"
           f" {'flying':>6} log, wire bytes/frames")

@@ -19,7 +19,7 @@ import numpy as np
 from gcs.dialect import Command
 from gcs.flight_progress import Progress
 from gcs.flight_telemetry import Flight, VehicleFlight, observe
-from gcs.link import VehicleLink, burst, wait_readable
+from gcs.link import VehicleLink, burst, message_ids, wait_readable
 from gcs.mission_build import VehicleMission
 from missions import World
 from missions.mavlink import Cmd, Result
@@ -29,6 +29,11 @@ log = logging.getLogger(__name__)
 ARM = Command(what="arm", command=Cmd.COMPONENT_ARM_DISARM, params=(1,))
 DISARM = Command(what="disarm", command=Cmd.COMPONENT_ARM_DISARM, params=(0,))
 SETTLE = 0.2  # [s wall] telemetry still read after the last goal (the hold at the goal)
+# the telemetry streams of our simulator (ArduPilot sends them too) that nothing reads during
+# a flight: passed over undecoded (VehicleLink.unread; two thirds of what our simulator sends),
+# and switched off for a flight that may re-plan (gcs.replanning)
+UNREAD = ("SYS_STATUS", "SYSTEM_TIME", "GPS_RAW_INT", "ATTITUDE", "LOCAL_POSITION_NED", "VFR_HUD",
+          "BATTERY_STATUS", "EXTENDED_SYS_STATE")
 
 Observer = Callable[[VehicleLink, object], None]  # one received message of one link
 
@@ -191,6 +196,9 @@ def fly(
 
     shown = Progress(progress)
     wall0 = time.monotonic()
+    unread = [lk.unread for lk in links]
+    for lk in links:
+        lk.unread = lk.unread | message_ids(UNREAD)
     try:
         if replanner is not None:
             replanner.open()
@@ -211,6 +219,8 @@ def fly(
         disarm(links)  # some may be armed on their pads already
         raise
     finally:
+        for lk, before in zip(links, unread):
+            lk.unread = before
         if replanner is not None:
             replanner.close()
         flight.wall_time = time.monotonic() - wall0

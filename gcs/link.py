@@ -151,6 +151,9 @@ class VehicleLink:
         # sees every message poll() returns: a re-plan uploads to a vehicle in flight from a
         # helper thread (gcs.replanning) and its telemetry must still reach the flight record
         self.tap: Callable[[Any], None] | None = None
+        # message ids passed over before they are decoded (`message_ids`; set by a reader that
+        # knows what it reads, gcs.fly for a flight); empty: every message is decoded
+        self.unread: frozenset[int] = frozenset()
 
     def _open(self, host: str, port: int) -> socket.socket:
         kind = socket.SOCK_STREAM if self.scheme == "tcp" else socket.SOCK_DGRAM
@@ -210,6 +213,10 @@ class VehicleLink:
             except OSError as e:  # ICMP port unreachable surfaces here as ECONNREFUSED
                 log.debug("%s: receive error %s", self.name, e)
                 break
+            if self.unread and self.scheme != "tcp" and not self.mav.buf_len():
+                data = _without(data, self.unread)  # (whole frames only: nothing half parsed)
+                if not data:
+                    continue
             try:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception as e:  # noqa: BLE001 - a hostile packet must not stop us
@@ -343,6 +350,31 @@ class VehicleLink:
             self.sock.close()
         except OSError:
             pass
+
+
+def message_ids(names) -> frozenset[int]:
+    """MAVLink message ids by name ("SYS_STATUS" -> 1), for `VehicleLink.unread`."""
+    return frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
+
+
+def _without(data: bytes, ids: frozenset[int]) -> bytes:
+    """A datagram without its MAVLink 2 frames of message ids `ids`, found from their headers
+    alone (nothing decoded); one that is not a sequence of whole MAVLink 2 frames is kept as
+    it is, for the decoder to judge."""
+    kept, at, n = [], 0, len(data)
+    dropped = False
+    while at < n:
+        if n - at < 12 or data[at] != 0xFD:
+            return data
+        end = at + 12 + data[at + 1] + (13 if data[at + 2] & 1 else 0)  # (1: signed)
+        if end > n:
+            return data
+        if (data[at + 7] | data[at + 8] << 8 | data[at + 9] << 16) in ids:
+            dropped = True
+        else:
+            kept.append(data[at:end])
+        at = end
+    return b"".join(kept) if dropped else data
 
 
 def wait_readable(links: list[VehicleLink], timeout: float) -> None:

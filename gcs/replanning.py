@@ -55,6 +55,7 @@ before it is resumed is never resumed.
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing
 import threading
 import time
@@ -68,8 +69,8 @@ import numpy as np
 from gcs.dialect import Command
 from gcs.flight_report import departure_clock
 from gcs.flight_telemetry import Flight, VehicleFlight
-from gcs.fly import FlightError, ack_all
-from gcs.link import VehicleLink
+from gcs.fly import UNREAD, FlightError, ack_all
+from gcs.link import VehicleLink, message_ids
 from gcs.mission_build import (
     DEFAULT_TOLERANCE,
     MissionSet,
@@ -108,8 +109,6 @@ UPLOAD_GUESS = 0.15  # [s wall] an upload and its verification (they run concurr
 LATENCY_FACTOR = 1.5  # the hold asked for: this x the expected latency
 COMMAND_TIME = 0.03  # [s wall] verified at least this long before resume_at, or too late
 MAX_ATTEMPTS = 3
-UNREAD = (30, 32, 24, 74)  # ATTITUDE, LOCAL_POSITION_NED, GPS_RAW_INT, VFR_HUD: switched off
-# (MAV_CMD_SET_MESSAGE_INTERVAL, interval -1) for a flight that may re-plan
 OWN_MODES = ("AUTO", "LOITER", "BRAKE", "GUIDED")  # modes we command or fly missions in
 LEFT_MISSION = ("LAND", "RTL")  # a vehicle that switches to these on its own is lost
 
@@ -204,8 +203,10 @@ class Replanner:
         self.abandoned: set[int] = set()  # held for good: no safe re-plan
         self.closed = False  # the flight is over: a re-plan under way is abandoned (close)
         self.busy: set[int] = set()  # links read by the helper thread
-        self.velocity: dict[int, np.ndarray] = {}  # [map units/s] last reported
-        self.recent: dict[int, deque] = {}  # [map units/s] speeds last reported
+        # GLOBAL_POSITION_INT (vy, vx, -vz) [cm/s] last reported, as they came (`_velocity`)
+        self.recent: dict[int, deque] = {}
+        self.legs: dict[int, list[float]] = {}  # [map units] between its reports (`_speed`)
+        self.columns: dict[int, tuple] = {}  # its mission's (t, points, x, y, z) (`_judge_track`)
         self.slow_reports: dict[int, int] = {}  # new reports in a row: slow
         self.late_reports: dict[int, int] = {}  # new reports in a row: off its timeline
         self.judged: dict[int, int] = {}  # reports judged so far, per vehicle
@@ -265,7 +266,7 @@ class Replanner:
             trial.add_done_callback(lambda f: self._measured(f, time.monotonic() - sent))
         for _ in range(2):  # best effort: a vehicle that refuses streams them on
             for lk in self.links.values():
-                for msg_id in UNREAD:
+                for msg_id in sorted(message_ids(UNREAD)):
                     lk.command_long(Cmd.SET_MESSAGE_INTERVAL, msg_id, -1)
 
     def _measured(self, trial, took: float) -> None:
@@ -309,9 +310,8 @@ class Replanner:
         t = m.get_type()
         if t == "GLOBAL_POSITION_INT":
             vt = m.time_boot_ms / 1000.0
-            self.velocity[lk.sysid] = np.array([m.vy, m.vx, -m.vz]) / 100.0 / self.w3.geo.scale
             self.recent.setdefault(lk.sysid, deque(maxlen=SLOW_REPORTS)).append(
-                float(np.linalg.norm(self.velocity[lk.sysid])))
+                (m.vy, m.vx, -m.vz))  # (in map units when asked: most are never looked at)
             self.reported[lk.sysid] = max(self.reported.get(lk.sysid, vt), vt)
             if vt > self.last_report[1]:
                 self.last_report = (time.monotonic(), vt)
@@ -319,6 +319,13 @@ class Replanner:
                     self.first_report = self.last_report
         elif t == "HEARTBEAT" and m.get_srcComponent() == 1:
             self.reported[lk.sysid] = max(self.reported.get(lk.sysid, 0.0), self.last_report[1])
+
+    def _velocity(self, vid: int, back: int = 1) -> np.ndarray:
+        """[map units/s] the velocity vehicle `vid` reported `back` reports ago (1: the last;
+        zero before any)."""
+        if vid not in self.recent:
+            return np.zeros(3)
+        return np.array(self.recent[vid][-back]) / 100.0 / self.w3.geo.scale
 
     def is_busy(self, sysid: int) -> bool:
         return sysid in self.busy
@@ -438,7 +445,7 @@ class Replanner:
                 self.gone.add(vid)
                 self._say(f"vehicle {vid} crashed at t={self.clock:.1f} s", warning=True)
                 self._cause("lost", f"vehicle {vid} crashed", (vid,))
-            elif v.armed and any(v.mode.endswith(m) for m in LEFT_MISSION):
+            elif v.armed and v.mode.endswith(LEFT_MISSION):
                 self._lose(v, f"vehicle {vid} left its mission (mode {v.mode})")
             elif vid not in self.busy and self._silent(vid):
                 self.silent_lost.add(vid)
@@ -490,7 +497,8 @@ class Replanner:
             v = self.vehicles[vid]
             xyz = np.asarray(v.xyz[first:], float).reshape(-1, 3)
             away = np.flatnonzero(np.linalg.norm(xyz - m.points[0], axis=1) > 1e-3)
-            if not len(away):
+            if not len(away):  # (these reports need not be looked at again)
+                self.departing[vid] = (lead, m, first + len(xyz))
                 continue
             del self.departing[vid]
             k = first + int(away[0])
@@ -580,7 +588,7 @@ class Replanner:
             self.slow_reports[v.id] = self.late_reports[v.id] = 0
             return
         pos = np.asarray(v.xyz[-1])
-        off = float(np.linalg.norm(pos - positions_at(np.array([t]), m.t, m.points)[0]))
+        off = float(np.linalg.norm(pos - self._planned_at(v.id, t)))
         speed = self._speed(v, SPEED_WINDOW)
         slow = speed is not None and speed < SLOW_SHARE * m.cruise_speed \
             and t < m.t[-1] - SETTLE_AFTER
@@ -591,8 +599,20 @@ class Replanner:
             log.debug("vehicle %d at t=%.2f: %.3f off, speed %s", v.id, t, off, speed)
         if self.slow_reports[v.id] >= SLOW_REPORTS or self.late_reports[v.id] >= SLOW_REPORTS:
             self.slow_reports[v.id] = self.late_reports[v.id] = 0
-            recent = self.recent.get(v.id, ())
+            recent = [float(np.linalg.norm(self._velocity(v.id, k)))
+                      for k in range(len(self.recent.get(v.id, ())), 0, -1)]
             self._deviates(v, t, pos, off, float(np.median(recent)) if recent else None)
+
+    def _planned_at(self, vid: int, t: float) -> np.ndarray:
+        """Where vehicle `vid`'s mission puts it at flight time t: positions_at's
+        interpolation (the same floats), one coordinate at a time over the mission's columns,
+        kept until the mission is re-timed or replaced."""
+        m = self.missions[vid]
+        cols = self.columns.get(vid)
+        if cols is None or cols[0] is not m.t or cols[1] is not m.points:
+            cols = self.columns[vid] = (m.t, m.points,
+                                        *np.ascontiguousarray(np.asarray(m.points, float).T))
+        return np.array([np.interp(t, m.t, c) for c in cols[2:]])
 
     def _speed(self, v: VehicleFlight, span: float) -> float | None:
         """[map units/s] the path its reports trace over the last `span` of flight since it
@@ -605,8 +625,22 @@ class Replanner:
         if t[-1] - t[0] < span:
             return None
         k = max(0, int(np.searchsorted(t, t[-1] - span, side="right")) - 1)
-        xyz = np.asarray(v.xyz[tail + k:], float).reshape(-1, 3)
-        return float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).sum() / (t[-1] - t[k]))
+        legs = self._legs(v)
+        return float(np.array(legs[tail + k:]).sum() / (t[-1] - t[k]))
+
+    def _legs(self, v: VehicleFlight) -> list[float]:
+        """[map units] the distance between each report of `v` and the next, kept and
+        extended as reports come: each the same float as
+        np.linalg.norm(np.diff(xyz, axis=0), axis=1) gives (sqrt((dx² + dy²) + dz²))."""
+        legs = self.legs.setdefault(v.id, [])
+        if len(v.xyz) > len(legs) + 1:
+            prev = np.asarray(v.xyz[len(legs)], float).tolist()
+            for p in v.xyz[len(legs) + 1:]:
+                p = np.asarray(p, float).tolist()
+                dx, dy, dz = p[0] - prev[0], p[1] - prev[1], p[2] - prev[2]
+                legs.append(math.sqrt(dx * dx + dy * dy + dz * dz))
+                prev = p
+        return legs
 
     def _deviates(self, v: VehicleFlight, t: float, pos: np.ndarray, off: float,
                   speed: float | None) -> None:
@@ -822,8 +856,8 @@ class Replanner:
         standing still, or STOP_WAIT after they were held: they are re-planned from where they
         are then. Until then the job exists (`step` guards the events that come) but plans
         nothing."""
-        stand = all(len(self.vehicles[vid].t) > job.marks[vid] and np.linalg.norm(
-            self.velocity.get(vid, np.zeros(3))) <= STOPPED_SPEED
+        stand = all(len(self.vehicles[vid].t) > job.marks[vid]
+                    and np.linalg.norm(self._velocity(vid)) <= STOPPED_SPEED
             for vid in job.held if vid not in self.gone)
         if not stand and time.monotonic() < job.stop_by:
             return

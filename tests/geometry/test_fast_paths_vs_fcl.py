@@ -257,7 +257,7 @@ def test_exact_path_clearance_is_the_polylines_own_minimum(seed):
 def fcl_rest_height(obj, xy, r: float, lo: float, hi: float) -> float:
     """Where a sphere of radius r dropped at xy first touches the obstacle: the top of the
     z interval where FCL's distance from (xy, z) is at most r (-inf if none)."""
-    f = lambda z: fcl_distance(obj, np.r_[xy, z]) - r  # noqa: E731 - convex along the line
+    f = lambda z: fcl_distance(obj, np.array((xy[0], xy[1], z))) - r  # noqa: E731 - convex along the line
     low = minimize_scalar(f, bounds=(lo - r, hi + r), method="bounded", options={"xatol": 1e-10}).x
     if f(low) > 0:
         return -np.inf

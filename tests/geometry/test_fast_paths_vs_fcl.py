@@ -50,6 +50,20 @@ def fcl_distance(obj, p) -> float:
     return fcl.distance(PROBE, obj, REQUEST, UNRECORDED)
 
 
+def test_fcl_returns_the_distance_and_leaves_a_result_at_minus_infinity_alone():
+    """geometry (ObstacleSet) and fcl_distance pass fcl.distance a result at -inf: it copies a
+    query into its result only below the result's minimum, so never into that one, and
+    returns the query's own distance, the one a fresh result records."""
+    rng, obstacles, objs = world(0, 3)
+    for p in rng.uniform(0, 10, (20, 3)):
+        for obj in objs:
+            fresh = fcl.DistanceResult()
+            probe = fcl.CollisionObject(fcl.Sphere(0.0), fcl.Transform(p))
+            want = fcl.distance(probe, obj, fcl.DistanceRequest(), fresh)
+            assert fcl_distance(obj, p) == want == fresh.min_distance
+    assert UNRECORDED.min_distance == -np.inf and UNRECORDED.o1 is None
+
+
 def capsule(a, b, r: float) -> fcl.CollisionObject:
     """FCL's own swept volume: a capsule of radius r along the segment a -> b."""
     a, b = lift(a), lift(b)

@@ -10,6 +10,7 @@ moved with setTranslation/setRotation (creating FCL objects leaks memory).
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 
 import fcl
@@ -164,9 +165,14 @@ def vehicle_contacts(p0: np.ndarray, p1: np.ndarray, moving: np.ndarray,
     return out
 
 
-def _continues(last: np.ndarray | None, p0: np.ndarray) -> bool:
-    """Do this step's start positions continue from the last step's ends (nothing jumped)?"""
-    return last is not None and last.shape == p0.shape and np.array_equal(last, p0)
+def _path_lengths(p0: list, p1: list) -> list[float]:
+    """Each vehicle's squared path length over the step, in python floats (numpy's
+    ((d * d).sum(axis=1)) numbers: the same sums in the same order)."""
+    out = []
+    for (x0, y0, z0), (x1, y1, z1) in zip(p0, p1, strict=True):
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+        out.append(dx * dx + dy * dy + dz * dz)
+    return out
 
 
 class VehicleContacts:
@@ -180,18 +186,20 @@ class VehicleContacts:
 
     def __init__(self, radius: float):
         self.radius = radius
-        self._last: np.ndarray | None = None  # p1 of the last step
+        self._last: list | None = None  # p1 of the last step (lists: cheaper than numpy)
         self._gap = -np.inf  # [map units] smallest sphere gap at the last full check
         self._spent = np.inf  # [map units] closing bound since
 
     def __call__(self, p0: np.ndarray, p1: np.ndarray,
                  moving: np.ndarray) -> list[tuple[int, int, float]]:
-        if _continues(self._last, p0):
-            d = p1 - p0
-            self._spent += 2.0 * float(np.sqrt((d * d).sum(axis=1).max()))
+        a, b = p0.tolist(), p1.tolist()
+        if a == self._last:  # nothing jumped (a NaN never compares equal, as in numpy)
+            lengths = _path_lengths(a, b)
+            longest = max(lengths) if not math.isnan(sum(lengths)) else math.nan  # numpy's
+            self._spent += 2.0 * math.sqrt(longest)
         else:
             self._spent = np.inf
-        self._last = p1.copy()
+        self._last = b
         if self._spent < self._gap:
             return []
         out = vehicle_contacts(p0, p1, moving, self.radius)
@@ -216,27 +224,28 @@ class ObstacleContacts:
 
     def __init__(self, swept: SweptSphere):
         self.swept = swept
-        self._last: np.ndarray | None = None  # p1 of the last step
-        self._clear: np.ndarray | None = None  # [map units] per vehicle, at the last check
-        self._spent: np.ndarray | None = None  # [map units] path length since
+        self._last: list | None = None  # p1 of the last step (lists: cheaper than numpy)
+        self._clear: list[float] = []  # [map units] per vehicle, at the last check
+        self._spent: list[float] = []  # [map units] path length since
 
     def __call__(self, p0: np.ndarray, p1: np.ndarray,
                  moving: np.ndarray) -> list[tuple[int, int, float]]:
         """(vehicle index, obstacle index, contact time in [0, 1]) as SweptSphere.hits."""
-        if _continues(self._last, p0):
-            d = p1 - p0
-            self._spent += np.sqrt((d * d).sum(axis=1))
-            if (self._spent[moving] < self._clear[moving]).all():
-                self._last = p1.copy()
+        a, b = p0.tolist(), p1.tolist()
+        self._last, last = b, self._last
+        if a == last:  # nothing jumped (a NaN never compares equal, as in numpy)
+            spent, clear = self._spent, self._clear
+            for k, length in enumerate(_path_lengths(a, b)):
+                spent[k] += math.sqrt(length)
+            if all(s < c for s, c, m in zip(spent, clear, moving.tolist()) if m):
                 return []
-        self._last = p1.copy()
         idx = np.flatnonzero(moving)
         out = [(int(idx[k]), j, t) for k, j, t in self.swept.hits(p0[idx], p1[idx])]
         s, r = self.swept, self.swept.radius
         if s.objects:
             sep = np.maximum(s.lo[None] - r - p1[:, None], p1[:, None] - s.hi[None] - r)
-            self._clear = sep.max(axis=2).min(axis=1) - self.TOLERANCE
+            self._clear = (sep.max(axis=2).min(axis=1) - self.TOLERANCE).tolist()
         else:
-            self._clear = np.full(len(p1), np.inf)
-        self._spent = np.zeros(len(p1))
+            self._clear = [math.inf] * len(p1)
+        self._spent = [0.0] * len(p1)
         return out

@@ -90,7 +90,7 @@ def test_obstacle_contacts_with_the_clearance_check_find_exactly_what_the_full_c
         idx = np.flatnonzero(moving)
         full = [(int(idx[k]), j, t) for k, j, t in swept.hits(p0[idx], p1[idx])]
         got = contacts(p0, p1, moving)
-        skipped += contacts._spent.any()  # not reset: no full check this step
+        skipped += any(contacts._spent)  # not reset: no full check this step
         assert got == full, step
         found += len(got)
         pos = p1

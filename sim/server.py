@@ -47,7 +47,7 @@ REST_SHARE = 0.1  # of a core, behind at rest
 REST_BURST = 0.05  # [s CPU] most credit (catching up after a pause costs none of the share)
 REST_QUANTUM = 0.002  # [s CPU] credit a hold waits for (a hold lasts >= QUANTUM / SHARE)
 PACE_BACKLOG = 24 * 768  # [bytes] unread by a paced reader that hold the next step (~24 datagrams)
-PACE_STALL = 0.2  # [s wall] a reader behind this long, reading nothing below that, holds no more
+PACE_STALL = 0.5  # [s wall] a reader behind that reads nothing this long holds no more
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,7 +93,8 @@ class Server:
         self.links: list[Link] = []
         self.vehicles: list[Vehicle] = []
         self._stalled: set[int] = set()  # links _behind no longer waits for
-        self._behind_since: float | None = None  # [s wall] since when a step waits (paced)
+        self._behind_since: float | None = None  # [s wall] since a step waits and nothing is read
+        self._unread: list[int] = []  # [bytes] of each link at _behind's last look
         self.paced_wait = 0.0  # [s wall] steps waited for the ground station in all (paced)
         self.selector = selectors.DefaultSelector()
         self.signing = SigningState(config.signing_state) \
@@ -342,10 +343,12 @@ class Server:
         """`paced`: is an in-process ground station behind, with more than PACE_BACKLOG of
         a link unread? Then the next step waits for it (the simulated world waits for a
         starved reader rather than run on without it: the flight, in sim time, is the same on
-        a busy machine, as SITL's lockstep waits for its physics). A link behind for
-        PACE_STALL with nothing read below that (a reader busy elsewhere, or gone) holds no
-        more until it is read down."""
+        a busy machine, as SITL's lockstep waits for its physics). While it waits nothing is
+        sent but replies, so a link whose unread bytes fell was read: its reader is alive. A
+        step that has waited PACE_STALL with nothing read on the links behind (their readers
+        busy elsewhere, or gone) waits for them no more until they are read down."""
         unread = [link.unread() for link in self.links]
+        last, self._unread = self._unread, unread
         for i, q in enumerate(unread):
             if q <= PACE_BACKLOG:
                 self._stalled.discard(i)
@@ -353,8 +356,8 @@ class Server:
         if not behind:
             self._behind_since = None
             return False
-        if self._behind_since is None:
-            self._behind_since = now
+        if self._behind_since is None or (last and any(unread[i] < last[i] for i in behind)):
+            self._behind_since = now  # waiting starts, or a reader read meanwhile
         elif now - self._behind_since > PACE_STALL:
             self._stalled.update(behind)
             self._behind_since = None

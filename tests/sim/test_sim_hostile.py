@@ -114,17 +114,23 @@ def test_lossy_link_upload_still_exact(sim_factory):
         [(i["seq"], i["command"], i["x"], i["y"]) for i in items[1:]]
     # and the loss is visible to the ground station: about 1/5 of positions missing, counted
     # over 100 position periods of sim time (50 Hz: 2 s), however fast the machine runs them
-    # (the share is 0.8 +- 0.04)
+    # (the share is 0.8 +- 0.04). The window starts 20 periods after the first position heard
+    # and is counted once one 20 periods after it has come: 20 periods (0.4 s of sim time) are
+    # at least 80 ms of wall time at 5x, more than the link holds any datagram (20 ms latency,
+    # a reordered one 30-60 ms more). So none of the window's was read by the download before
+    # (it reads and drops positions: the first heard may be a held older one) or is still on
+    # its way: a busy machine's were taken for lost (0.64 seen, with 20 % dropped).
     stamps = set()
+    margin, window = 20 * 20, 100 * 20  # [ms sim]
     deadline = time.monotonic() + 60  # only a guard against a stream that stopped
-    while time.monotonic() < deadline and (len(stamps) < 2
-                                           or (max(stamps) - min(stamps)) / 20 < 100):
+    while time.monotonic() < deadline and (not stamps or
+                                           max(stamps) - min(stamps) < 2 * margin + window):
         m = conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.1)
         if m is not None:
             stamps.add(m.time_boot_ms)
-    span = (max(stamps) - min(stamps)) / 20 + 1
-    assert span >= 100, "the position stream stopped"
-    assert 0.65 < len(stamps) / span < 0.95
+    assert stamps and max(stamps) - min(stamps) >= 2 * margin + window, "the position stream stopped"
+    first = min(stamps) + margin
+    assert 0.65 < sum(first <= s < first + window for s in stamps) / 100 < 0.95
 
 
 def acks_until_counted(conn, counter: str) -> int:

@@ -49,6 +49,7 @@ class FaultyChannel:
 
     def __init__(self, config: FaultConfig, rng: np.random.Generator):
         self.config, self.rng = config, rng
+        self.active = config.active  # (frozen) asked for every datagram
         self.stats = FaultStats()
         self._heap: list[tuple[float, int, Any]] = []
         self._tie = count()
@@ -56,7 +57,7 @@ class FaultyChannel:
     def push(self, item: Any, now: float) -> list[Any]:
         """Queue `item`; returns what is deliverable right away (fast path without faults)."""
         cfg = self.config
-        if not cfg.active:
+        if not self.active:
             self.stats.passed += 1
             return [item]
         if cfg.loss and self.rng.random() < cfg.loss:

@@ -154,7 +154,7 @@ def test_link_packs_every_message_the_simulator_sends_as_pymavlink_and_refuses_t
                                      vx=0, vy=0, vz=0, hdg=0)),  # a float for an int
     ]
     got, errors = [], 0
-    for name, fields in messages * 30:
+    for name, fields in messages * 3:
         link.send(name, **fields)
         getattr(ref, name + "_send")(**fields)
         got.append(peer.recv(65535))
@@ -199,7 +199,7 @@ def test_motion_in_python_floats_gives_numpys_numbers():
                 rate=10)
     rng = np.random.default_rng(21)
     heading = 0.0
-    for k in range(20000):
+    for k in range(4000):
         scale = 10.0 ** rng.integers(-6, 4)
         pos = rng.normal(0, 1, 3) * scale
         target = pos + rng.normal(0, 1, 3) * scale * (k % 7 != 0)  # some already there

@@ -600,7 +600,7 @@ class Replanner:
         if self.slow_reports[v.id] >= SLOW_REPORTS or self.late_reports[v.id] >= SLOW_REPORTS:
             self.slow_reports[v.id] = self.late_reports[v.id] = 0
             recent = [float(np.linalg.norm(self._velocity(v.id, k)))
-                      for k in range(len(self.recent.get(v.id, ())), 0, -1)]
+                      for k in range(1, len(self.recent.get(v.id, ())) + 1)]
             self._deviates(v, t, pos, off, float(np.median(recent)) if recent else None)
 
     def _planned_at(self, vid: int, t: float) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Benchmark: the ground station's CPU while it follows a flight. One map2 flight in memory (the
 simulator in a thread, tests/peers/memory_sim.py, as the re-planning review tests fly it) with a
 Replanner; the main thread's CPU (time.thread_time: the telemetry loop, the detection, the
-commands; not the simulator's thread, not the planning process) from the start commands to
-the end of the flight, then the flight report's. Not a timed test.
+commands; not the planning process) from the start commands to the end of the flight, the
+simulator thread's meanwhile, then the flight report's. Not a timed test.
 
     python benchmarks/gcs_follow_cpu.py [--speedup 40] [--scenario NAME|-] [--repeats 5]
                                         [--trees /work/main,.]
@@ -23,9 +23,17 @@ import sys
 from pathlib import Path
 
 
+def _thread_cpu(tid: int) -> float:
+    """[s] CPU of thread `tid` of this process so far (/proc)."""
+    with open(f"/proc/self/task/{tid}/stat") as f:
+        fields = f.read().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def child(speedup: float, scenario: str | None) -> None:
     import copy
     import io
+    import threading
     import time
 
     tree = Path(os.environ.get("TREE", "."))
@@ -63,12 +71,14 @@ def child(speedup: float, scenario: str | None) -> None:
         replanner = Replanner(world, plan, ms, links, out=out, err=err,
                               scenario=load_scenario(scenario, world) if scenario else None)
         datagrams[0] = 0
-        c0, w0 = time.thread_time(), time.monotonic()
+        sim = next(t for t in threading.enumerate() if t.name == "memory-sim")
+        s0, c0, w0 = _thread_cpu(sim.native_id), time.thread_time(), time.monotonic()
         flight = fly(links, ms.missions, world.embedded(), replanner=replanner)
-        c1, w1 = time.thread_time(), time.monotonic()
+        s1, c1, w1 = _thread_cpu(sim.native_id), time.thread_time(), time.monotonic()
     report = analyse(flight, ms, replanner.flown_plan(), world)
     c2 = time.thread_time()
-    print(json.dumps(dict(fly=c1 - c0, wall=w1 - w0, report=c2 - c1, messages=datagrams[0],
+    print(json.dumps(dict(fly=c1 - c0, sim=s1 - s0, wall=w1 - w0, report=c2 - c1,
+                          messages=datagrams[0],
                           ok=report.ok, replans=len(replanner.records),
                           text=out.getvalue() + err.getvalue() + format_table(report))))
 
@@ -89,7 +99,8 @@ def main() -> int:
     runs: dict[str, list[dict]] = {t: [] for t in trees}
     for _ in range(args.repeats):
         for tree in trees:
-            env = dict(os.environ, TREE=tree, PYTHONPATH=tree)
+            env = dict(os.environ, TREE=tree,  # (the tree first: a tree of gcs/ alone works)
+                       PYTHONPATH=os.pathsep.join([tree, os.environ.get("PYTHONPATH", "")]))
             p = subprocess.run([sys.executable, __file__, "--child", "--speedup",
                                 str(args.speedup), "--scenario", args.scenario],
                                capture_output=True, text=True, env=env, cwd=tree)
@@ -109,6 +120,7 @@ def main() -> int:
         base = base or fly_cpu
         print(f"{tree}: main thread CPU in flight median {fly_cpu:.3f} s"
               f" (min {min(r['fly'] for r in rs):.3f}; {fly_cpu / base:.2f} x the first tree),"
+              f" simulator thread {statistics.median(r['sim'] for r in rs):.3f} s,"
               f" report {statistics.median(r['report'] for r in rs):.3f} s, messages"
               f" {statistics.median(r['messages'] for r in rs):.0f}, wall"
               f" {statistics.median(r['wall'] for r in rs):.2f} s, ok"

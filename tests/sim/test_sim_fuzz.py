@@ -208,7 +208,8 @@ def test_hostile_values_while_a_mission_flies(sim_factory, arena):
     def drain():
         """Count the vehicle's heartbeats, keep its position stamps, see its mission complete.
         Its datagrams (one frame each) are read whole and only those three kinds decoded:
-        pymavlink decoding all ~20 000 (its replies to the attack) was half this test's CPU."""
+        pymavlink decoding all ~20 000 (its replies to the attack, ~10 us each) cost ~0.3 s of
+        the test thread's ~0.9 s of CPU."""
         nonlocal beats, complete, acks
         while True:
             try:

@@ -71,13 +71,13 @@ def test_2d_map_opens_top_down_on_the_route_without_a_separation_panel(planned):
 def test_the_recording_renders_to_a_picture_that_is_not_blank(planned, tmp_path):
     # under xdist the picture of the same `gcs plan --map map2d` renders in the background
     # while the other tests run (tests/peers/recording_picture.py); this test runs last
-    image = pytest.importorskip("PIL.Image")
+    pytest.importorskip("PIL.Image")
     code, err, png = recording_picture.result(planned[0] / "p.rrd", tmp_path / "shot.png")
     assert code == 0, err
-    px = np.asarray(image.open(png).convert("RGB"), int).reshape(-1, 3)
-    assert recording_picture.colours(px) > 500  # not one flat colour
-    dots = np.array(pale(vehicle_color(1)))
-    assert (np.abs(px - dots).sum(axis=1) < 40).sum() > 1000  # the planned route is drawn
+    shown = recording_picture.parts(png)
+    assert shown["colours"] > 500, shown  # not one flat colour
+    assert shown["route"] > 400, shown  # the planned route's dots in the 3D view (783 px)
+    assert shown["clearance"] > 500, shown  # its clearance's line in the plot (~1900 px)
 
 
 def test_live_view_without_a_viewer_is_one_line_before_planning(tmp_path):

@@ -1,7 +1,7 @@
 """One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium:
 the .rrd served over HTTP to the viewer that `rerun --serve-web` hosts, Chromium driven over
-its DevTools pipe, a picture every second until the route is drawn (`drawn`, the test's own
-criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the route drawn after 5-15 s),
+its DevTools pipe, a picture every second until the route and its clearance plot are drawn
+(`drawn`, the test's own criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the route drawn after 5-15 s),
 ~12 s at load 9 (after ~18 s); the former fixed waits of ../shared/tools/rrd-screenshot (20 s,
 then 40 s more) cost 27 s at load 4, 15 s of it a thread of `rerun --serve-web FILE` polling
 the file.
@@ -61,16 +61,30 @@ def plan_map2d(d: Path):
     return out.getvalue(), json.loads((d / "p.json").read_text())
 
 
-def drawn(png: Path) -> bool:
-    """The picture shows vehicle 1's planned route (the test's own criteria, asserted there)."""
+def parts(png: Path) -> dict[str, int]:
+    """What the picture shows, by the recording's layout (gcs.recording's blueprint: the 3D
+    view the top left 3/5 x 3/5, the clearance plot at the top of the right 2/5): its
+    distinct colours, and the pixels of vehicle 1's pale colour in the 3D view (its planned
+    route's dots) and in the clearance plot (its planned clearance's line)."""
     import numpy as np
     from PIL import Image
 
     from gcs.recording import pale, vehicle_color
 
-    px = np.asarray(Image.open(png).convert("RGB"), int).reshape(-1, 3)
-    route = (np.abs(px - np.array(pale(vehicle_color(1)))).sum(axis=1) < 40).sum()
-    return colours(px) > 500 and route > 1000
+    im = np.asarray(Image.open(png).convert("RGB"), int)
+    h, w, _ = im.shape
+    mine = np.abs(im - np.array(pale(vehicle_color(1)))).sum(axis=2) < 40
+    return {"colours": colours(im.reshape(-1, 3)),
+            "route": int(mine[: 3 * h // 5, : 3 * w // 5].sum()),
+            "clearance": int(mine[: 9 * h // 20, 3 * w // 5:].sum())}
+
+
+def drawn(png: Path) -> bool:
+    """The picture shows vehicle 1's planned route and its clearance plot (the test's own
+    criteria, asserted there: a picture taken before the plot's line was drawn passed before,
+    with the route's dots alone)."""
+    p = parts(png)
+    return p["colours"] > 500 and p["route"] > 400 and p["clearance"] > 500
 
 
 def colours(px) -> int:
@@ -82,7 +96,7 @@ def colours(px) -> int:
 
 
 def render(rrd: Path, png: Path) -> tuple[int, str]:
-    """(0, "") once png shows the route (`drawn`), else (1, why): the recording served over
+    """(0, "") once png shows the route and its plot (`drawn`), else (1, why): the recording served over
     HTTP to Rerun's web viewer (`rerun --serve-web URL` only hosts the viewer then) in
     headless Chromium, driven over its DevTools pipe; a picture every LOOK_S until the route
     is drawn, at most BUDGET_S of real time."""

@@ -1,8 +1,8 @@
 """One picture of a plan-only recording, rendered by Rerun's web viewer in headless Chromium:
 the .rrd served over HTTP to the viewer that `rerun --serve-web` hosts, Chromium driven over
 its DevTools pipe, a picture every second until the route and its clearance plot are drawn
-(`drawn`, the test's own criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the route drawn after 5-15 s),
-~12 s at load 9 (after ~18 s); the former fixed waits of ../shared/tools/rrd-screenshot (20 s,
+(`drawn`, the test's own criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the
+route drawn after 5-15 s), ~12 s at load 9 (after ~18 s); the former fixed waits of ../shared/tools/rrd-screenshot (20 s,
 then 40 s more) cost 27 s at load 4, 15 s of it a thread of `rerun --serve-web FILE` polling
 the file.
 
@@ -96,10 +96,10 @@ def colours(px) -> int:
 
 
 def render(rrd: Path, png: Path) -> tuple[int, str]:
-    """(0, "") once png shows the route and its plot (`drawn`), else (1, why): the recording served over
-    HTTP to Rerun's web viewer (`rerun --serve-web URL` only hosts the viewer then) in
-    headless Chromium, driven over its DevTools pipe; a picture every LOOK_S until the route
-    is drawn, at most BUDGET_S of real time."""
+    """(0, "") once png shows the route and its plot (`drawn`), else (1, why): the recording
+    served over HTTP to Rerun's web viewer (`rerun --serve-web URL` only hosts the viewer
+    then) in headless Chromium, driven over its DevTools pipe; a picture every LOOK_S until
+    they are drawn, at most BUDGET_S of real time."""
     with contextlib.ExitStack() as stack:
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="picture-")))
         rrd_url = stack.enter_context(_serve_file(rrd))

@@ -2,9 +2,9 @@
 the .rrd served over HTTP to the viewer that `rerun --serve-web` hosts, Chromium driven over
 its DevTools pipe, a picture every second until the route and its clearance plot are drawn
 (`drawn`, the test's own criteria; at most 60 s). 6-9 s of CPU on 2 cores at load 4 (the
-route drawn after 5-15 s), ~12 s at load 9 (after ~18 s); the former fixed waits of ../shared/tools/rrd-screenshot (20 s,
-then 40 s more) cost 27 s at load 4, 15 s of it a thread of `rerun --serve-web FILE` polling
-the file.
+route drawn after 5-15 s), ~12 s at load 9 (after ~18 s); the former fixed waits of
+../shared/tools/rrd-screenshot (20 s, then 40 s more) cost 27 s at load 4, 15 s of it a
+thread of `rerun --serve-web FILE` polling the file.
 
 Under pytest-xdist the main process starts it in the background (`start`) when the picture
 test is collected, so the suite goes on while Chromium renders; the test then reads the result

@@ -249,14 +249,14 @@ def _way_out(p: np.ndarray, grown: ObstacleArrays, exact: ObstacleSet, radius: f
     return None
 
 
-def ways_out(world: World) -> tuple[World, dict[int, tuple], dict[int, tuple]]:
+def ways_out(world: World, grown: ObstacleArrays) -> tuple[World, dict[int, tuple], dict[int, tuple]]:
     """The world the optimizer plans in: each start and goal on or inside the obstacles as
     the kernels grow them (closed, boxes grown to boxes: conservative at edges), from or to
     which every route would start or end with a hit (a vehicle held where its route passed an
     obstacle at the radius or rounded a grown box's edge; a start beside a box's edge), moved
     to its way out (_way_out); and by id the moved starts and goals: (where it is, the
-    clearance of its leg). _Planner puts those legs on the tracks."""
-    grown = ObstacleArrays(world, world.radius, bounded=True)
+    clearance of its leg). `grown`: the world's obstacles as the kernels take them
+    (bounded). _Planner puts those legs on the tracks."""
     ends = np.array([p for v in world.vehicles for p in (v.start, v.goal)], float)
     inside = grown.contains(ends.reshape(-1, world.dim))
     if not inside.any():
@@ -302,13 +302,15 @@ class _Planner:
     departure delay and priority order)."""
 
     def __init__(self, world: World, settings: Settings, sep: float):
+        self.obstacles = ObstacleArrays(world, world.radius, bounded=True)
         # starts and goals on or inside the grown obstacles: planned from and to their ways out
-        world, self.moved_starts, self.moved_goals = ways_out(world)
+        moved, self.moved_starts, self.moved_goals = ways_out(world, self.obstacles)
+        if moved is not world:  # (its flyable box takes in the moved ends)
+            world, self.obstacles = moved, ObstacleArrays(moved, moved.radius, bounded=True)
         self.world, self.settings, self.sep = world, settings, sep
         margin_sep = sep * SEPARATION_MARGIN
         self.sampled = _Sampled(min(MAX_TRAFFIC_DT, margin_sep * (1 - 1 / SEPARATION_MARGIN)
                                     / settings.cruise_speed))
-        self.obstacles = ObstacleArrays(world, world.radius, bounded=True)
         self.clearance = _Clearance(world.obstacles)
         self.round = any(o.kind == "ball" for o in world.obstacles)
         self.seeds: list[np.ndarray | None] = [None] * len(world.vehicles)

@@ -1,12 +1,19 @@
 """Every shipped map plans collision-free and separated; a seed makes a plan reproducible."""
 
+import sys
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from geometry import ObstacleSet
-from missions import builtin_maps, load_map
+from missions import Box, builtin_maps, load_map
 from planner import load_plan, plan_routes, save_plan
 from planner.checks import min_separation
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from worlds import make_world  # noqa: E402
 
 
 @pytest.mark.parametrize("name", builtin_maps())
@@ -80,8 +87,6 @@ def test_a_start_or_goal_beside_a_box_edge_is_planned_from_and_to_where_it_is(st
     start or end with a hit ("no passage found: the best route runs into an obstacle"). It is
     planned from and to its way out, with the straight legs on the track: by FCL, at least the
     radius from every obstacle all along, from the start to the goal."""
-    from dataclasses import replace
-
     world = load_map("map2")
     world = replace(world, vehicles=tuple(replace(v, start=start, goal=goal) if v.id == 4 else v
                                           for v in world.vehicles))
@@ -104,15 +109,6 @@ def test_random_worlds_with_starts_and_goals_beside_box_edges_plan_clear(size, c
     of a box grown by the radius (two coordinates at the box's face plus or minus the radius,
     at least the radius from every obstacle): every vehicle is planned, and by FCL every
     track keeps the radius from every obstacle from its start to its goal."""
-    import sys
-    from dataclasses import replace
-    from pathlib import Path
-
-    from missions import Box
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    from worlds import make_world
-
     world = make_world("boxes", size=size, obstacles=clutter, vehicles=4, seed=seed)
     rng = np.random.default_rng(seed)
     exact, r = ObstacleSet(world.obstacles), world.radius
